@@ -1,0 +1,8 @@
+//! xdiffusion: a pure-Rust testbed for cross-embodiment robot learning.
+//!
+//! Data flows one way (DESIGN §1): `sim` → `embodiment` → `task` → `expert` → `data` →
+//! `diffusion` / `xdiff` → `eval` → `study`.
+
+pub mod embodiment;
+pub mod geometry;
+pub mod sim;
