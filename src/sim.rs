@@ -55,6 +55,37 @@ pub mod table {
     pub const FLOOR_Z: f32 = -0.75;
 }
 
+/// Collision groups. Only one pair is filtered: the Panda's base links overlap the table at the
+/// mount (as the real arm sits on it) and cannot reach it otherwise.
+pub mod groups {
+    use rapier3d::prelude::{Group, InteractionGroups, InteractionTestMode};
+
+    pub const TABLE: Group = Group::GROUP_1;
+    pub const ROBOT_BASE: Group = Group::GROUP_2;
+    pub const ROBOT: Group = Group::GROUP_3;
+    pub const OBJECT: Group = Group::GROUP_4;
+    pub const HAND: Group = Group::GROUP_5;
+
+    const fn make(member: Group, filter: Group) -> InteractionGroups {
+        InteractionGroups::new(member, filter, InteractionTestMode::And)
+    }
+    pub const fn table() -> InteractionGroups {
+        make(TABLE, Group::ALL.difference(ROBOT_BASE))
+    }
+    pub const fn robot_base() -> InteractionGroups {
+        make(ROBOT_BASE, Group::ALL.difference(TABLE))
+    }
+    pub const fn robot() -> InteractionGroups {
+        make(ROBOT, Group::ALL)
+    }
+    pub const fn object() -> InteractionGroups {
+        make(OBJECT, Group::ALL)
+    }
+    pub const fn hand() -> InteractionGroups {
+        make(HAND, Group::ALL)
+    }
+}
+
 /// One rapier world plus the step counter that defines sim time.
 pub struct Sim {
     /// The rapier state. Public so that embodiments and tasks can add bodies and read poses;
@@ -106,13 +137,15 @@ impl Sim {
             RigidBodyBuilder::fixed().translation(Vector::new(table::CENTER_X, 0.0, -hz)),
             ColliderBuilder::cuboid(hx, hy, hz)
                 .friction(friction::TABLE)
-                .friction_combine_rule(CoefficientCombineRule::Min),
+                .friction_combine_rule(CoefficientCombineRule::Min)
+                .collision_groups(groups::table()),
         );
         self.world.insert(
             RigidBodyBuilder::fixed().translation(Vector::new(0.0, 0.0, table::FLOOR_Z - 0.05)),
             ColliderBuilder::cuboid(5.0, 5.0, 0.05)
                 .friction(friction::TABLE)
-                .friction_combine_rule(CoefficientCombineRule::Min),
+                .friction_combine_rule(CoefficientCombineRule::Min)
+                .collision_groups(groups::table()),
         );
     }
 
