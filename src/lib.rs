@@ -4,5 +4,7 @@
 //! `diffusion` / `xdiff` → `eval` → `study`.
 
 pub mod embodiment;
+pub mod expert;
 pub mod geometry;
 pub mod sim;
+pub mod trajectory;

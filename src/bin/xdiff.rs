@@ -1,1 +1,246 @@
-fn main() {}
+//! `xdiff`: the command-line face of xdiffusion. It only parses arguments and calls the library.
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Parser, Subcommand};
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+use std::path::PathBuf;
+use xdiffusion::embodiment::panda::{IkError, N_JOINTS, PandaModel};
+use xdiffusion::expert::pick::{PickConfig, run_pick};
+
+#[derive(Parser)]
+#[command(
+    name = "xdiff",
+    version,
+    about = "Cross-embodiment robot learning testbed (X-Diffusion on a simulated Franka Panda)"
+)]
+struct Cli {
+    /// Master seed. Results depend on it and on nothing else (not on threads or wall time).
+    #[arg(long, global = true, default_value_t = 0)]
+    seed: u64,
+    /// Worker threads (default: all cores). Changes speed, never results.
+    #[arg(long, global = true)]
+    threads: Option<usize>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Check the Panda model: forward and inverse kinematics, limits.
+    #[command(subcommand)]
+    Robot(RobotCommand),
+    /// Run the scripted Panda pick-and-place of a 5 cm box and print its figures.
+    Pick {
+        /// Print one JSON object instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Args)]
+struct UrdfArg {
+    /// Robot description to use instead of the embedded embodiments/panda.urdf.
+    #[arg(long)]
+    urdf: Option<PathBuf>,
+}
+
+#[derive(Subcommand)]
+enum RobotCommand {
+    /// TCP pose for a joint configuration: {"pos":[x,y,z],"quat":[w,x,y,z]} (m, base frame).
+    Fk {
+        /// Seven joint angles in rad, comma-separated.
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+        q: Vec<f64>,
+        #[arg(long)]
+        json: bool,
+        #[command(flatten)]
+        urdf: UrdfArg,
+    },
+    /// A joint configuration within limits that puts the TCP at a pose; exits 2 if unreachable.
+    Ik {
+        /// TCP position x,y,z in m (base frame).
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+        pos: Vec<f64>,
+        /// TCP orientation as a quaternion w,x,y,z.
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true, default_values_t = [0.0, 1.0, 0.0, 0.0])]
+        quat: Vec<f64>,
+        #[arg(long)]
+        json: bool,
+        #[command(flatten)]
+        urdf: UrdfArg,
+    },
+    /// Print the joint limit table the controller enforces.
+    Limits {
+        #[command(flatten)]
+        urdf: UrdfArg,
+    },
+}
+
+fn load_model(arg: &UrdfArg) -> Result<PandaModel> {
+    Ok(match &arg.urdf {
+        Some(p) => PandaModel::from_file(p)?,
+        None => PandaModel::embedded(),
+    })
+}
+
+fn main() {
+    let cli = Cli::parse();
+    if let Some(n) = cli.threads {
+        // Only the global pool's size changes: results are independent of it by design.
+        let _ = rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global();
+    }
+    match run(cli) {
+        Ok(code) => std::process::exit(code),
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::exit(1);
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<i32> {
+    let _ = cli.seed;
+    match cli.command {
+        Command::Robot(cmd) => robot(cmd),
+        Command::Pick { json } => {
+            let started = std::time::Instant::now();
+            let r = run_pick(&PickConfig::default());
+            let wall = started.elapsed().as_secs_f64();
+            let steps_per_s = r.physics_steps as f64 / wall;
+            if json {
+                let mut v = serde_json::to_value(&r)?;
+                v["wall_s"] = wall.into();
+                v["steps_per_s"] = steps_per_s.into();
+                println!("{v}");
+            } else {
+                println!(
+                    "scripted Panda pick: 0.1 kg, 5 cm box; lift 0.2 m; carry 0.3 m at 0.3 m/s"
+                );
+                println!("  success            {}", r.success);
+                println!("  slip in grasp      {:.2} mm", r.slip_mm);
+                println!("  place error        {:.2} mm", r.place_error_mm);
+                println!(
+                    "  TCP tracking       {:.2} mm RMS, {:.2} mm max",
+                    r.tracking_rms_mm, r.tracking_max_mm
+                );
+                println!(
+                    "  peak joint speed   {:.0}% of limit",
+                    100.0 * r.peak_velocity_ratio
+                );
+                println!(
+                    "  sim time           {:.2} s ({} physics steps at 240 Hz)",
+                    r.sim_seconds, r.physics_steps
+                );
+                println!(
+                    "  wall time          {:.2} s ({:.0} steps/s, {:.0}x real time)",
+                    wall,
+                    steps_per_s,
+                    r.sim_seconds / wall
+                );
+            }
+            Ok(if r.success { 0 } else { 3 })
+        }
+    }
+}
+
+fn robot(cmd: RobotCommand) -> Result<i32> {
+    match cmd {
+        RobotCommand::Fk { q, json, urdf } => {
+            let model = load_model(&urdf)?;
+            let q: [f64; N_JOINTS] = q
+                .try_into()
+                .map_err(|_| anyhow::anyhow!("--q needs 7 values"))?;
+            if q.iter().any(|v| !v.is_finite()) {
+                bail!("--q: every joint angle must be finite");
+            }
+            if !model.limits.contains(&q) {
+                eprintln!("warning: --q lies outside the joint limits; FK computed anyway");
+            }
+            let t = model.chain.fk(&q);
+            let p = t.translation.vector;
+            let r = t.rotation;
+            let quat = [r.w, r.i, r.j, r.k].map(|v| if v.abs() < 1e-15 { 0.0 } else { v });
+            if json {
+                println!(
+                    "{}",
+                    serde_json::json!({"pos": [p.x, p.y, p.z], "quat": quat})
+                );
+            } else {
+                println!("pos  [{:.6}, {:.6}, {:.6}] m", p.x, p.y, p.z);
+                println!(
+                    "quat [{:.6}, {:.6}, {:.6}, {:.6}] (w, x, y, z)",
+                    quat[0], quat[1], quat[2], quat[3]
+                );
+            }
+            Ok(0)
+        }
+        RobotCommand::Ik {
+            pos,
+            quat,
+            json,
+            urdf,
+        } => {
+            let model = load_model(&urdf)?;
+            if pos.len() != 3 || quat.len() != 4 {
+                bail!("--pos needs 3 values (x,y,z) and --quat 4 (w,x,y,z)");
+            }
+            if pos.iter().chain(&quat).any(|v| !v.is_finite()) {
+                bail!("--pos/--quat: every value must be finite");
+            }
+            let q = Quaternion::new(quat[0], quat[1], quat[2], quat[3]);
+            if q.norm() < 1e-9 {
+                bail!("--quat: a zero quaternion is not a rotation");
+            }
+            let target = Isometry3::from_parts(
+                Translation3::new(pos[0], pos[1], pos[2]),
+                UnitQuaternion::new_normalize(q),
+            );
+            let starts = ik_starts(&model);
+            match model
+                .chain
+                .ik(&target, &model.limits, &starts, &Default::default())
+            {
+                Ok(q) => {
+                    if json {
+                        println!("{}", serde_json::json!({"q": q, "reachable": true}));
+                    } else {
+                        println!("q = [{}] rad", q.map(|v| format!("{v:.6}")).join(", "));
+                    }
+                    Ok(0)
+                }
+                Err(e @ IkError::Unreachable { .. }) => {
+                    if json {
+                        println!(
+                            "{}",
+                            serde_json::json!({"reachable": false, "error": e.to_string()})
+                        );
+                    }
+                    eprintln!("error: {e}");
+                    Ok(2)
+                }
+            }
+        }
+        RobotCommand::Limits { urdf } => {
+            let model = load_model(&urdf)?;
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&model.limits).context("limits")?
+            );
+            Ok(0)
+        }
+    }
+}
+
+/// Deterministic IK starts: home, then the middle of the range, then mirrored elbows.
+fn ik_starts(model: &PandaModel) -> Vec<[f64; N_JOINTS]> {
+    let home = PandaModel::home();
+    let mut v = vec![home, model.limits.middle()];
+    for j1 in [-1.5, 1.5, 2.8, -2.8] {
+        let mut q = home;
+        q[0] = j1;
+        v.push(q);
+    }
+    v
+}
