@@ -3,6 +3,9 @@
 //! Data flows one way (DESIGN §1): `sim` → `embodiment` → `task` → `expert` → `data` →
 //! `diffusion` / `xdiff` → `eval` → `study`.
 
+// Joint-indexed loops over several parallel arrays read better with an index.
+#![allow(clippy::needless_range_loop)]
+
 pub mod embodiment;
 pub mod expert;
 pub mod geometry;

@@ -133,7 +133,7 @@ impl PandaModel {
             effort[i] = j.limit.effort;
             joint_origins[i] = urdf_origin(j.origin.xyz.0, j.origin.rpy.0);
             let a = Vector3::from(j.axis.xyz.0);
-            if !(a.norm() > 0.5) {
+            if a.norm().is_nan() || a.norm() <= 0.5 {
                 return Err(v.wrong_type(name, "given a non-zero <axis>"));
             }
             axes[i] = a.normalize();
@@ -193,7 +193,8 @@ impl PandaModel {
 
     /// A comfortable, non-singular start posture (the menagerie "home" keyframe).
     pub fn home() -> [f64; N_JOINTS] {
-        [0.0, 0.0, 0.0, -1.57079, 0.0, 1.57079, -0.7853]
+        use std::f64::consts::{FRAC_PI_2, FRAC_PI_4};
+        [0.0, 0.0, 0.0, -FRAC_PI_2, 0.0, FRAC_PI_2, -FRAC_PI_4]
     }
 
     /// Where the model came from, as a path if it was a file.
@@ -252,7 +253,7 @@ impl Validator<'_> {
 
     fn limits(&self, j: &urdf_rs::Joint) -> Result<(), ModelError> {
         let l = &j.limit;
-        if !(l.lower <= l.upper) {
+        if l.lower.is_nan() || l.upper.is_nan() || l.lower > l.upper {
             return Err(ModelError::InvertedLimit {
                 file: self.file.to_string(),
                 joint: j.name.clone(),
