@@ -162,13 +162,18 @@ impl Sim {
 
     /// Sim time in seconds: steps × dt, never wall time.
     pub fn time(&self) -> f64 {
-        self.steps as f64 * self.config.dt as f64
+        self.time_ns() as f64 * 1e-9
     }
 
-    /// Sim time in nanoseconds, for MCAP timestamps.
+    /// Sim time in nanoseconds, for timestamps. Exact when 1/dt is a whole rate (240 Hz):
+    /// an f32 dt summed 240 times is not exactly one second.
     pub fn time_ns(&self) -> u64 {
-        // dt is 1/240 s by default; compute from the exact rational where possible.
-        (self.steps as f64 * self.config.dt as f64 * 1e9).round() as u64
+        let rate = 1.0 / self.config.dt as f64;
+        if (rate - rate.round()).abs() < 1e-3 {
+            self.steps * 1_000_000_000 / rate.round() as u64
+        } else {
+            (self.steps as f64 * self.config.dt as f64 * 1e9).round() as u64
+        }
     }
 
     pub fn dt(&self) -> f32 {
