@@ -9,5 +9,7 @@
 pub mod embodiment;
 pub mod expert;
 pub mod geometry;
+pub mod rollout;
 pub mod sim;
+pub mod task;
 pub mod trajectory;

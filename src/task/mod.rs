@@ -1,0 +1,93 @@
+//! `task`: one trait, one registry, and per task only what differs from the others.
+//!
+//! A task is its scene file (`scenes/<name>.toml`: objects, ranges, tolerances, keypoints) plus
+//! a small value implementing [`Task`]: the success test and the expert's plan. Building the
+//! world, randomizing the start, reading keypoints and running episodes are shared.
+
+pub mod push_plate;
+pub mod scene;
+
+use crate::expert::Waypoint;
+use crate::sim::Sim;
+use nalgebra::{Isometry3, Point3, Vector3};
+pub use scene::{Scene, SceneError, SceneInstance, StartState};
+
+/// A manipulation task.
+pub trait Task: Send + Sync {
+    /// The CLI name, e.g. `push-plate`.
+    fn name(&self) -> &'static str;
+    /// The parsed scene file.
+    fn scene(&self) -> &Scene;
+    /// Whether the task is achieved in the current state.
+    fn success(&self, sim: &Sim, inst: &SceneInstance) -> bool;
+    /// The robot expert's TCP waypoints from this start, with operator noise drawn from `rng`.
+    fn robot_plan(&self, inst: &SceneInstance, rng: &mut dyn rand::RngCore) -> Vec<Waypoint>;
+}
+
+/// Task names, in the paper's order.
+pub const NAMES: [&str; 1] = ["push-plate"];
+
+/// The scene files shipped with the crate.
+pub fn embedded_scene(name: &str) -> Option<&'static str> {
+    match name {
+        "push-plate" => Some(include_str!("../../scenes/push-plate.toml")),
+        _ => None,
+    }
+}
+
+/// Errors of the task layer.
+#[derive(Debug, thiserror::Error)]
+pub enum TaskError {
+    #[error("unknown task {0:?}; known tasks: {known}", known = NAMES.join(", "))]
+    Unknown(String),
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+}
+
+/// Build a task from its embedded scene file.
+pub fn by_name(name: &str) -> Result<Box<dyn Task>, TaskError> {
+    let text = embedded_scene(name).ok_or_else(|| TaskError::Unknown(name.to_string()))?;
+    from_scene_text(name, text, &format!("scenes/{name}.toml (embedded)"))
+}
+
+/// Build a task from scene text (e.g. a user's edited copy); `file` names it in errors.
+pub fn from_scene_text(name: &str, text: &str, file: &str) -> Result<Box<dyn Task>, TaskError> {
+    let scene = Scene::from_toml(text, file)?;
+    if scene.name != name {
+        return Err(SceneError::Invalid {
+            file: file.into(),
+            field: "name".into(),
+            problem: format!("is {:?}, expected {name:?}", scene.name),
+        }
+        .into());
+    }
+    Ok(match name {
+        "push-plate" => Box::new(push_plate::PushPlate::new(scene, file)?),
+        _ => return Err(TaskError::Unknown(name.to_string())),
+    })
+}
+
+/// All tasks, from the embedded scenes.
+pub fn all() -> Vec<Box<dyn Task>> {
+    NAMES
+        .iter()
+        .map(|n| by_name(n).expect("embedded scenes are valid (tested)"))
+        .collect()
+}
+
+/// World pose of an object.
+pub fn object_pose(sim: &Sim, inst: &SceneInstance, name: &str) -> Isometry3<f64> {
+    crate::embodiment::panda::robot::isometry(sim.world.bodies[inst.body(name)].position())
+}
+
+/// The task keypoints of DESIGN §3, in the scene file's order.
+pub fn keypoints(task: &dyn Task, sim: &Sim, inst: &SceneInstance) -> Vec<[f32; 3]> {
+    task.scene()
+        .keypoints
+        .iter()
+        .map(|k| {
+            let p = object_pose(sim, inst, &k.object) * Point3::from(Vector3::from(k.local));
+            [p.x as f32, p.y as f32, p.z as f32]
+        })
+        .collect()
+}

@@ -1,0 +1,105 @@
+//! Push Plate: slide a plate into a target zone with the closed gripper.
+
+use super::{SceneInstance, Task, object_pose, scene::Scene, scene::SceneError};
+use crate::expert::Waypoint;
+use crate::expert::pick::top_down;
+use crate::sim::Sim;
+use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+use serde::Deserialize;
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Params {
+    target: [f64; 2],
+    tolerance: f64,
+    push_speed: f64,
+}
+
+pub struct PushPlate {
+    scene: Scene,
+    p: Params,
+    radius: f64,
+}
+
+impl PushPlate {
+    pub fn new(scene: Scene, file: &str) -> Result<Self, SceneError> {
+        let p: Params = scene.task_params(file)?;
+        let radius = scene
+            .objects
+            .iter()
+            .find(|o| o.name == "plate")
+            .and_then(|o| match o.shapes.first()?.geometry {
+                super::scene::Geometry::Cylinder { radius, .. } => Some(radius),
+                _ => None,
+            })
+            .ok_or_else(|| SceneError::Invalid {
+                file: file.into(),
+                field: "objects.plate".into(),
+                problem: "push-plate needs an object \"plate\" whose first shape is a cylinder"
+                    .into(),
+            })?;
+        Ok(Self { scene, p, radius })
+    }
+
+    fn target(&self) -> Vector3<f64> {
+        Vector3::new(self.p.target[0], self.p.target[1], 0.0)
+    }
+}
+
+/// A top-down TCP pose yawed so that TCP x points along `dir` (the fingers line up across it).
+fn facing(p: Vector3<f64>, dir: Vector3<f64>) -> Isometry3<f64> {
+    let yaw = dir.y.atan2(dir.x);
+    let t = top_down(p);
+    Isometry3::from_parts(
+        t.translation,
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw) * t.rotation,
+    )
+}
+
+impl Task for PushPlate {
+    fn name(&self) -> &'static str {
+        "push-plate"
+    }
+
+    fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
+    fn success(&self, sim: &Sim, inst: &SceneInstance) -> bool {
+        let p = object_pose(sim, inst, "plate");
+        let flat = (p.rotation * Vector3::z()).z > 0.95;
+        let mut d = p.translation.vector - self.target();
+        d.z = 0.0;
+        flat && d.norm() <= self.p.tolerance
+    }
+
+    fn robot_plan(&self, inst: &SceneInstance, rng: &mut dyn rand::RngCore) -> Vec<Waypoint> {
+        use rand::Rng;
+        let start = &inst.start.objects["plate"];
+        let plate = Vector3::new(start.pos[0], start.pos[1], 0.0);
+        let mut dir = self.target() - plate;
+        dir.z = 0.0;
+        let dir = dir.normalize();
+        // Contact offset: plate radius + half the closed fingers' thickness + a little air.
+        let back = self.radius + 0.009 + 0.02;
+        let z_push = 0.012;
+        let jitter = |rng: &mut dyn rand::RngCore| {
+            Vector3::new(
+                rng.random_range(-0.003..0.003),
+                rng.random_range(-0.003..0.003),
+                0.0,
+            )
+        };
+        let speed = self.p.push_speed * rng.random_range(0.85..1.15);
+        let behind = plate - dir * back + jitter(rng);
+        let end = self.target() - dir * (self.radius + 0.009);
+        let lift = |v: Vector3<f64>, z: f64| Vector3::new(v.x, v.y, z);
+        vec![
+            Waypoint::new(facing(lift(behind, 0.12), dir), 0.0, 0.5).min_duration(0.8),
+            Waypoint::new(facing(lift(behind, z_push), dir), 0.0, 0.25).dwell(0.1),
+            Waypoint::new(facing(lift(end, z_push), dir), 0.0, speed).dwell(0.2),
+            Waypoint::new(facing(lift(end - dir * 0.04, z_push), dir), 0.0, 0.2),
+            Waypoint::new(facing(lift(end - dir * 0.04, 0.12), dir), 0.0, 0.3),
+        ]
+    }
+}
