@@ -251,7 +251,7 @@ impl Scene {
                 return Err(bad(at("limits"), "ranges must be [lo, hi] with lo ≤ hi"));
             }
             let n = j.axis.iter().map(|v| v * v).sum::<f64>().sqrt();
-            if !(n > 1e-9) {
+            if n.is_nan() || n <= 1e-9 {
                 return Err(bad(at("axis"), "must be a non-zero vector"));
             }
         }
