@@ -1,0 +1,284 @@
+//! Hand control: the wrist follows minimum-jerk segments between 6-DoF poses, the fingers follow
+//! grasp synergies blended by a scalar closure.
+//!
+//! Commands arrive at 10 Hz ([`HandController::command`]); [`HandController::apply`] runs once
+//! per 240 Hz physics step, before [`Sim::step`], and writes the carrier and finger motor targets
+//! for the end of that step, with velocity feed-forward on the carriers.
+
+use super::model::{Hand, carrier_coords};
+use crate::geometry::{MIN_JERK_PEAK_RATE, min_jerk};
+use crate::sim::Sim;
+use nalgebra::{Isometry3, Translation3, Vector3};
+use rapier3d::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// Shortest segment (s): a command never asks for an infinite acceleration.
+pub const MIN_SEGMENT_S: f64 = 0.05;
+
+/// A wrist path from `from` to `to`: straight line in position, slerp in rotation, both on one
+/// minimum-jerk time law (the human reaching profile, Flash & Hogan 1985).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MinJerkSegment {
+    pub from: Isometry3<f32>,
+    pub to: Isometry3<f32>,
+    /// Sim time at which the segment starts (s).
+    pub start: f64,
+    /// Duration (s), ≥ [`MIN_SEGMENT_S`].
+    pub duration: f64,
+}
+
+impl MinJerkSegment {
+    pub fn new(from: Isometry3<f32>, to: Isometry3<f32>, start: f64, duration: f64) -> Self {
+        let duration = if duration.is_finite() {
+            duration.max(MIN_SEGMENT_S)
+        } else {
+            MIN_SEGMENT_S
+        };
+        Self {
+            from,
+            to,
+            start,
+            duration,
+        }
+    }
+
+    /// The segment whose linear speed peaks at `peak_speed` (m/s) and angular speed at no more
+    /// than `peak_ang_speed` (rad/s), whichever needs longer.
+    pub fn with_peak_speed(
+        from: Isometry3<f32>,
+        to: Isometry3<f32>,
+        start: f64,
+        peak_speed: f32,
+        peak_ang_speed: f32,
+    ) -> Self {
+        let dist = (to.translation.vector - from.translation.vector).norm() as f64;
+        let angle = from.rotation.angle_to(&to.rotation) as f64;
+        let t_lin = MIN_JERK_PEAK_RATE * dist / (peak_speed.max(1e-6) as f64);
+        let t_ang = MIN_JERK_PEAK_RATE * angle / (peak_ang_speed.max(1e-6) as f64);
+        Self::new(from, to, start, t_lin.max(t_ang))
+    }
+
+    /// A segment that holds `pose` from `start` on.
+    pub fn hold(pose: Isometry3<f32>, start: f64) -> Self {
+        Self::new(pose, pose, start, MIN_SEGMENT_S)
+    }
+
+    pub fn end(&self) -> f64 {
+        self.start + self.duration
+    }
+
+    fn tau(&self, t: f64) -> f64 {
+        (t - self.start) / self.duration
+    }
+
+    /// Commanded wrist pose at sim time `t` (held at the ends outside the segment).
+    pub fn pose_at(&self, t: f64) -> Isometry3<f32> {
+        let s = min_jerk(self.tau(t)).0 as f32;
+        let p = self.from.translation.vector.lerp(&self.to.translation.vector, s);
+        let r = self.from.rotation.slerp(&self.to.rotation, s);
+        Isometry3::from_parts(Translation3::from(p), r)
+    }
+
+    /// Commanded linear velocity (m/s) at `t`.
+    pub fn velocity_at(&self, t: f64) -> Vector3<f32> {
+        let ds = (min_jerk(self.tau(t)).1 / self.duration) as f32;
+        (self.to.translation.vector - self.from.translation.vector) * ds
+    }
+
+    /// Peak linear speed (m/s) of the segment.
+    pub fn peak_speed(&self) -> f32 {
+        ((self.to.translation.vector - self.from.translation.vector).norm() as f64
+            * MIN_JERK_PEAK_RATE
+            / self.duration) as f32
+    }
+}
+
+/// A finger posture family; `closure` ∈ [0, 1] blends its pre-shape into its closed shape.
+/// The shapes live in `embodiments/human_hand.toml` under `[synergies.<name>]`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Synergy {
+    /// Relaxed open hand.
+    Open,
+    /// Precision grasp: thumb tip against index and middle tips, from above.
+    Pinch,
+    /// Power grasp: all fingers wrap, thumb opposes.
+    Power,
+    /// Side (lateral) grasp: for objects approached from the side with the palm vertical;
+    /// fingers hook around the far side, the thumb closes on the near side.
+    Lateral,
+    /// Flat hand for pushing: fingers straight, thumb alongside.
+    Flat,
+}
+
+impl Synergy {
+    pub const ALL: [Synergy; 5] = [
+        Synergy::Open,
+        Synergy::Pinch,
+        Synergy::Power,
+        Synergy::Lateral,
+        Synergy::Flat,
+    ];
+
+    /// The spec key of this synergy.
+    pub fn name(self) -> &'static str {
+        match self {
+            Synergy::Open => "open",
+            Synergy::Pinch => "pinch",
+            Synergy::Power => "power",
+            Synergy::Lateral => "lateral",
+            Synergy::Flat => "flat",
+        }
+    }
+}
+
+/// What the wrist should do from now on.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum WristCommand {
+    /// Keep following the current segment (or hold its end).
+    Keep,
+    /// A new minimum-jerk segment from the current commanded pose to `pose`, peaking at
+    /// `peak_speed` m/s (angular speed capped by the controller's `peak_ang_speed`).
+    MoveTo {
+        pose: Isometry3<f32>,
+        peak_speed: f32,
+    },
+    /// Follow this segment as given.
+    Segment(MinJerkSegment),
+}
+
+/// Controller limits and defaults.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct HandControlConfig {
+    /// Default peak wrist speed (m/s): ≈ 1 m/s is a brisk human reach.
+    pub peak_speed: f32,
+    /// Peak wrist angular speed (rad/s): ≈ 3 rad/s is a brisk human wrist turn.
+    pub peak_ang_speed: f32,
+}
+
+impl Default for HandControlConfig {
+    fn default() -> Self {
+        Self {
+            peak_speed: 1.0,
+            peak_ang_speed: 3.0,
+        }
+    }
+}
+
+/// Drives one [`Hand`]: 10 Hz commands in, 240 Hz motor targets out.
+#[derive(Clone, Debug)]
+pub struct HandController {
+    config: HandControlConfig,
+    segment: MinJerkSegment,
+    synergy: Synergy,
+    closure: f32,
+    /// Additive wrist offset (m), e.g. tremor from the embodiment gap's style knob.
+    offset: Vector3<f32>,
+    last_coords: Option<[f32; 6]>,
+}
+
+impl HandController {
+    /// Holds the hand where it is now, with the `open` synergy.
+    pub fn new(hand: &Hand, sim: &Sim, config: HandControlConfig) -> Self {
+        Self {
+            config,
+            segment: MinJerkSegment::hold(hand.wrist_pose(sim), sim.time()),
+            synergy: Synergy::Open,
+            closure: 0.0,
+            offset: Vector3::zeros(),
+            last_coords: Some(hand.carrier_state(sim)),
+        }
+    }
+
+    pub fn config(&self) -> &HandControlConfig {
+        &self.config
+    }
+
+    /// Set the wrist plan and the finger synergy at sim time `now`. `closure` is clamped to
+    /// [0, 1]; NaN counts as 0 (open).
+    pub fn command(&mut self, now: f64, wrist: WristCommand, synergy: Synergy, closure: f32) {
+        match wrist {
+            WristCommand::Keep => {}
+            WristCommand::MoveTo { pose, peak_speed } => {
+                let from = self.segment.pose_at(now);
+                self.segment = MinJerkSegment::with_peak_speed(
+                    from,
+                    pose,
+                    now,
+                    peak_speed,
+                    self.config.peak_ang_speed,
+                );
+            }
+            WristCommand::Segment(s) => self.segment = s,
+        }
+        self.synergy = synergy;
+        self.closure = if closure.is_nan() {
+            0.0
+        } else {
+            closure.clamp(0.0, 1.0)
+        };
+    }
+
+    /// A wrist offset (m) added to the plan, e.g. tremor; non-finite values are ignored.
+    pub fn set_offset(&mut self, offset: Vector3<f32>) {
+        if offset.iter().all(|x| x.is_finite()) {
+            self.offset = offset;
+        }
+    }
+
+    pub fn segment(&self) -> &MinJerkSegment {
+        &self.segment
+    }
+
+    /// True once the current segment has ended at sim time `now`.
+    pub fn segment_done(&self, now: f64) -> bool {
+        now >= self.segment.end()
+    }
+
+    /// The commanded wrist pose at `t`, offset included.
+    pub fn target_at(&self, t: f64) -> Isometry3<f32> {
+        let mut p = self.segment.pose_at(t);
+        p.translation.vector += self.offset;
+        p
+    }
+
+    /// Write motor targets for the coming step. Call once per physics step, before `step()`.
+    pub fn apply(&mut self, sim: &mut Sim, hand: &Hand) {
+        let dt = sim.dt() as f64;
+        let t = sim.time() + dt;
+        let c0 = carrier_coords(&self.target_at(t), self.last_coords.as_ref());
+        let c1 = carrier_coords(&self.target_at(t + dt), Some(&c0));
+        self.last_coords = Some(c0);
+        let w = &mut sim.world;
+        for (k, h) in hand.carrier_handles().iter().enumerate() {
+            let axis = if k < 3 {
+                JointAxis::LinX
+            } else {
+                JointAxis::AngX
+            };
+            if let Some((mb, link)) = w.multibody_joints.get_mut(*h)
+                && let Some(l) = mb.link_mut(link)
+                && let Some(m) = l.joint.data.motor(axis).copied()
+            {
+                let vel = (c1[k] - c0[k]) / dt as f32;
+                l.joint
+                    .data
+                    .set_motor(axis, c0[k], vel, m.stiffness, m.damping);
+            }
+        }
+        let targets = hand
+            .spec()
+            .synergy_targets(self.synergy.name(), self.closure)
+            .unwrap_or_default();
+        for (h, q) in hand.finger_joint_handles().iter().zip(targets) {
+            if let Some((mb, link)) = w.multibody_joints.get_mut(*h)
+                && let Some(l) = mb.link_mut(link)
+                && let Some(m) = l.joint.data.motor(JointAxis::AngX).copied()
+            {
+                l.joint
+                    .data
+                    .set_motor(JointAxis::AngX, q, 0.0, m.stiffness, m.damping);
+            }
+        }
+    }
+}

@@ -1,0 +1,176 @@
+//! Grasping in rapier by contact, with no weld (issue 3 must-show): the hand pinches and lifts a
+//! 5 cm 0.1 kg box and an egg-sized capsule (r 2.2 cm, 6 cm tall), and side-grasps a cylinder of
+//! r 3 cm. Objects use µ = 1 (`sim::friction::GRIP`) like the hand.
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use rapier3d::prelude::*;
+use xdiffusion::embodiment::hand::*;
+use xdiffusion::sim::{Sim, SimConfig, friction};
+
+#[derive(Clone, Copy, Debug)]
+enum Obj {
+    Box5,
+    Egg,
+    Cylinder,
+}
+
+struct Outcome {
+    lifted_mm: f32,
+    slip_mm: f32,
+    contacts: [usize; 4],
+    tilt_deg: f32,
+}
+
+/// Object on the table at `xy`; returns (body, collider, half height).
+fn add_object(sim: &mut Sim, obj: Obj, xy: [f32; 2]) -> (RigidBodyHandle, ColliderHandle, f32) {
+    let (col, hh) = match obj {
+        Obj::Box5 => (ColliderBuilder::cuboid(0.025, 0.025, 0.025), 0.025),
+        Obj::Egg => (ColliderBuilder::capsule_z(0.008, 0.022), 0.030),
+        Obj::Cylinder => (
+            ColliderBuilder::cylinder(0.06, 0.03)
+                .rotation(rapier3d::math::Vector::new(std::f32::consts::FRAC_PI_2, 0.0, 0.0)),
+            0.06,
+        ),
+    };
+    let (b, c) = sim.world.insert(
+        RigidBodyBuilder::dynamic()
+            .translation(rapier3d::math::Vector::new(xy[0], xy[1], hh))
+            .can_sleep(false),
+        col.friction(friction::GRIP).mass(0.1),
+    );
+    (b, c, hh)
+}
+
+/// Approach (from `pre` to `grasp`), close `synergy` over 0.5 s, lift 10 cm, hold 1 s.
+fn run(obj: Obj, synergy: Synergy, grasp: Isometry3<f32>, pre: Isometry3<f32>) -> Outcome {
+    let mut sim = Sim::new(SimConfig::default());
+    let (ob, oc, hh) = add_object(&mut sim, obj, [0.5, 0.0]);
+    let spec = HandSpec::default();
+    let q0 = spec.synergy_targets(synergy.name(), 0.0).unwrap();
+    let hand = Hand::build(&mut sim, &spec, &pre, Some(&q0)).expect("hand builds clear of the object");
+    let mut ctl = HandController::new(&hand, &sim, HandControlConfig::default());
+    let lift = Isometry3::from_parts(
+        Translation3::from(grasp.translation.vector + Vector3::new(0.0, 0.0, 0.10)),
+        grasp.rotation,
+    );
+    let mut rel0 = None;
+    let steps = (4.0 / sim.dt()) as usize;
+    for i in 0..steps {
+        if i % 24 == 0 {
+            let t = sim.time();
+            let (cmd, closure) = if t < 0.05 {
+                (WristCommand::MoveTo { pose: grasp, peak_speed: 0.5 }, 0.0)
+            } else if t < 1.0 {
+                (WristCommand::Keep, 0.0)
+            } else if t < 1.6 {
+                (WristCommand::Keep, ((t - 1.0) / 0.5) as f32)
+            } else if t < 1.65 {
+                (WristCommand::MoveTo { pose: lift, peak_speed: 0.5 }, 1.0)
+            } else {
+                (WristCommand::Keep, 1.0)
+            };
+            ctl.command(t, cmd, synergy, closure);
+        }
+        ctl.apply(&mut sim, &hand);
+        sim.step();
+        let rel = sim.world.bodies[ob].translation().z - hand.wrist_pose(&sim).translation.z;
+        if sim.time() >= 2.3 && rel0.is_none() {
+            rel0 = Some(rel);
+        }
+        if std::env::var("HAND_DBG").is_ok() && i % 48 == 0 {
+            println!(
+                "t={:.2} obj={:.3?} wrist={:.3?} contacts={:?}",
+                sim.time(),
+                sim.world.bodies[ob].translation(),
+                hand.wrist_pose(&sim).translation.vector.as_slice(),
+                hand.contacts_with(&sim, oc)
+            );
+        }
+    }
+    let o = &sim.world.bodies[ob];
+    let rel = o.translation().z - hand.wrist_pose(&sim).translation.z;
+    let up = o.rotation() * rapier3d::math::Vector::Z;
+    Outcome {
+        lifted_mm: (o.translation().z - hh) * 1000.0,
+        slip_mm: (rel - rel0.unwrap_or(rel)) * 1000.0,
+        contacts: hand.contacts_with(&sim, oc),
+        tilt_deg: up.z.clamp(-1.0, 1.0).acos().to_degrees(),
+    }
+}
+
+fn top_down(p: [f32; 3]) -> Isometry3<f32> {
+    Isometry3::from_parts(Translation3::new(p[0], p[1], p[2]), palm_rest_rotation())
+}
+
+fn report(name: &str, o: &Outcome) {
+    println!(
+        "{name}: lifted {:.1} mm, slip {:+.2} mm, tilt {:.1}°, contacts thumb/index/middle/palm {:?}",
+        o.lifted_mm, o.slip_mm, o.tilt_deg, o.contacts
+    );
+}
+
+fn env(k: &str, d: f32) -> f32 {
+    std::env::var(k).ok().and_then(|v| v.parse().ok()).unwrap_or(d)
+}
+
+/// Palm-down wrist pose that puts the object centre `c` at hand-frame point `in_hand`.
+fn top_down_for(c: [f32; 3], in_hand: [f32; 3], raise: f32) -> Isometry3<f32> {
+    let r = palm_rest_rotation();
+    let p = Vector3::from(c) - r * Vector3::from(in_hand) + Vector3::new(0.0, 0.0, raise);
+    Isometry3::from_parts(Translation3::from(p), r)
+}
+
+fn assert_held(name: &str, o: &Outcome) {
+    report(name, o);
+    assert!(o.lifted_mm > 90.0, "{name}: object lifted only {:.1} mm of 100", o.lifted_mm);
+    // Over the 1.7 s hold the object must not slide down out of the hand. The curling fingers
+    // draw it a few mm towards the palm as the grasp settles (measured +1 to +3.5 mm), which
+    // is allowed but bounded.
+    assert!(
+        o.slip_mm > -3.0 && o.slip_mm < 5.0,
+        "{name}: object moved {:+.2} mm relative to the wrist while held",
+        o.slip_mm
+    );
+}
+
+#[test]
+fn hand_pinches_and_lifts_a_5cm_box() {
+    let c = [0.5, 0.0, 0.025];
+    let at = [env("HX", 0.08), env("HY", -0.018), env("HZ", 0.095)];
+    let o = run(Obj::Box5, Synergy::Pinch, top_down_for(c, at, 0.0), top_down_for(c, at, 0.08));
+    assert_held("box pinch", &o);
+    assert!(o.contacts[0] > 0, "the thumb touches the box");
+    assert!(o.contacts[1] + o.contacts[2] > 0, "index or middle touches the box");
+}
+
+#[test]
+fn hand_pinches_and_lifts_an_egg() {
+    let c = [0.5, 0.0, 0.03];
+    let at = [env("HX", 0.08), env("HY", -0.018), env("HZ", 0.095)];
+    let o = run(Obj::Egg, Synergy::Pinch, top_down_for(c, at, 0.0), top_down_for(c, at, 0.08));
+    assert_held("egg pinch", &o);
+    assert!(o.contacts[0] > 0, "the thumb touches the egg");
+}
+
+#[test]
+fn hand_side_grasps_a_3cm_cylinder() {
+    // Palm vertical facing +x, fingers along -y, thumb on top: rotation columns x_h, y_h, z_h.
+    let r = UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(
+        nalgebra::Matrix3::from_columns(&[
+            Vector3::new(0.0, -1.0, 0.0),
+            Vector3::new(0.0, 0.0, -1.0),
+            Vector3::new(1.0, 0.0, 0.0),
+        ]),
+    ));
+    let c = Vector3::new(0.5, 0.0, env("CZ", 0.08));
+    let at = Vector3::new(env("HX", 0.09), env("HY", -0.015), env("HZ", 0.053));
+    let grasp = Isometry3::from_parts(Translation3::from(c - r * at), r);
+    let pre = Isometry3::from_parts(
+        Translation3::from(c - r * at - Vector3::new(0.06, 0.0, 0.0)),
+        r,
+    );
+    let o = run(Obj::Cylinder, Synergy::Lateral, grasp, pre);
+    assert_held("cylinder side grasp", &o);
+    let fingers = o.contacts[..3].iter().filter(|&&n| n > 0).count();
+    assert!(fingers >= 2, "at least two fingers touch the cylinder: {:?}", o.contacts);
+}
