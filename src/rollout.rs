@@ -5,6 +5,9 @@ use crate::embodiment::Proprio;
 use crate::embodiment::panda::{
     CartesianController, CartesianTarget, ControllerConfig, Panda, PandaModel,
 };
+use crate::embodiment::gap::Gap;
+use crate::embodiment::hand::{Hand, HandController, HandSpec, Synergy};
+use crate::embodiment::keypoints::HandKeypoints;
 use crate::expert::Script;
 use crate::sim::{Sim, SimConfig};
 use crate::task::{self, SceneInstance, StartState, Task};
@@ -53,6 +56,16 @@ impl PandaScene {
         }
     }
 
+    /// The Panda's own keypoints: both fingertip pads and the TCP.
+    pub fn gripper_keypoints(&self) -> Vec<[f32; 3]> {
+        let [l, r] = self.panda.fingertips(&self.sim);
+        let t = self.panda.tcp_pose(&self.sim).translation.vector;
+        [l, r, t]
+            .iter()
+            .map(|v| [v.x as f32, v.y as f32, v.z as f32])
+            .collect()
+    }
+
     pub fn observe(&self, task: &dyn Task) -> Observation {
         Observation {
             proprio: self.panda.proprio(&self.sim),
@@ -87,10 +100,22 @@ pub struct StepFlags {
 #[derive(Clone, Debug)]
 pub struct Recording {
     pub task: String,
+    pub embodiment: Embodiment,
     pub seed: u64,
     pub start: StartState,
     pub observations: Vec<Observation>,
+    /// The body's own keypoints at each step, as a pose estimator would see them: the 21 MANO
+    /// hand keypoints (noised as the gap says), or the Panda's fingertips and TCP.
+    pub body_keypoints: Vec<Vec<[f32; 3]>>,
     pub success: bool,
+}
+
+/// Which body acted.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Embodiment {
+    Robot,
+    Human,
 }
 
 /// RNG streams of an episode seed: independent for the start state and the expert's noise.
@@ -111,17 +136,102 @@ pub fn run_robot_expert(task: &dyn Task, model: Arc<PandaModel>, seed: u64) -> R
         &plan,
     );
     let mut observations = vec![scene.observe(task)];
+    let mut body_keypoints = vec![scene.gripper_keypoints()];
     let max_steps = (task.scene().max_seconds * CONTROL_HZ) as usize;
     for (tcp, width) in script.targets(CONTROL_HZ).into_iter().take(max_steps) {
         scene.act(CartesianTarget { tcp, width });
         observations.push(scene.observe(task));
+        body_keypoints.push(scene.gripper_keypoints());
     }
     let success = task.success(&scene.sim, &scene.inst);
     Recording {
         task: task.name().to_string(),
+        embodiment: Embodiment::Robot,
         seed,
         start,
         observations,
+        body_keypoints,
         success,
     }
+}
+
+/// Run the human expert of `task` under `gap` from the start drawn for `seed`: the same start
+/// distribution as the robot's, so that the data differ only by the body.
+pub fn run_human_expert(
+    task: &dyn Task,
+    gap: &Gap,
+    seed: u64,
+) -> Result<Recording, crate::embodiment::hand::HandError> {
+    use crate::expert::human::{HumanDriver, apply_gap, hand_control_config, mimic, wrist_for_grasp};
+    let start = task.scene().draw_start(&mut episode_rng(seed, 0));
+    let mut sim = Sim::new(SimConfig::default());
+    let inst = task::scene::build(task.scene(), &start, &mut sim);
+    let spec = HandSpec::default();
+    // The hand starts where the Panda's TCP starts: the same grasp pose, an open pinch.
+    let home = PandaModel::embedded().chain.fk(&PandaModel::home());
+    let q0 = spec
+        .synergy_targets(Synergy::Pinch.name(), 0.0)
+        .unwrap_or_default();
+    let wrist0 = wrist_for_grasp(&spec, &home, Synergy::Pinch, 0.0);
+    let hand = Hand::build(&mut sim, &spec, &wrist0, Some(&q0))?;
+    let ctrl = HandController::new(&hand, &sim, hand_control_config());
+    let robot_plan = task.robot_plan(&inst, &mut episode_rng(seed, 1));
+    let plan = task.human_variant(&inst, gap, &mut episode_rng(seed, 2), mimic(&robot_plan));
+    let plan = apply_gap(&plan, gap, &mut episode_rng(seed, 3));
+    let mut driver = HumanDriver::new(
+        hand,
+        ctrl,
+        spec,
+        (home, Synergy::Pinch, 0.0),
+        &plan,
+        gap,
+        &mut episode_rng(seed, 4),
+    );
+    let mut noise = episode_rng(seed, 5);
+    let sigma = gap.observation.keypoint_noise_mm;
+    let mut observe = |sim: &Sim, d: &HumanDriver| {
+        let truth = HandKeypoints::from_sim(&d.hand, sim);
+        let seen = if sigma > 0.0 {
+            truth.with_noise(sigma, &mut noise)
+        } else {
+            truth.clone()
+        };
+        // A noisy palm can only fail the fit if its points collapse; then the estimator is
+        // taken to have returned the previous-quality estimate, i.e. the truth.
+        let proprio = d
+            .retarget
+            .retarget(&seen)
+            .or_else(|_| d.retarget.retarget(&truth))
+            .expect("a simulated hand's keypoints retarget");
+        let kp: Vec<[f32; 3]> = seen.0.iter().map(|v| [v.x, v.y, v.z]).collect();
+        (
+            Observation {
+                proprio,
+                keypoints: task::keypoints(task, sim, &inst),
+            },
+            kp,
+        )
+    };
+    let (o, k) = observe(&sim, &driver);
+    let (mut observations, mut body_keypoints) = (vec![o], vec![k]);
+    let max_steps = (task.scene().max_seconds * CONTROL_HZ * 2.0) as usize;
+    let per_tick = (CONTROL_HZ.recip() / sim.dt() as f64).round() as usize;
+    while observations.len() <= max_steps && driver.command(&sim) {
+        for _ in 0..per_tick {
+            driver.physics_step(&mut sim);
+        }
+        let (o, k) = observe(&sim, &driver);
+        observations.push(o);
+        body_keypoints.push(k);
+    }
+    let success = task.success(&sim, &inst);
+    Ok(Recording {
+        task: task.name().to_string(),
+        embodiment: Embodiment::Human,
+        seed,
+        start,
+        observations,
+        body_keypoints,
+        success,
+    })
 }

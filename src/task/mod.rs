@@ -22,6 +22,18 @@ pub trait Task: Send + Sync {
     fn success(&self, sim: &Sim, inst: &SceneInstance) -> bool;
     /// The robot expert's TCP waypoints from this start, with operator noise drawn from `rng`.
     fn robot_plan(&self, inst: &SceneInstance, rng: &mut dyn rand::RngCore) -> Vec<Waypoint>;
+    /// The task's own human mismatches (side grasps, flat-hand pushes, in-hand rolls), applied
+    /// to the robot plan re-expressed for the hand. The generic knobs of the gap (speed, wrist
+    /// roll, reach, style, observation noise) are applied afterwards by the shared mechanism.
+    fn human_variant(
+        &self,
+        _inst: &SceneInstance,
+        _gap: &crate::embodiment::gap::Gap,
+        _rng: &mut dyn rand::RngCore,
+        plan: Vec<crate::expert::human::HumanWaypoint>,
+    ) -> Vec<crate::expert::human::HumanWaypoint> {
+        plan
+    }
 }
 
 /// Task names, in the paper's order.

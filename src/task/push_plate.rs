@@ -1,7 +1,9 @@
 //! Push Plate: slide a plate into a target zone with the closed gripper.
 
 use super::{SceneInstance, Task, object_pose, scene::Scene, scene::SceneError};
+use crate::embodiment::hand::Synergy;
 use crate::expert::Waypoint;
+use crate::expert::human::{HumanWaypoint, grasp_for_wrist};
 use crate::expert::pick::top_down;
 use crate::sim::Sim;
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
@@ -56,6 +58,21 @@ fn facing(p: Vector3<f64>, dir: Vector3<f64>) -> Isometry3<f64> {
     )
 }
 
+/// The wrist pose of a flat-hand push: palm vertical and facing `dir`, the ulnar edge of the
+/// palm 4 mm above the table, the palm's surface at `contact` (a point on the table).
+fn flat_hand_wrist(contact: Vector3<f64>, dir: Vector3<f64>, spec: &crate::embodiment::hand::HandSpec) -> Isometry3<f64> {
+    use nalgebra::{Matrix3, Rotation3};
+    let x = dir.cross(&Vector3::z());
+    let y = -Vector3::z();
+    let r = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, dir])));
+    let palm = &spec.palm;
+    // Hand-frame point of the palm surface: mid-length, just above the ulnar edge.
+    let local = Vector3::new(palm.length as f64 / 2.0, palm.breadth as f64 / 2.0, palm.thickness as f64 / 2.0);
+    let mut p = contact - r * local;
+    p.z = contact.z + palm.breadth as f64 / 2.0 + 0.004;
+    Isometry3::from_parts(p.into(), r)
+}
+
 impl Task for PushPlate {
     fn name(&self) -> &'static str {
         "push-plate"
@@ -100,6 +117,51 @@ impl Task for PushPlate {
             Waypoint::new(facing(lift(end, z_push), dir), 0.0, speed).dwell(0.2),
             Waypoint::new(facing(lift(end - dir * 0.04, z_push), dir), 0.0, 0.2),
             Waypoint::new(facing(lift(end - dir * 0.04, 0.12), dir), 0.0, 0.3),
+        ]
+    }
+
+    /// Humans often push with a flat hand: the palm, not the fingertips, meets the plate. The
+    /// retargeted grasp point (between thumb and index tips) then sits a hand's breadth above
+    /// the contact, where a parallel gripper touches nothing.
+    fn human_variant(
+        &self,
+        inst: &SceneInstance,
+        gap: &crate::embodiment::gap::Gap,
+        rng: &mut dyn rand::RngCore,
+        plan: Vec<HumanWaypoint>,
+    ) -> Vec<HumanWaypoint> {
+        use rand::Rng;
+        if !rng.random_bool(gap.grasp.side_share.clamp(0.0, 1.0) as f64) {
+            return plan.into_iter().map(|w| HumanWaypoint { rollable: false, ..w }).collect();
+        }
+        let spec = crate::embodiment::hand::HandSpec::default();
+        let start = &inst.start.objects["plate"];
+        let plate = Vector3::new(start.pos[0], start.pos[1], 0.0);
+        let mut dir = self.target() - plate;
+        dir.z = 0.0;
+        let dir = dir.normalize();
+        let c0 = plate - dir * (self.radius + 0.01);
+        let c1 = self.target() - dir * self.radius;
+        let flat = |c: Vector3<f64>, up: f64| {
+            let w = flat_hand_wrist(c, dir, &spec);
+            let w = Isometry3::from_parts((w.translation.vector + Vector3::z() * up).into(), w.rotation);
+            grasp_for_wrist(&spec, &w, Synergy::Flat, 1.0)
+        };
+        let wp = |grasp, peak_speed, dwell| HumanWaypoint {
+            grasp,
+            synergy: Synergy::Flat,
+            closure: 1.0,
+            peak_speed,
+            min_duration: 0.5,
+            dwell,
+            rollable: false,
+        };
+        vec![
+            wp(flat(c0, 0.12), 0.5, 0.0),
+            wp(flat(c0, 0.0), 0.25, 0.1),
+            wp(flat(c1, 0.0), self.p.push_speed, 0.2),
+            wp(flat(c1 - dir * 0.04, 0.0), 0.2, 0.0),
+            wp(flat(c1 - dir * 0.04, 0.12), 0.3, 0.0),
         ]
     }
 }

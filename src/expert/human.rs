@@ -1,0 +1,229 @@
+//! The human expert: the robot's plan, re-performed by the synthetic hand under a [`Gap`].
+//!
+//! At g = 0 the hand does what the robot expert does, at robot speed, with a top-down pinch.
+//! As g rises the generic knobs act on every task: human speed, a wrist roll away from the
+//! robot's grasp, approach points beyond the Panda's comfortable workspace, hesitations,
+//! overshoot, tremor, and keypoint detection noise. A task adds its own mismatches (side grasps,
+//! flat-hand pushes, in-hand rolls) through [`crate::task::Task::human_variant`].
+
+use crate::embodiment::gap::Gap;
+use crate::embodiment::hand::{Hand, HandControlConfig, HandController, HandSpec, Synergy, WristCommand};
+use crate::embodiment::keypoints::HandKeypoints;
+use crate::embodiment::retarget::{Retargeter, hand_to_grasp};
+use crate::expert::Waypoint;
+use crate::trajectory::duration_for_peak_speed;
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use rand::Rng;
+
+/// One move of the human plan, in the grasp frame of DESIGN §3 (the thumb–index midpoint).
+#[derive(Clone, Copy, Debug)]
+pub struct HumanWaypoint {
+    pub grasp: Isometry3<f64>,
+    pub synergy: Synergy,
+    /// Finger closure at the end of the move, 0 = the synergy's open shape, 1 = closed.
+    pub closure: f64,
+    pub peak_speed: f64,
+    pub min_duration: f64,
+    pub dwell: f64,
+    /// Whether the gap's wrist roll about the approach axis applies. Grasps: yes (the roll is
+    /// the mismatch). Fingertip pushes: no (a human keeps the tips across the push, or the push
+    /// veers off the plate's centre).
+    pub rollable: bool,
+}
+
+/// Map a robot gripper opening (m) to a pinch closure: open at 8 cm, shut at 0.
+pub fn closure_for_width(width: f64) -> f64 {
+    (1.0 - width / crate::embodiment::proprio::MAX_WIDTH as f64).clamp(0.0, 1.0)
+}
+
+/// The robot plan as a human pinch, with no gap applied.
+pub fn mimic(plan: &[Waypoint]) -> Vec<HumanWaypoint> {
+    plan.iter()
+        .map(|w| HumanWaypoint {
+            grasp: w.tcp,
+            synergy: Synergy::Pinch,
+            closure: closure_for_width(w.width),
+            peak_speed: w.peak_speed,
+            min_duration: w.min_duration,
+            dwell: w.dwell,
+            rollable: true,
+        })
+        .collect()
+}
+
+/// Apply the task-independent knobs of `gap` to a human plan.
+pub fn apply_gap(plan: &[HumanWaypoint], gap: &Gap, rng: &mut dyn rand::RngCore) -> Vec<HumanWaypoint> {
+    let ratio = gap.speed.ratio as f64;
+    // One wrist roll about the approach axis for the whole demo.
+    let max_roll = (gap.grasp.wrist_offset_deg as f64).to_radians();
+    let roll = if max_roll > 0.0 { rng.random_range(-max_roll..=max_roll) } else { 0.0 };
+    let roll_q = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), roll);
+    let beyond = gap.reach.beyond_m as f64;
+    let n = plan.len();
+    let mut out = Vec::with_capacity(n + 4);
+    let mut prev_closure = 0.0;
+    let mut prev_z = f64::INFINITY;
+    for (i, w) in plan.iter().enumerate() {
+        let mut w = *w;
+        // Humans are fast in free space and more careful in contact with the table's objects:
+        // moves that stay within 5 cm of the table speed up by only √ratio.
+        let near_table = w.grasp.translation.z < 0.05 && prev_z < 0.05;
+        prev_z = w.grasp.translation.z;
+        let r = if near_table { ratio.sqrt() } else { ratio };
+        w.peak_speed *= r;
+        w.min_duration /= r;
+        w.dwell /= ratio;
+        // The roll is about the grasp's approach axis; a task's own variants set their wrist.
+        if w.rollable {
+            w.grasp.rotation *= roll_q;
+        }
+        // Approach and retreat points: humans come in from further out and higher up.
+        if (i == 0 || i + 1 == n) && beyond > 0.0 {
+            let p = w.grasp.translation.vector;
+            let radial = Vector3::new(p.x, p.y, 0.0).normalize();
+            let d = rng.random_range(0.0..=beyond);
+            w.grasp.translation.vector += radial * d + Vector3::z() * (0.5 * d);
+        }
+        // Hesitation before a grasp or a release.
+        if (w.closure - prev_closure).abs() > 0.25 && gap.style.hesitation_s > 0.0 {
+            w.dwell += rng.random_range(0.0..=2.0 * gap.style.hesitation_s as f64);
+        }
+        // Overshoot past a long move's end, then correct.
+        if let Some(last) = out.last() {
+            let last: &HumanWaypoint = last;
+            let travel = w.grasp.translation.vector - last.grasp.translation.vector;
+            // Only in free space (target ≥ 8 cm up): pushing or carrying, humans track closely.
+            let free = w.grasp.translation.z >= 0.08 && last.grasp.translation.z >= 0.08;
+            if gap.style.overshoot_m > 0.0 && free && travel.norm() > 0.08 && (w.closure - prev_closure).abs() < 0.25 {
+                let mut over = w;
+                over.grasp.translation.vector += travel.normalize() * rng.random_range(0.0..=gap.style.overshoot_m as f64);
+                over.dwell = 0.0;
+                out.push(over);
+                w.min_duration = 0.2;
+            }
+        }
+        prev_closure = w.closure;
+        out.push(w);
+    }
+    out
+}
+
+/// A hand in a task scene, driven by a human plan at 10 Hz.
+pub struct HumanDriver {
+    pub hand: Hand,
+    pub ctrl: HandController,
+    pub retarget: Retargeter,
+    spec: HandSpec,
+    /// Per-move wrist poses, durations (rounded to 10 Hz ticks), synergies and closures.
+    moves: Vec<Move>,
+    tick: usize,
+    tremor_mm: f64,
+    tremor_phase: [f64; 3],
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Move {
+    wrist: Isometry3<f32>,
+    ticks: usize,
+    synergy: Synergy,
+    closure_from: f64,
+    closure_to: f64,
+}
+
+/// The wrist pose that puts the grasp frame at `grasp` with the fingers at `closure` of
+/// `synergy`: the grasp point moves in the hand as the fingers close.
+pub fn wrist_for_grasp(spec: &HandSpec, grasp: &Isometry3<f64>, synergy: Synergy, closure: f64) -> Isometry3<f32> {
+    let q = spec.synergy_targets(synergy.name(), closure as f32).unwrap_or_else(|| vec![0.0; spec.num_dofs()]);
+    let kp = HandKeypoints::from_model(spec, &Isometry3::identity(), &q);
+    let mid = (kp.thumb_tip() + kp.index_tip()) / 2.0;
+    let grasp_in_wrist = Isometry3::from_parts(Translation3::from(mid), hand_to_grasp());
+    grasp.cast::<f32>() * grasp_in_wrist.inverse()
+}
+
+/// The grasp frame the retargeting will report for a wrist pose with fingers at `closure` of
+/// `synergy` (the inverse of [`wrist_for_grasp`]).
+pub fn grasp_for_wrist(spec: &HandSpec, wrist: &Isometry3<f64>, synergy: Synergy, closure: f64) -> Isometry3<f64> {
+    let at_identity = wrist_for_grasp(spec, &Isometry3::identity(), synergy, closure).cast::<f64>();
+    wrist * at_identity.inverse()
+}
+
+impl HumanDriver {
+    /// Plan the moves from `start` (the grasp pose where the hand begins).
+    pub fn new(hand: Hand, ctrl: HandController, spec: HandSpec, start: (Isometry3<f64>, Synergy, f64), plan: &[HumanWaypoint], gap: &Gap, rng: &mut dyn rand::RngCore) -> Self {
+        let mut moves = Vec::new();
+        let (mut at, mut syn, mut closure) = start;
+        for w in plan {
+            let d = (w.grasp.translation.vector - at.translation.vector).norm();
+            let ang = (at.rotation.inverse() * w.grasp.rotation).angle();
+            let duration = duration_for_peak_speed(d, w.peak_speed)
+                .max(w.min_duration)
+                .max(duration_for_peak_speed(ang, 3.0));
+            let ticks = ((duration * 10.0).ceil() as usize).max(1);
+            // A synergy change happens at the start of the move, from an open hand.
+            let closure_from = if w.synergy != syn { 0.0 } else { closure };
+            moves.push(Move { wrist: wrist_for_grasp(&spec, &w.grasp, w.synergy, w.closure), ticks, synergy: w.synergy, closure_from, closure_to: w.closure });
+            let dwell = (w.dwell * 10.0).round() as usize;
+            if dwell > 0 {
+                moves.push(Move { wrist: wrist_for_grasp(&spec, &w.grasp, w.synergy, w.closure), ticks: dwell, synergy: w.synergy, closure_from: w.closure, closure_to: w.closure });
+            }
+            at = w.grasp;
+            syn = w.synergy;
+            closure = w.closure;
+        }
+        let retarget = Retargeter::new(&spec);
+        let tremor_phase = [rng.random_range(0.0..6.3), rng.random_range(0.0..6.3), rng.random_range(0.0..6.3)];
+        Self { hand, ctrl, retarget, spec, moves, tick: 0, tremor_mm: gap.style.tremor_mm as f64, tremor_phase }
+    }
+
+    /// Number of 10 Hz control steps in the plan.
+    pub fn total_ticks(&self) -> usize {
+        self.moves.iter().map(|m| m.ticks).sum()
+    }
+
+    pub fn spec(&self) -> &HandSpec {
+        &self.spec
+    }
+
+    /// Advance the hand by one physics step: tremor, then the controller's motor targets.
+    pub fn physics_step(&mut self, sim: &mut crate::sim::Sim) {
+        if self.tremor_mm > 0.0 {
+            // Physiological tremor: a few mm at 8–12 Hz, on each axis with its own phase.
+            let a = self.tremor_mm * 1e-3;
+            let t = sim.time() * 2.0 * std::f64::consts::PI * 9.0;
+            let ph = self.tremor_phase;
+            let o = Vector3::new((t + ph[0]).sin(), (1.1 * t + ph[1]).sin(), (0.9 * t + ph[2]).sin()) * a;
+            self.ctrl.set_offset(o.cast());
+        }
+        self.ctrl.apply(sim, &self.hand);
+        sim.step();
+    }
+
+    /// Issue the command of the current 10 Hz tick. Returns false when the plan is over.
+    pub fn command(&mut self, sim: &crate::sim::Sim) -> bool {
+        let (mut k, mut i) = (self.tick, 0);
+        while i < self.moves.len() && k >= self.moves[i].ticks {
+            k -= self.moves[i].ticks;
+            i += 1;
+        }
+        let Some(m) = self.moves.get(i).copied() else {
+            return false;
+        };
+        let now = sim.time();
+        let wrist = if k == 0 {
+            let from = self.ctrl.target_at(now);
+            WristCommand::Segment(crate::embodiment::hand::MinJerkSegment::new(from, m.wrist, now, m.ticks as f64 / 10.0))
+        } else {
+            WristCommand::Keep
+        };
+        let s = (k + 1) as f64 / m.ticks as f64;
+        let closure = m.closure_from + (m.closure_to - m.closure_from) * crate::trajectory::min_jerk(s);
+        self.ctrl.command(now, wrist, m.synergy, closure as f32);
+        self.tick += 1;
+        true
+    }
+}
+
+/// Default controller settings for the human hand: human peak speeds up to 1.5 m/s.
+pub fn hand_control_config() -> HandControlConfig {
+    HandControlConfig { peak_speed: 1.0, peak_ang_speed: 4.0 }
+}
