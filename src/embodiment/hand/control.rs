@@ -246,9 +246,15 @@ impl HandController {
     pub fn apply(&mut self, sim: &mut Sim, hand: &Hand) {
         let dt = sim.dt() as f64;
         let t = sim.time() + dt;
-        let c0 = carrier_coords(&self.target_at(t), self.last_coords.as_ref());
+        let mut c0 = carrier_coords(&self.target_at(t), self.last_coords.as_ref());
         let c1 = carrier_coords(&self.target_at(t + dt), Some(&c0));
         self.last_coords = Some(c0);
+        // Gravity compensation for the AccelerationBased z servo: its steady-state error under
+        // gravity is g/ω², so aim that much higher.
+        let w = 2.0 * std::f32::consts::PI * hand.spec().carrier.frequency_hz;
+        c0[2] += sim.config().gravity / (w * w);
+        let c1z = c1[2] + sim.config().gravity / (w * w);
+        let c1 = [c1[0], c1[1], c1z, c1[3], c1[4], c1[5]];
         let w = &mut sim.world;
         for (k, h) in hand.carrier_handles().iter().enumerate() {
             let axis = if k < 3 {
