@@ -65,7 +65,10 @@ pub fn vec_from_glam(v: rapier3d::math::Vector) -> Vector3<f32> {
 
 /// nalgebra isometry → rapier `Pose`.
 pub fn pose_to_glam(p: &Isometry3<f32>) -> rapier3d::math::Pose {
-    rapier3d::math::Pose::from_parts(vec_to_glam(&p.translation.vector), quat_to_glam(&p.rotation))
+    rapier3d::math::Pose::from_parts(
+        vec_to_glam(&p.translation.vector),
+        quat_to_glam(&p.rotation),
+    )
 }
 
 /// rapier `Pose` → nalgebra isometry.

@@ -14,7 +14,12 @@ fn embedded_presets_load_and_validate() {
 #[test]
 fn presets_sit_on_the_level_line() {
     // gaps.toml says none, mild, paper, extreme are g = 0, 0.25, 0.5, 1.
-    for (name, g) in [("none", 0.0), ("mild", 0.25), ("paper", 0.5), ("extreme", 1.0)] {
+    for (name, g) in [
+        ("none", 0.0),
+        ("mild", 0.25),
+        ("paper", 0.5),
+        ("extreme", 1.0),
+    ] {
         let p = Gap::preset(name).unwrap();
         let l = Gap::level(g).unwrap();
         let (a, b) = (toml::to_string(&p).unwrap(), toml::to_string(&l).unwrap());
@@ -27,7 +32,10 @@ fn presets_sit_on_the_level_line() {
                 && close(p.style.hesitation_s, l.style.hesitation_s)
                 && close(p.style.overshoot_m, l.style.overshoot_m)
                 && close(p.style.tremor_mm, l.style.tremor_mm)
-                && close(p.observation.keypoint_noise_mm, l.observation.keypoint_noise_mm),
+                && close(
+                    p.observation.keypoint_noise_mm,
+                    l.observation.keypoint_noise_mm
+                ),
             "preset {name} is not level({g}):\n{a}\nvs\n{b}"
         );
     }
@@ -91,7 +99,16 @@ fn speed_ratio_below_one_names_the_knob_and_range() {
     let mut g = Gap::NONE;
     g.speed.ratio = 0.5;
     let e = g.validate().unwrap_err();
-    assert!(matches!(e, GapError::OutOfRange { knob: "speed.ratio", .. }), "{e:?}");
+    assert!(
+        matches!(
+            e,
+            GapError::OutOfRange {
+                knob: "speed.ratio",
+                ..
+            }
+        ),
+        "{e:?}"
+    );
     let m = message(&e);
     assert!(m.contains("speed.ratio") && m.contains("[1, 6]"), "{m}");
 }
@@ -102,7 +119,13 @@ fn negative_noise_names_the_knob_and_range() {
     g.observation.keypoint_noise_mm = -1.0;
     let e = g.validate().unwrap_err();
     assert!(
-        matches!(e, GapError::OutOfRange { knob: "observation.keypoint_noise_mm", .. }),
+        matches!(
+            e,
+            GapError::OutOfRange {
+                knob: "observation.keypoint_noise_mm",
+                ..
+            }
+        ),
         "{e:?}"
     );
     assert!(message(&e).contains("[0, 30] mm"), "{}", message(&e));
@@ -119,15 +142,20 @@ fn level_outside_unit_interval_is_rejected() {
 
 #[test]
 fn nan_in_any_knob_is_rejected_by_name() {
-    let setters: [(&str, fn(&mut Gap)); 8] = [
+    type Setter = (&'static str, fn(&mut Gap));
+    let setters: [Setter; 8] = [
         ("speed.ratio", |g| g.speed.ratio = f32::NAN),
         ("grasp.side_share", |g| g.grasp.side_share = f32::NAN),
-        ("grasp.wrist_offset_deg", |g| g.grasp.wrist_offset_deg = f32::NAN),
+        ("grasp.wrist_offset_deg", |g| {
+            g.grasp.wrist_offset_deg = f32::NAN
+        }),
         ("reach.beyond_m", |g| g.reach.beyond_m = f32::NAN),
         ("style.hesitation_s", |g| g.style.hesitation_s = f32::NAN),
         ("style.overshoot_m", |g| g.style.overshoot_m = f32::NAN),
         ("style.tremor_mm", |g| g.style.tremor_mm = f32::NAN),
-        ("observation.keypoint_noise_mm", |g| g.observation.keypoint_noise_mm = f32::NAN),
+        ("observation.keypoint_noise_mm", |g| {
+            g.observation.keypoint_noise_mm = f32::NAN
+        }),
     ];
     for (name, set) in setters {
         let mut g = Gap::level(0.5).unwrap();
@@ -146,7 +174,10 @@ fn bad_preset_file_names_file_preset_and_knob() {
                 tremor_mm = 0.0\n[fast.observation]\nkeypoint_noise_mm = 0.0\n";
     let e = GapPresets::from_toml_str(text, "my_gaps.toml").unwrap_err();
     let m = message(&e);
-    assert!(m.contains("my_gaps.toml") && m.contains("fast") && m.contains("speed.ratio"), "{m}");
+    assert!(
+        m.contains("my_gaps.toml") && m.contains("fast") && m.contains("speed.ratio"),
+        "{m}"
+    );
 }
 
 #[test]

@@ -4,15 +4,24 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use proptest::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use xdiffusion::geometry::{
-    KabschError, kabsch, kabsch_f64, quat_from_rot6, rot6_from_quat,
-};
+use xdiffusion::geometry::{KabschError, kabsch, kabsch_f64, quat_from_rot6, rot6_from_quat};
 
 fn random_rigid(rng: &mut ChaCha8Rng) -> Isometry3<f64> {
-    let axis = Vector3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
+    let axis = Vector3::new(
+        rng.random_range(-1.0..1.0),
+        rng.random_range(-1.0..1.0),
+        rng.random_range(-1.0..1.0),
+    );
     let angle = rng.random_range(-3.1..3.1);
-    let t = Vector3::new(rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0));
-    Isometry3::from_parts(Translation3::from(t), UnitQuaternion::from_scaled_axis(axis.normalize() * angle))
+    let t = Vector3::new(
+        rng.random_range(-2.0..2.0),
+        rng.random_range(-2.0..2.0),
+        rng.random_range(-2.0..2.0),
+    );
+    Isometry3::from_parts(
+        Translation3::from(t),
+        UnitQuaternion::from_scaled_axis(axis.normalize() * angle),
+    )
 }
 
 #[test]
@@ -22,10 +31,19 @@ fn kabsch_recovers_random_rigid_transforms() {
     for _ in 0..200 {
         let n = rng.random_range(3..30);
         let pts: Vec<Vector3<f64>> = (0..n)
-            .map(|_| Vector3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)))
+            .map(|_| {
+                Vector3::new(
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-1.0..1.0),
+                )
+            })
             .collect();
         let t = random_rigid(&mut rng);
-        let moved: Vec<_> = pts.iter().map(|p| t.transform_vector(p) + t.translation.vector).collect();
+        let moved: Vec<_> = pts
+            .iter()
+            .map(|p| t.transform_vector(p) + t.translation.vector)
+            .collect();
         let fit = kabsch_f64(&pts, &moved).unwrap();
         let rot_err = fit.rotation.angle_to(&t.rotation);
         let tr_err = (fit.translation.vector - t.translation.vector).norm();
@@ -41,7 +59,13 @@ fn kabsch_f32_recovers_within_1e_6() {
     let mut worst: f32 = 0.0;
     for _ in 0..200 {
         let pts: Vec<Vector3<f32>> = (0..8)
-            .map(|_| Vector3::new(rng.random_range(-0.1..0.1), rng.random_range(-0.1..0.1), rng.random_range(-0.1..0.1)))
+            .map(|_| {
+                Vector3::new(
+                    rng.random_range(-0.1..0.1),
+                    rng.random_range(-0.1..0.1),
+                    rng.random_range(-0.1..0.1),
+                )
+            })
             .collect();
         let t = random_rigid(&mut rng).cast::<f32>();
         let moved: Vec<Vector3<f32>> = pts
@@ -59,7 +83,12 @@ fn kabsch_f32_recovers_within_1e_6() {
 
 #[test]
 fn kabsch_never_returns_a_reflection() {
-    let pts = [Vector3::new(0.0, 0.0, 0.0), Vector3::new(1.0, 0.0, 0.0), Vector3::new(0.0, 1.0, 0.0), Vector3::new(0.0, 0.0, 1.0)];
+    let pts = [
+        Vector3::new(0.0, 0.0, 0.0),
+        Vector3::new(1.0, 0.0, 0.0),
+        Vector3::new(0.0, 1.0, 0.0),
+        Vector3::new(0.0, 0.0, 1.0),
+    ];
     let mirrored: Vec<_> = pts.iter().map(|p| Vector3::new(p.x, p.y, -p.z)).collect();
     let fit = kabsch_f64(&pts, &mirrored).unwrap();
     assert!((fit.rotation.to_rotation_matrix().matrix().determinant() - 1.0).abs() < 1e-12);
@@ -78,19 +107,42 @@ fn kabsch_too_few_points_is_a_typed_error() {
 
 #[test]
 fn kabsch_collinear_or_coincident_points_are_a_typed_error() {
-    let line: Vec<Vector3<f64>> = (0..5).map(|i| Vector3::new(i as f64, 2.0 * i as f64, -(i as f64))).collect();
-    assert!(matches!(kabsch_f64(&line, &line), Err(KabschError::Degenerate { .. })));
+    let line: Vec<Vector3<f64>> = (0..5)
+        .map(|i| Vector3::new(i as f64, 2.0 * i as f64, -(i as f64)))
+        .collect();
+    assert!(matches!(
+        kabsch_f64(&line, &line),
+        Err(KabschError::Degenerate { .. })
+    ));
     let same = vec![Vector3::new(1.0, 1.0, 1.0); 4];
-    assert!(matches!(kabsch_f64(&same, &same), Err(KabschError::Degenerate { .. })));
+    assert!(matches!(
+        kabsch_f64(&same, &same),
+        Err(KabschError::Degenerate { .. })
+    ));
     // Collinear target with a fine source is degenerate as well.
-    let tri = [Vector3::new(0.0, 0.0, 0.0), Vector3::new(1.0, 0.0, 0.0), Vector3::new(0.0, 1.0, 0.0)];
-    let col = [Vector3::new(0.0, 0.0, 0.0), Vector3::new(1.0, 0.0, 0.0), Vector3::new(2.0, 0.0, 0.0)];
-    assert!(matches!(kabsch_f64(&tri, &col), Err(KabschError::Degenerate { .. })));
+    let tri = [
+        Vector3::new(0.0, 0.0, 0.0),
+        Vector3::new(1.0, 0.0, 0.0),
+        Vector3::new(0.0, 1.0, 0.0),
+    ];
+    let col = [
+        Vector3::new(0.0, 0.0, 0.0),
+        Vector3::new(1.0, 0.0, 0.0),
+        Vector3::new(2.0, 0.0, 0.0),
+    ];
+    assert!(matches!(
+        kabsch_f64(&tri, &col),
+        Err(KabschError::Degenerate { .. })
+    ));
 }
 
 #[test]
 fn kabsch_non_finite_input_is_a_typed_error() {
-    let mut a = vec![Vector3::new(0.0f32, 0.0, 0.0), Vector3::new(1.0, 0.0, 0.0), Vector3::new(0.0, 1.0, 0.0)];
+    let mut a = vec![
+        Vector3::new(0.0f32, 0.0, 0.0),
+        Vector3::new(1.0, 0.0, 0.0),
+        Vector3::new(0.0, 1.0, 0.0),
+    ];
     let b = a.clone();
     a[1].y = f32::NAN;
     assert_eq!(kabsch(&a, &b), Err(KabschError::NonFinite { index: 1 }));
@@ -98,7 +150,7 @@ fn kabsch_non_finite_input_is_a_typed_error() {
 
 proptest! {
     #[test]
-    fn rot6_round_trip(ax in -1.0f32..1.0, ay in -1.0f32..1.0, az in -1.0f32..1.0, angle in -3.14f32..3.14) {
+    fn rot6_round_trip(ax in -1.0f32..1.0, ay in -1.0f32..1.0, az in -1.0f32..1.0, angle in -3.1f32..3.1) {
         let axis = Vector3::new(ax, ay, az);
         prop_assume!(axis.norm() > 1e-3);
         let q = UnitQuaternion::from_scaled_axis(axis.normalize() * angle);

@@ -20,9 +20,22 @@ fn track(from: Isometry3<f32>, to: Isometry3<f32>, peak_speed: f32) -> (Track, M
     let mut sim = Sim::new(SimConfig::default());
     let hand = Hand::build(&mut sim, &HandSpec::default(), &from, None).unwrap();
     let mut ctl = HandController::new(&hand, &sim, HandControlConfig::default());
-    ctl.command(sim.time(), WristCommand::MoveTo { pose: to, peak_speed }, Synergy::Open, 0.0);
+    ctl.command(
+        sim.time(),
+        WristCommand::MoveTo {
+            pose: to,
+            peak_speed,
+        },
+        Synergy::Open,
+        0.0,
+    );
     let seg = *ctl.segment();
-    let mut t = Track { max_err_mm: 0.0, max_ang_err_deg: 0.0, peak_speed: 0.0, final_err_mm: 0.0 };
+    let mut t = Track {
+        max_err_mm: 0.0,
+        max_ang_err_deg: 0.0,
+        peak_speed: 0.0,
+        final_err_mm: 0.0,
+    };
     let mut prev = hand.wrist_pose(&sim).translation.vector;
     let steps = ((seg.duration + 0.5) / sim.dt() as f64) as usize;
     for _ in 0..steps {
@@ -30,18 +43,31 @@ fn track(from: Isometry3<f32>, to: Isometry3<f32>, peak_speed: f32) -> (Track, M
         sim.step();
         let w = hand.wrist_pose(&sim);
         let want = seg.pose_at(sim.time());
-        t.max_err_mm = t.max_err_mm.max((w.translation.vector - want.translation.vector).norm() * 1e3);
-        t.max_ang_err_deg = t.max_ang_err_deg.max(w.rotation.angle_to(&want.rotation).to_degrees());
-        t.peak_speed = t.peak_speed.max((w.translation.vector - prev).norm() / sim.dt());
+        t.max_err_mm = t
+            .max_err_mm
+            .max((w.translation.vector - want.translation.vector).norm() * 1e3);
+        t.max_ang_err_deg = t
+            .max_ang_err_deg
+            .max(w.rotation.angle_to(&want.rotation).to_degrees());
+        t.peak_speed = t
+            .peak_speed
+            .max((w.translation.vector - prev).norm() / sim.dt());
         prev = w.translation.vector;
     }
-    t.final_err_mm = (hand.wrist_pose(&sim).translation.vector - to.translation.vector).norm() * 1e3;
+    t.final_err_mm =
+        (hand.wrist_pose(&sim).translation.vector - to.translation.vector).norm() * 1e3;
     (t, seg)
 }
 
 #[test]
 fn segment_with_peak_speed_peaks_at_that_speed() {
-    let s = MinJerkSegment::with_peak_speed(top_down([0.3, 0.0, 0.2]), top_down([0.6, 0.0, 0.2]), 0.0, 1.0, 3.0);
+    let s = MinJerkSegment::with_peak_speed(
+        top_down([0.3, 0.0, 0.2]),
+        top_down([0.6, 0.0, 0.2]),
+        0.0,
+        1.0,
+        3.0,
+    );
     assert!((s.duration - MIN_JERK_PEAK_RATE * 0.3).abs() < 1e-6);
     assert!((s.peak_speed() - 1.0).abs() < 1e-5);
     let mid = s.velocity_at(s.start + s.duration / 2.0).norm();
@@ -62,7 +88,11 @@ fn wrist_tracks_a_1_m_per_s_min_jerk_reach_within_a_few_mm() {
         t.final_err_mm
     );
     assert!(t.max_err_mm < 5.0, "tracking error {} mm", t.max_err_mm);
-    assert!((t.peak_speed - 1.0).abs() < 0.05, "measured peak speed {} m/s", t.peak_speed);
+    assert!(
+        (t.peak_speed - 1.0).abs() < 0.05,
+        "measured peak speed {} m/s",
+        t.peak_speed
+    );
     assert!(t.final_err_mm < 1.0);
 }
 
@@ -70,7 +100,8 @@ fn wrist_tracks_a_1_m_per_s_min_jerk_reach_within_a_few_mm() {
 fn wrist_turns_to_a_side_grasp_orientation() {
     // Roll 90° (palm vertical) and yaw 60° at once: past what a top-down gripper does.
     let from = top_down([0.4, 0.0, 0.25]);
-    let rot = UnitQuaternion::from_euler_angles(std::f32::consts::FRAC_PI_2, 0.0, 1.0) * palm_rest_rotation();
+    let rot = UnitQuaternion::from_euler_angles(std::f32::consts::FRAC_PI_2, 0.0, 1.0)
+        * palm_rest_rotation();
     let to = Isometry3::from_parts(Translation3::new(0.45, 0.05, 0.25), rot);
     let (t, seg) = track(from, to, 1.0);
     println!(
@@ -80,7 +111,11 @@ fn wrist_turns_to_a_side_grasp_orientation() {
         t.max_ang_err_deg,
         t.max_err_mm
     );
-    assert!(t.max_ang_err_deg < 3.0, "angular error {}°", t.max_ang_err_deg);
+    assert!(
+        t.max_ang_err_deg < 3.0,
+        "angular error {}°",
+        t.max_ang_err_deg
+    );
     assert!(t.max_err_mm < 5.0);
 }
 
@@ -90,7 +125,11 @@ fn fingers_reach_their_synergy_targets_in_free_air() {
     let mut sim = Sim::new(SimConfig::default());
     let hand = Hand::build(&mut sim, &spec, &top_down([0.4, 0.0, 0.3]), None).unwrap();
     let mut ctl = HandController::new(&hand, &sim, HandControlConfig::default());
-    for (syn, c) in [(Synergy::Pinch, 0.5), (Synergy::Power, 1.0), (Synergy::Flat, 0.0)] {
+    for (syn, c) in [
+        (Synergy::Pinch, 0.5),
+        (Synergy::Power, 1.0),
+        (Synergy::Flat, 0.0),
+    ] {
         ctl.command(sim.time(), WristCommand::Keep, syn, c);
         for _ in 0..240 {
             ctl.apply(&mut sim, &hand);
@@ -98,8 +137,15 @@ fn fingers_reach_their_synergy_targets_in_free_air() {
         }
         let want = spec.synergy_targets(syn.name(), c).unwrap();
         let got = hand.finger_angles(&sim);
-        let worst = want.iter().zip(&got).map(|(a, b)| (a - b).abs().to_degrees()).fold(0.0f32, f32::max);
-        println!("{}: worst finger joint error after 1 s {worst:.2}°", syn.name());
+        let worst = want
+            .iter()
+            .zip(&got)
+            .map(|(a, b)| (a - b).abs().to_degrees())
+            .fold(0.0f32, f32::max);
+        println!(
+            "{}: worst finger joint error after 1 s {worst:.2}°",
+            syn.name()
+        );
         // Gravity on the phalanges against a 3 N·m/rad servo leaves ≲ 1° of droop.
         assert!(worst < 2.5, "{}: finger joint error {worst}°", syn.name());
     }
@@ -108,7 +154,13 @@ fn fingers_reach_their_synergy_targets_in_free_air() {
 #[test]
 fn commands_with_nan_closure_or_offset_are_harmless() {
     let mut sim = Sim::new(SimConfig::default());
-    let hand = Hand::build(&mut sim, &HandSpec::default(), &top_down([0.4, 0.0, 0.3]), None).unwrap();
+    let hand = Hand::build(
+        &mut sim,
+        &HandSpec::default(),
+        &top_down([0.4, 0.0, 0.3]),
+        None,
+    )
+    .unwrap();
     let mut ctl = HandController::new(&hand, &sim, HandControlConfig::default());
     ctl.command(sim.time(), WristCommand::Keep, Synergy::Pinch, f32::NAN);
     ctl.set_offset(Vector3::new(f32::NAN, 0.0, 0.0));
@@ -116,5 +168,11 @@ fn commands_with_nan_closure_or_offset_are_harmless() {
         ctl.apply(&mut sim, &hand);
         sim.step();
     }
-    assert!(hand.wrist_pose(&sim).translation.vector.iter().all(|x| x.is_finite()));
+    assert!(
+        hand.wrist_pose(&sim)
+            .translation
+            .vector
+            .iter()
+            .all(|x| x.is_finite())
+    );
 }

@@ -5,6 +5,8 @@
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rapier3d::prelude::*;
 use xdiffusion::embodiment::hand::*;
+use xdiffusion::embodiment::keypoints::HandKeypoints;
+use xdiffusion::embodiment::retarget::Retargeter;
 use xdiffusion::sim::{Sim, SimConfig, friction};
 
 #[derive(Clone, Copy, Debug)]
@@ -19,6 +21,10 @@ struct Outcome {
     slip_mm: f32,
     contacts: [usize; 4],
     tilt_deg: f32,
+    /// Retargeted gripper width while holding (m).
+    width: f32,
+    /// Distance from the retargeted grasp point to the object centre while holding (m).
+    grasp_to_object: f32,
 }
 
 /// Object on the table at `xy`; returns (body, collider, half height).
@@ -27,8 +33,11 @@ fn add_object(sim: &mut Sim, obj: Obj, xy: [f32; 2]) -> (RigidBodyHandle, Collid
         Obj::Box5 => (ColliderBuilder::cuboid(0.025, 0.025, 0.025), 0.025),
         Obj::Egg => (ColliderBuilder::capsule_z(0.008, 0.022), 0.030),
         Obj::Cylinder => (
-            ColliderBuilder::cylinder(0.06, 0.03)
-                .rotation(rapier3d::math::Vector::new(std::f32::consts::FRAC_PI_2, 0.0, 0.0)),
+            ColliderBuilder::cylinder(0.06, 0.03).rotation(rapier3d::math::Vector::new(
+                std::f32::consts::FRAC_PI_2,
+                0.0,
+                0.0,
+            )),
             0.06,
         ),
     };
@@ -47,7 +56,8 @@ fn run(obj: Obj, synergy: Synergy, grasp: Isometry3<f32>, pre: Isometry3<f32>) -
     let (ob, oc, hh) = add_object(&mut sim, obj, [0.5, 0.0]);
     let spec = HandSpec::default();
     let q0 = spec.synergy_targets(synergy.name(), 0.0).unwrap();
-    let hand = Hand::build(&mut sim, &spec, &pre, Some(&q0)).expect("hand builds clear of the object");
+    let hand =
+        Hand::build(&mut sim, &spec, &pre, Some(&q0)).expect("hand builds clear of the object");
     let mut ctl = HandController::new(&hand, &sim, HandControlConfig::default());
     let lift = Isometry3::from_parts(
         Translation3::from(grasp.translation.vector + Vector3::new(0.0, 0.0, 0.10)),
@@ -56,16 +66,28 @@ fn run(obj: Obj, synergy: Synergy, grasp: Isometry3<f32>, pre: Isometry3<f32>) -
     let mut rel0 = None;
     let steps = (4.0 / sim.dt()) as usize;
     for i in 0..steps {
-        if i % 24 == 0 {
+        if i.is_multiple_of(24) {
             let t = sim.time();
             let (cmd, closure) = if t < 0.05 {
-                (WristCommand::MoveTo { pose: grasp, peak_speed: 0.5 }, 0.0)
+                (
+                    WristCommand::MoveTo {
+                        pose: grasp,
+                        peak_speed: 0.5,
+                    },
+                    0.0,
+                )
             } else if t < 1.0 {
                 (WristCommand::Keep, 0.0)
             } else if t < 1.6 {
                 (WristCommand::Keep, ((t - 1.0) / 0.5) as f32)
             } else if t < 1.65 {
-                (WristCommand::MoveTo { pose: lift, peak_speed: 0.5 }, 1.0)
+                (
+                    WristCommand::MoveTo {
+                        pose: lift,
+                        peak_speed: 0.5,
+                    },
+                    1.0,
+                )
             } else {
                 (WristCommand::Keep, 1.0)
             };
@@ -77,7 +99,7 @@ fn run(obj: Obj, synergy: Synergy, grasp: Isometry3<f32>, pre: Isometry3<f32>) -
         if sim.time() >= 2.3 && rel0.is_none() {
             rel0 = Some(rel);
         }
-        if std::env::var("HAND_DBG").is_ok() && i % 48 == 0 {
+        if std::env::var("HAND_DBG").is_ok() && i.is_multiple_of(48) {
             println!(
                 "t={:.2} obj={:.3?} wrist={:.3?} contacts={:?}",
                 sim.time(),
@@ -90,7 +112,13 @@ fn run(obj: Obj, synergy: Synergy, grasp: Isometry3<f32>, pre: Isometry3<f32>) -
     let o = &sim.world.bodies[ob];
     let rel = o.translation().z - hand.wrist_pose(&sim).translation.z;
     let up = o.rotation() * rapier3d::math::Vector::Z;
+    let p = Retargeter::new(&spec)
+        .retarget(&HandKeypoints::from_sim(&hand, &sim))
+        .unwrap();
+    let centre = Vector3::new(o.translation().x, o.translation().y, o.translation().z);
     Outcome {
+        width: p.width,
+        grasp_to_object: (p.position() - centre).norm(),
         lifted_mm: (o.translation().z - hh) * 1000.0,
         slip_mm: (rel - rel0.unwrap_or(rel)) * 1000.0,
         contacts: hand.contacts_with(&sim, oc),
@@ -98,19 +126,24 @@ fn run(obj: Obj, synergy: Synergy, grasp: Isometry3<f32>, pre: Isometry3<f32>) -
     }
 }
 
-fn top_down(p: [f32; 3]) -> Isometry3<f32> {
-    Isometry3::from_parts(Translation3::new(p[0], p[1], p[2]), palm_rest_rotation())
-}
-
 fn report(name: &str, o: &Outcome) {
     println!(
-        "{name}: lifted {:.1} mm, slip {:+.2} mm, tilt {:.1}°, contacts thumb/index/middle/palm {:?}",
-        o.lifted_mm, o.slip_mm, o.tilt_deg, o.contacts
+        "{name}: lifted {:.1} mm, slip {:+.2} mm, tilt {:.1}°, contacts thumb/index/middle/palm {:?}, \
+         retargeted width {:.1} mm, grasp point {:.1} mm from the object centre",
+        o.lifted_mm,
+        o.slip_mm,
+        o.tilt_deg,
+        o.contacts,
+        o.width * 1e3,
+        o.grasp_to_object * 1e3
     );
 }
 
 fn env(k: &str, d: f32) -> f32 {
-    std::env::var(k).ok().and_then(|v| v.parse().ok()).unwrap_or(d)
+    std::env::var(k)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(d)
 }
 
 /// Palm-down wrist pose that puts the object centre `c` at hand-frame point `in_hand`.
@@ -122,7 +155,11 @@ fn top_down_for(c: [f32; 3], in_hand: [f32; 3], raise: f32) -> Isometry3<f32> {
 
 fn assert_held(name: &str, o: &Outcome) {
     report(name, o);
-    assert!(o.lifted_mm > 90.0, "{name}: object lifted only {:.1} mm of 100", o.lifted_mm);
+    assert!(
+        o.lifted_mm > 90.0,
+        "{name}: object lifted only {:.1} mm of 100",
+        o.lifted_mm
+    );
     // Over the 1.7 s hold the object must not slide down out of the hand. The curling fingers
     // draw it a few mm towards the palm as the grasp settles (measured +1 to +3.5 mm), which
     // is allowed but bounded.
@@ -137,17 +174,62 @@ fn assert_held(name: &str, o: &Outcome) {
 fn hand_pinches_and_lifts_a_5cm_box() {
     let c = [0.5, 0.0, 0.025];
     let at = [env("HX", 0.08), env("HY", -0.018), env("HZ", 0.095)];
-    let o = run(Obj::Box5, Synergy::Pinch, top_down_for(c, at, 0.0), top_down_for(c, at, 0.08));
+    let o = run(
+        Obj::Box5,
+        Synergy::Pinch,
+        top_down_for(c, at, 0.0),
+        top_down_for(c, at, 0.08),
+    );
     assert_held("box pinch", &o);
     assert!(o.contacts[0] > 0, "the thumb touches the box");
-    assert!(o.contacts[1] + o.contacts[2] > 0, "index or middle touches the box");
+    assert!(
+        o.contacts[1] + o.contacts[2] > 0,
+        "index or middle touches the box"
+    );
+    // Retargeted: thumb and index tips straddle the 5 cm box.
+    assert!(o.width > 0.05 && o.width < 0.08, "width {}", o.width);
+    assert!(
+        o.grasp_to_object < 0.03,
+        "grasp point {} m from the box",
+        o.grasp_to_object
+    );
+}
+
+#[test]
+fn box_pinch_tolerates_placement_error() {
+    // A scripted human never places the hand exactly: ±1 cm along the fingers and in height.
+    let c = [0.5, 0.0, 0.025];
+    let mut held = 0;
+    let mut n = 0;
+    for dx in [-0.01, 0.0, 0.01] {
+        for dz in [-0.01, 0.0, 0.01] {
+            let at = [0.08 + dx, -0.018, 0.095 + dz];
+            let o = run(
+                Obj::Box5,
+                Synergy::Pinch,
+                top_down_for(c, at, 0.0),
+                top_down_for(c, at, 0.08),
+            );
+            report(&format!("box pinch dx {dx:+} dz {dz:+}"), &o);
+            n += 1;
+            if o.lifted_mm > 90.0 && o.slip_mm > -3.0 && o.slip_mm < 5.0 {
+                held += 1;
+            }
+        }
+    }
+    assert_eq!(held, n, "held {held} of {n}");
 }
 
 #[test]
 fn hand_pinches_and_lifts_an_egg() {
     let c = [0.5, 0.0, 0.03];
     let at = [env("HX", 0.08), env("HY", -0.018), env("HZ", 0.095)];
-    let o = run(Obj::Egg, Synergy::Pinch, top_down_for(c, at, 0.0), top_down_for(c, at, 0.08));
+    let o = run(
+        Obj::Egg,
+        Synergy::Pinch,
+        top_down_for(c, at, 0.0),
+        top_down_for(c, at, 0.08),
+    );
     assert_held("egg pinch", &o);
     assert!(o.contacts[0] > 0, "the thumb touches the egg");
 }
@@ -172,5 +254,9 @@ fn hand_side_grasps_a_3cm_cylinder() {
     let o = run(Obj::Cylinder, Synergy::Lateral, grasp, pre);
     assert_held("cylinder side grasp", &o);
     let fingers = o.contacts[..3].iter().filter(|&&n| n > 0).count();
-    assert!(fingers >= 2, "at least two fingers touch the cylinder: {:?}", o.contacts);
+    assert!(
+        fingers >= 2,
+        "at least two fingers touch the cylinder: {:?}",
+        o.contacts
+    );
 }

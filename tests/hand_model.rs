@@ -14,7 +14,11 @@ fn above_table() -> Isometry3<f32> {
 
 fn random_config(spec: &HandSpec, rng: &mut ChaCha8Rng) -> (Isometry3<f32>, Vec<f32>) {
     let wrist = Isometry3::from_parts(
-        Translation3::new(rng.random_range(0.2..0.6), rng.random_range(-0.3..0.3), rng.random_range(0.2..0.4)),
+        Translation3::new(
+            rng.random_range(0.2..0.6),
+            rng.random_range(-0.3..0.3),
+            rng.random_range(0.2..0.4),
+        ),
         UnitQuaternion::from_euler_angles(
             rng.random_range(-1.5..1.5),
             rng.random_range(-1.0..1.0),
@@ -23,7 +27,10 @@ fn random_config(spec: &HandSpec, rng: &mut ChaCha8Rng) -> (Isometry3<f32>, Vec<
     );
     let q = spec
         .simulated_joints()
-        .map(|j| rng.random_range(j.range_deg[0]..j.range_deg[1]).to_radians())
+        .map(|j| {
+            rng.random_range(j.range_deg[0]..j.range_deg[1])
+                .to_radians()
+        })
         .collect();
     (wrist, q)
 }
@@ -34,14 +41,34 @@ fn default_spec_has_adult_dimensions_and_human_ranges() {
     assert_eq!(spec.num_dofs(), 10, "thumb 4 + index 3 + middle 3");
     assert!((spec.palm.length - 0.09).abs() < 1e-6 && (spec.palm.breadth - 0.085).abs() < 1e-6);
     let len = |name: &str| -> f32 {
-        spec.fingers.iter().find(|f| f.name == name).unwrap().joints.iter().map(|j| j.length).sum()
+        spec.fingers
+            .iter()
+            .find(|f| f.name == name)
+            .unwrap()
+            .joints
+            .iter()
+            .map(|j| j.length)
+            .sum()
     };
-    assert!((len("index") - 0.095).abs() < 1e-6, "index {:.4}", len("index"));
+    assert!(
+        (len("index") - 0.095).abs() < 1e-6,
+        "index {:.4}",
+        len("index")
+    );
     assert!(len("middle") > len("index") && len("pinky") < len("ring"));
-    let mcp = spec.simulated_joints().find(|j| j.name == "index_mcp").unwrap();
+    let mcp = spec
+        .simulated_joints()
+        .find(|j| j.name == "index_mcp")
+        .unwrap();
     assert_eq!(mcp.range_deg, [-20.0, 90.0]);
-    let abd = spec.simulated_joints().find(|j| j.name == "thumb_cmc_abduction").unwrap();
-    assert!(abd.range_deg[1] >= 70.0, "thumb opposition needs palmar abduction");
+    let abd = spec
+        .simulated_joints()
+        .find(|j| j.name == "thumb_cmc_abduction")
+        .unwrap();
+    assert!(
+        abd.range_deg[1] >= 70.0,
+        "thumb opposition needs palmar abduction"
+    );
 }
 
 #[test]
@@ -49,7 +76,11 @@ fn hand_mass_is_that_of_an_adult_hand() {
     let mut sim = Sim::new(SimConfig::default());
     let hand = Hand::build(&mut sim, &HandSpec::default(), &above_table(), None).unwrap();
     println!("hand mass {:.3} kg", hand.mass());
-    assert!((0.4..=0.5).contains(&hand.mass()), "hand mass {} kg", hand.mass());
+    assert!(
+        (0.4..=0.5).contains(&hand.mass()),
+        "hand mass {} kg",
+        hand.mass()
+    );
 }
 
 #[test]
@@ -91,7 +122,10 @@ fn carrier_coordinates_round_trip() {
     }
     // Top-down is all-zero angles: far from the pitch gimbal lock.
     let c = carrier_coords(&above_table(), None);
-    assert!(c[3].abs() < 1e-6 && c[4].abs() < 1e-6 && c[5].abs() < 1e-6, "{c:?}");
+    assert!(
+        c[3].abs() < 1e-6 && c[4].abs() < 1e-6 && c[5].abs() < 1e-6,
+        "{c:?}"
+    );
 }
 
 #[test]
@@ -125,16 +159,29 @@ fn bad_specs_are_typed_errors_that_name_the_field() {
     let bad = text.replacen("pre = [75.0, -20.0", "pre = [75.0", 1);
     let e = HandSpec::from_toml_str(&bad, "hand.toml").unwrap_err();
     let m = e.to_string();
-    assert!(matches!(e, HandError::Invalid { .. }) && m.contains("synergies.pinch.pre"), "{m}");
+    assert!(
+        matches!(e, HandError::Invalid { .. }) && m.contains("synergies.pinch.pre"),
+        "{m}"
+    );
     let bad = text.replacen("mass = 0.34", "mass = -1.0", 1);
-    let m = HandSpec::from_toml_str(&bad, "hand.toml").unwrap_err().to_string();
+    let m = HandSpec::from_toml_str(&bad, "hand.toml")
+        .unwrap_err()
+        .to_string();
     assert!(m.contains("palm.mass") && m.contains("hand.toml"), "{m}");
     let e = HandSpec::load("/nonexistent/hand.toml").unwrap_err();
     assert!(matches!(e, HandError::Io { .. }));
     let mut sim = Sim::new(SimConfig::default());
     let hand = Hand::build(&mut sim, &HandSpec::default(), &above_table(), None).unwrap();
-    let e = hand.teleport(&mut sim, &above_table(), &[0.0; 3]).unwrap_err();
-    assert!(matches!(e, HandError::DofCount { expected: 10, got: 3 }));
+    let e = hand
+        .teleport(&mut sim, &above_table(), &[0.0; 3])
+        .unwrap_err();
+    assert!(matches!(
+        e,
+        HandError::DofCount {
+            expected: 10,
+            got: 3
+        }
+    ));
 }
 
 fn pinch_run() -> Vec<u32> {
@@ -142,9 +189,16 @@ fn pinch_run() -> Vec<u32> {
     let hand = Hand::build(&mut sim, &HandSpec::default(), &above_table(), None).unwrap();
     let mut ctl = HandController::new(&hand, &sim, HandControlConfig::default());
     let to = Isometry3::from_parts(Translation3::new(0.5, 0.1, 0.2), palm_rest_rotation());
-    for i in 0..240 {
-        if i % 24 == 0 {
-            let cmd = if i == 0 { WristCommand::MoveTo { pose: to, peak_speed: 1.0 } } else { WristCommand::Keep };
+    for i in 0..240u32 {
+        if i.is_multiple_of(24) {
+            let cmd = if i == 0 {
+                WristCommand::MoveTo {
+                    pose: to,
+                    peak_speed: 1.0,
+                }
+            } else {
+                WristCommand::Keep
+            };
             ctl.command(sim.time(), cmd, Synergy::Pinch, i as f32 / 240.0);
         }
         ctl.apply(&mut sim, &hand);
@@ -166,7 +220,12 @@ fn every_synergy_has_a_shape_inside_the_joint_ranges() {
             let q = spec.synergy_targets(s.name(), c).unwrap();
             for (a, j) in q.iter().zip(spec.simulated_joints()) {
                 let [lo, hi] = j.range_deg.map(f32::to_radians);
-                assert!(*a >= lo - 1e-6 && *a <= hi + 1e-6, "{} {}: {a}", s.name(), j.name);
+                assert!(
+                    *a >= lo - 1e-6 && *a <= hi + 1e-6,
+                    "{} {}: {a}",
+                    s.name(),
+                    j.name
+                );
             }
         }
     }

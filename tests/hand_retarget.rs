@@ -25,7 +25,10 @@ fn a_known_pinch_retargets_to_its_grasp_point_width_and_top_down_frame() {
     let (thumb, index) = (truth.thumb_tip(), truth.index_tip());
     let want_pos = (thumb + index) / 2.0;
     let want_width = (thumb - index).norm();
-    assert!(want_width > 0.02 && want_width < MAX_WIDTH, "pinch width {want_width}");
+    assert!(
+        want_width > 0.02 && want_width < MAX_WIDTH,
+        "pinch width {want_width}"
+    );
 
     let mut sim = Sim::new(SimConfig::default());
     let hand = Hand::build(&mut sim, &spec, &wrist, Some(&q)).unwrap();
@@ -33,7 +36,12 @@ fn a_known_pinch_retargets_to_its_grasp_point_width_and_top_down_frame() {
     let p = Retargeter::new(&spec).retarget(&kp).unwrap();
     let pos_err = (p.position() - want_pos).norm();
     let width_err = (p.width - want_width).abs();
-    println!("known pinch: grasp point error {:.4} mm, width {:.2} mm (error {:.4} mm)", pos_err * 1e3, p.width * 1e3, width_err * 1e3);
+    println!(
+        "known pinch: grasp point error {:.4} mm, width {:.2} mm (error {:.4} mm)",
+        pos_err * 1e3,
+        p.width * 1e3,
+        width_err * 1e3
+    );
     assert!(pos_err <= 1e-3, "grasp point off by {pos_err} m");
     assert!(width_err <= 1e-3, "width off by {width_err} m");
 
@@ -41,11 +49,20 @@ fn a_known_pinch_retargets_to_its_grasp_point_width_and_top_down_frame() {
     let r = p.rotation();
     let z = r * Vector3::z();
     let y = r * Vector3::y();
-    assert!((z - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-4, "approach axis {z:?}");
-    assert!((y - Vector3::new(1.0, 0.0, 0.0)).norm() < 1e-4, "opening axis {y:?}");
+    assert!(
+        (z - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-4,
+        "approach axis {z:?}"
+    );
+    assert!(
+        (y - Vector3::new(1.0, 0.0, 0.0)).norm() < 1e-4,
+        "opening axis {y:?}"
+    );
     // And the opening really runs (mostly) along y: thumb → index in the grasp frame.
     let d = r.inverse() * (index - thumb);
-    assert!(d.y > 0.0 && d.y.abs() > d.x.abs(), "thumb→index in grasp frame {d:?}");
+    assert!(
+        d.y > 0.0 && d.y.abs() > d.x.abs(),
+        "thumb→index in grasp frame {d:?}"
+    );
 }
 
 #[test]
@@ -60,11 +77,20 @@ fn the_grasp_frame_turns_with_the_wrist() {
             rng.random_range(-1.0..1.0),
             rng.random_range(-3.1..3.1),
         );
-        let wrist = Isometry3::from_parts(Translation3::new(0.5, 0.0, 0.2), turn * palm_rest_rotation());
+        let wrist = Isometry3::from_parts(
+            Translation3::new(0.5, 0.0, 0.2),
+            turn * palm_rest_rotation(),
+        );
         let kp = HandKeypoints::from_model(&spec, &wrist, &q);
         let frame = rt.hand_frame(&kp).unwrap();
         assert!(frame.rotation.angle_to(&wrist.rotation) < 1e-4);
-        let top = rt.retarget(&HandKeypoints::from_model(&spec, &top_down([0.5, 0.0, 0.2]), &q)).unwrap();
+        let top = rt
+            .retarget(&HandKeypoints::from_model(
+                &spec,
+                &top_down([0.5, 0.0, 0.2]),
+                &q,
+            ))
+            .unwrap();
         let p = rt.retarget(&kp).unwrap();
         // Same hand shape, rotated wrist: the grasp orientation rotates by the same turn.
         assert!((turn * top.rotation()).angle_to(&p.rotation()) < 1e-3);
@@ -74,7 +100,11 @@ fn the_grasp_frame_turns_with_the_wrist() {
 #[test]
 fn an_open_hand_retargets_to_a_fully_open_gripper() {
     let spec = HandSpec::default();
-    let kp = HandKeypoints::from_model(&spec, &top_down([0.4, 0.0, 0.2]), &spec.synergy_targets("open", 0.0).unwrap());
+    let kp = HandKeypoints::from_model(
+        &spec,
+        &top_down([0.4, 0.0, 0.2]),
+        &spec.synergy_targets("open", 0.0).unwrap(),
+    );
     let p = Retargeter::new(&spec).retarget(&kp).unwrap();
     assert_eq!(p.width, MAX_WIDTH);
 }
@@ -84,7 +114,7 @@ fn degenerate_keypoints_give_a_typed_error() {
     let spec = HandSpec::default();
     let kp = HandKeypoints([Vector3::new(0.1, 0.2, 0.3); NUM_HAND_KEYPOINTS]);
     assert!(Retargeter::new(&spec).retarget(&kp).is_err());
-    let mut kp = HandKeypoints::from_model(&spec, &top_down([0.4, 0.0, 0.2]), &vec![0.0; 10]);
+    let mut kp = HandKeypoints::from_model(&spec, &top_down([0.4, 0.0, 0.2]), &[0.0; 10]);
     kp.0[0].x = f32::NAN;
     assert!(Retargeter::new(&spec).retarget(&kp).is_err());
 }
@@ -102,13 +132,23 @@ fn retargeting_error_with_5mm_keypoint_noise() {
     let mut rng = ChaCha8Rng::seed_from_u64(2026);
     let (mut pos, mut rot, mut width) = (Vec::new(), Vec::new(), Vec::new());
     for _ in 0..N {
-        let turn = UnitQuaternion::from_euler_angles(rng.random_range(-1.6..1.6), rng.random_range(-0.8..0.8), rng.random_range(-3.1..3.1));
+        let turn = UnitQuaternion::from_euler_angles(
+            rng.random_range(-1.6..1.6),
+            rng.random_range(-0.8..0.8),
+            rng.random_range(-3.1..3.1),
+        );
         let wrist = Isometry3::from_parts(
-            Translation3::new(rng.random_range(0.3..0.7), rng.random_range(-0.3..0.3), rng.random_range(0.1..0.3)),
+            Translation3::new(
+                rng.random_range(0.3..0.7),
+                rng.random_range(-0.3..0.3),
+                rng.random_range(0.1..0.3),
+            ),
             turn * palm_rest_rotation(),
         );
         let syn = [Synergy::Pinch, Synergy::Lateral, Synergy::Power][rng.random_range(0..3)];
-        let q = spec.synergy_targets(syn.name(), rng.random_range(0.3..0.7)).unwrap();
+        let q = spec
+            .synergy_targets(syn.name(), rng.random_range(0.3..0.7))
+            .unwrap();
         let clean = HandKeypoints::from_model(&spec, &wrist, &q);
         let noisy = clean.with_noise(5.0, &mut rng);
         let a = rt.retarget(&clean).unwrap();
@@ -119,7 +159,11 @@ fn retargeting_error_with_5mm_keypoint_noise() {
     }
     let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len() as f32;
     let (mp, mr, mw) = (mean(&pos), mean(&rot), mean(&width));
-    let (pp, pr, pw) = (percentile(&mut pos, 0.95), percentile(&mut rot, 0.95), percentile(&mut width, 0.95));
+    let (pp, pr, pw) = (
+        percentile(&mut pos, 0.95),
+        percentile(&mut rot, 0.95),
+        percentile(&mut width, 0.95),
+    );
     println!("retargeting error at 5 mm keypoint noise over {N} poses (seed 2026):");
     println!("  grasp point  mean {mp:.2} mm, p95 {pp:.2} mm");
     println!("  orientation  mean {mr:.2} deg, p95 {pr:.2} deg");
@@ -134,8 +178,11 @@ fn retargeting_error_with_5mm_keypoint_noise() {
     // Orientation: small-angle Kabsch theory gives a rotation-error covariance σ²·J⁻¹, with J
     // the inertia tensor Σ(|r|²I − rrᵀ) of the centred canonical palm keypoints. The palm
     // points lie nearly in one plane, so the roll about the finger axis is the weak direction.
-    let canon = HandKeypoints::from_model(&spec, &Isometry3::identity(), &vec![0.0; 10]);
-    let pts: Vec<Vector3<f64>> = PALM_KEYPOINTS.iter().map(|&i| canon.0[i].cast::<f64>()).collect();
+    let canon = HandKeypoints::from_model(&spec, &Isometry3::identity(), &[0.0; 10]);
+    let pts: Vec<Vector3<f64>> = PALM_KEYPOINTS
+        .iter()
+        .map(|&i| canon.0[i].cast::<f64>())
+        .collect();
     let c = pts.iter().sum::<Vector3<f64>>() / pts.len() as f64;
     let mut j = nalgebra::Matrix3::<f64>::zeros();
     for p in &pts {
@@ -143,16 +190,21 @@ fn retargeting_error_with_5mm_keypoint_noise() {
         j += nalgebra::Matrix3::identity() * r.norm_squared() - r * r.transpose();
     }
     let sigma = 5e-3;
-    let rms_pred = (sigma * sigma * j.try_inverse().unwrap().trace()).sqrt().to_degrees() as f32;
+    let rms_pred = (sigma * sigma * j.try_inverse().unwrap().trace())
+        .sqrt()
+        .to_degrees() as f32;
     let rms = (rot.iter().map(|x| x * x).sum::<f32>() / N as f32).sqrt();
     println!("  orientation  rms {rms:.2} deg, small-angle prediction {rms_pred:.2} deg");
-    assert!((rms / rms_pred - 1.0).abs() < 0.1, "orientation rms {rms}° vs predicted {rms_pred}°");
+    assert!(
+        (rms / rms_pred - 1.0).abs() < 0.1,
+        "orientation rms {rms}° vs predicted {rms_pred}°"
+    );
 }
 
 #[test]
 fn keypoint_noise_is_seeded() {
     let spec = HandSpec::default();
-    let kp = HandKeypoints::from_model(&spec, &top_down([0.4, 0.0, 0.2]), &vec![0.0; 10]);
+    let kp = HandKeypoints::from_model(&spec, &top_down([0.4, 0.0, 0.2]), &[0.0; 10]);
     let a = kp.with_noise(5.0, &mut ChaCha8Rng::seed_from_u64(9));
     let b = kp.with_noise(5.0, &mut ChaCha8Rng::seed_from_u64(9));
     let c = kp.with_noise(5.0, &mut ChaCha8Rng::seed_from_u64(10));

@@ -382,11 +382,10 @@ impl GapPresets {
 
     /// Parse and validate every preset; errors name the file, the preset and the knob.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, GapError> {
-        let presets: BTreeMap<String, Gap> =
-            toml::from_str(text).map_err(|e| GapError::Parse {
-                path: origin.to_string(),
-                message: e.to_string(),
-            })?;
+        let presets: BTreeMap<String, Gap> = toml::from_str(text).map_err(|e| GapError::Parse {
+            path: origin.to_string(),
+            message: e.to_string(),
+        })?;
         for (name, gap) in &presets {
             gap.validate().map_err(|e| GapError::InPreset {
                 path: origin.to_string(),

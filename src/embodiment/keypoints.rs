@@ -91,7 +91,9 @@ impl HandKeypoints {
                 if j.length > 0.0 {
                     let pose = pose_from_glam(sim.world.bodies[*b].position());
                     out[1 + 4 * i + k] = pose.translation.vector;
-                    tip = (pose * Translation3::new(j.length, 0.0, 0.0)).translation.vector;
+                    tip = (pose * Translation3::new(j.length, 0.0, 0.0))
+                        .translation
+                        .vector;
                     k += 1;
                 }
             }
@@ -103,7 +105,7 @@ impl HandKeypoints {
     /// A copy with isotropic Gaussian detection noise of `sigma_mm` millimetres per axis.
     /// Zero (or negative, or NaN) sigma returns an exact copy and draws nothing.
     pub fn with_noise(&self, sigma_mm: f32, rng: &mut impl Rng) -> Self {
-        if !(sigma_mm > 0.0) {
+        if sigma_mm.is_nan() || sigma_mm <= 0.0 {
             return *self;
         }
         let s = sigma_mm * 1e-3;

@@ -43,7 +43,8 @@ pub struct Retargeter {
 
 impl Retargeter {
     pub fn new(spec: &HandSpec) -> Self {
-        let kp = HandKeypoints::from_model(spec, &Isometry3::identity(), &vec![0.0; spec.num_dofs()]);
+        let kp =
+            HandKeypoints::from_model(spec, &Isometry3::identity(), &vec![0.0; spec.num_dofs()]);
         Self {
             canonical: PALM_KEYPOINTS.iter().map(|&i| kp.0[i]).collect(),
         }

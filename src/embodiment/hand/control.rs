@@ -74,7 +74,11 @@ impl MinJerkSegment {
     /// Commanded wrist pose at sim time `t` (held at the ends outside the segment).
     pub fn pose_at(&self, t: f64) -> Isometry3<f32> {
         let s = min_jerk(self.tau(t)).0 as f32;
-        let p = self.from.translation.vector.lerp(&self.to.translation.vector, s);
+        let p = self
+            .from
+            .translation
+            .vector
+            .lerp(&self.to.translation.vector, s);
         let r = self.from.rotation.slerp(&self.to.rotation, s);
         Isometry3::from_parts(Translation3::from(p), r)
     }

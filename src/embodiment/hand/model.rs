@@ -125,14 +125,16 @@ impl Hand {
 
         let p = &spec.palm;
         let palm = w.insert_body(RigidBodyBuilder::dynamic().can_sleep(false));
-        let mut colliders = vec![w.colliders.insert_with_parent(
-            ColliderBuilder::cuboid(p.length / 2.0, p.breadth / 2.0, p.thickness / 2.0)
-                .translation(rapier3d::math::Vector::new(p.length / 2.0, 0.0, 0.0))
-                .mass(p.mass)
-                .friction(friction::GRIP),
-            palm,
-            &mut w.bodies,
-        )];
+        let mut colliders = vec![
+            w.colliders.insert_with_parent(
+                ColliderBuilder::cuboid(p.length / 2.0, p.breadth / 2.0, p.thickness / 2.0)
+                    .translation(rapier3d::math::Vector::new(p.length / 2.0, 0.0, 0.0))
+                    .mass(p.mass)
+                    .friction(friction::GRIP),
+                palm,
+                &mut w.bodies,
+            ),
+        ];
 
         let mut parent = root;
         let mut carriers = Vec::with_capacity(6);
@@ -186,14 +188,16 @@ impl Hand {
                         } else {
                             j.length
                         };
-                        colliders.push(w.colliders.insert_with_parent(
-                            ColliderBuilder::capsule_x(seg / 2.0, j.radius)
-                                .translation(rapier3d::math::Vector::new(seg / 2.0, 0.0, 0.0))
-                                .density(fc.density)
-                                .friction(friction::GRIP),
-                            body,
-                            &mut w.bodies,
-                        ));
+                        colliders.push(
+                            w.colliders.insert_with_parent(
+                                ColliderBuilder::capsule_x(seg / 2.0, j.radius)
+                                    .translation(rapier3d::math::Vector::new(seg / 2.0, 0.0, 0.0))
+                                    .density(fc.density)
+                                    .friction(friction::GRIP),
+                                body,
+                                &mut w.bodies,
+                            ),
+                        );
                     }
                     let h = w
                         .multibody_joints

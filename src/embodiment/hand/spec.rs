@@ -166,7 +166,9 @@ impl HandSpec {
     fn validate(&self) -> Result<(), String> {
         let names: Vec<&str> = self.fingers.iter().map(|f| f.name.as_str()).collect();
         if names != FINGER_NAMES {
-            return Err(format!("fingers must be {FINGER_NAMES:?} in that order, got {names:?}"));
+            return Err(format!(
+                "fingers must be {FINGER_NAMES:?} in that order, got {names:?}"
+            ));
         }
         let pos = |x: f32| x.is_finite() && x > 0.0;
         let p = &self.palm;
@@ -224,9 +226,12 @@ impl HandSpec {
                 let [lo, hi] = j.range_deg;
                 let axis = Vector3::from(j.axis);
                 if !(lo.is_finite() && hi.is_finite() && lo < hi) {
-                    return Err(format!("{}.range_deg must be [lo, hi] with lo < hi", j.name));
+                    return Err(format!(
+                        "{}.range_deg must be [lo, hi] with lo < hi",
+                        j.name
+                    ));
                 }
-                if !(axis.norm() > 1e-6) {
+                if !axis.norm().is_finite() || axis.norm() <= 1e-6 {
                     return Err(format!("{}.axis must be a non-zero vector", j.name));
                 }
                 if !(j.length.is_finite() && j.length >= 0.0) {
@@ -286,7 +291,11 @@ impl HandSpec {
         for f in &self.fingers {
             if f.simulated() {
                 let n = f.joints.len();
-                out.push(dofs.get(k..k + n).map(<[f32]>::to_vec).unwrap_or(vec![0.0; n]));
+                out.push(
+                    dofs.get(k..k + n)
+                        .map(<[f32]>::to_vec)
+                        .unwrap_or(vec![0.0; n]),
+                );
                 k += n;
             } else {
                 out.push(Vec::new());
@@ -343,7 +352,11 @@ impl HandSpec {
     /// Synergy joint targets (rad) at `closure` ∈ [0, 1] (clamped; NaN counts as 0).
     pub fn synergy_targets(&self, name: &str, closure: f32) -> Option<Vec<f32>> {
         let s = self.synergies.get(name)?;
-        let c = if closure.is_nan() { 0.0 } else { closure.clamp(0.0, 1.0) };
+        let c = if closure.is_nan() {
+            0.0
+        } else {
+            closure.clamp(0.0, 1.0)
+        };
         Some(
             s.pre
                 .iter()
