@@ -260,3 +260,75 @@ fn hand_side_grasps_a_3cm_cylinder() {
         o.contacts
     );
 }
+
+#[test]
+fn hand_power_grasps_a_3cm_cylinder() {
+    // Palm vertical facing +x, fingers along -y, thumb on top: rotation columns x_h, y_h, z_h.
+    let r = UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(
+        nalgebra::Matrix3::from_columns(&[
+            Vector3::new(0.0, -1.0, 0.0),
+            Vector3::new(0.0, 0.0, -1.0),
+            Vector3::new(1.0, 0.0, 0.0),
+        ]),
+    ));
+    let c = Vector3::new(0.5, 0.0, env("CZ", 0.08));
+    let at = Vector3::new(env("HX", 0.09), env("HY", -0.015), env("HZ", 0.045));
+    let grasp = Isometry3::from_parts(Translation3::from(c - r * at), r);
+    let pre = Isometry3::from_parts(
+        Translation3::from(c - r * at - Vector3::new(0.06, 0.0, 0.0)),
+        r,
+    );
+    let o = run(Obj::Cylinder, Synergy::Power, grasp, pre);
+    assert_held("cylinder power grasp", &o);
+    let fingers = o.contacts[..3].iter().filter(|&&n| n > 0).count();
+    assert!(
+        fingers >= 2,
+        "at least two fingers touch the cylinder: {:?}",
+        o.contacts
+    );
+}
+
+#[test]
+fn flat_hand_pushes_a_box_along_the_table() {
+    // Palm vertical facing +x, fingers along -y, thumb up: the push-plate posture.
+    let r = UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(
+        nalgebra::Matrix3::from_columns(&[
+            Vector3::new(0.0, -1.0, 0.0),
+            Vector3::new(0.0, 0.0, -1.0),
+            Vector3::new(1.0, 0.0, 0.0),
+        ]),
+    ));
+    let mut sim = Sim::new(SimConfig::default());
+    let (ob, _, _) = add_object(&mut sim, Obj::Box5, [0.5, 0.0]);
+    let spec = HandSpec::default();
+    let start = Isometry3::from_parts(Translation3::new(0.40, 0.045, 0.05), r);
+    let end = Isometry3::from_parts(Translation3::new(0.55, 0.045, 0.05), r);
+    let flat = spec.synergy_targets("flat", 0.0).unwrap();
+    let hand = Hand::build(&mut sim, &spec, &start, Some(&flat)).unwrap();
+    let mut ctl = HandController::new(&hand, &sim, HandControlConfig::default());
+    ctl.command(
+        0.0,
+        WristCommand::MoveTo {
+            pose: end,
+            peak_speed: 0.3,
+        },
+        Synergy::Flat,
+        0.0,
+    );
+    for _ in 0..(2.0 / sim.dt()) as usize {
+        ctl.apply(&mut sim, &hand);
+        sim.step();
+    }
+    let p = sim.world.bodies[ob].translation();
+    let up = sim.world.bodies[ob].rotation() * rapier3d::math::Vector::Z;
+    let tilt = up.z.clamp(-1.0, 1.0).acos().to_degrees();
+    println!(
+        "flat push: box moved {:.1} mm along x, {:+.1} mm along y, tilt {tilt:.1}°",
+        (p.x - 0.5) * 1e3,
+        p.y * 1e3
+    );
+    // Palm face ends at x = 0.55 + 0.013, so the box centre ends near 0.588.
+    assert!(p.x - 0.5 > 0.07, "box pushed only {:.3} m", p.x - 0.5);
+    assert!(p.y.abs() < 0.02, "box drifted {:.3} m sideways", p.y);
+    assert!(tilt < 10.0, "box tipped {tilt}°");
+}

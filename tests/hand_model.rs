@@ -149,8 +149,16 @@ fn building_inside_an_object_is_refused() {
         RigidBodyBuilder::dynamic().translation(rapier3d::math::Vector::new(0.45, 0.0, 0.25)),
         ColliderBuilder::cuboid(0.03, 0.03, 0.03),
     );
+    let n_bodies = sim.world.bodies.len();
     let e = Hand::build(&mut sim, &HandSpec::default(), &above_table(), None).unwrap_err();
     assert!(matches!(e, HandError::InitialOverlap(_)), "{e}");
+    // The refused hand leaves nothing behind, and a clear pose then builds in the same sim.
+    assert_eq!(sim.world.bodies.len(), n_bodies);
+    let clear = Isometry3::from_parts(Translation3::new(0.2, 0.3, 0.3), palm_rest_rotation());
+    let hand = Hand::build(&mut sim, &HandSpec::default(), &clear, None).unwrap();
+    hand.remove(&mut sim);
+    assert_eq!(sim.world.bodies.len(), n_bodies);
+    assert_eq!(sim.world.multibody_joints.multibodies().count(), 0);
 }
 
 #[test]

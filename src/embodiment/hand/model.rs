@@ -57,6 +57,8 @@ pub struct Hand {
     /// Bodies per finger (empty for unsimulated fingers), one per joint.
     finger_bodies: Vec<Vec<RigidBodyHandle>>,
     colliders: Vec<ColliderHandle>,
+    /// Every body of the hand, root first, in insertion order.
+    bodies: Vec<RigidBodyHandle>,
     mass: f32,
 }
 
@@ -138,8 +140,10 @@ impl Hand {
 
         let mut parent = root;
         let mut carriers = Vec::with_capacity(6);
+        let mut all_bodies = vec![root];
         for (k, j) in joints.into_iter().enumerate() {
             let child = if k == 5 { palm } else { carrier_body(w) };
+            all_bodies.push(child);
             let h = w
                 .multibody_joints
                 .insert(parent, child, j, true)
@@ -181,6 +185,7 @@ impl Hand {
                         ));
                     }
                     let body = w.insert_body(rb);
+                    all_bodies.push(body);
                     if j.length > 0.0 {
                         // The last phalanx's rounded end is the fingertip.
                         let seg = if i + 1 == n {
@@ -244,6 +249,7 @@ impl Hand {
             finger_joints,
             finger_bodies,
             colliders,
+            bodies: all_bodies,
             mass,
         };
         let default_dofs;
@@ -256,11 +262,22 @@ impl Hand {
                 &default_dofs
             }
         };
-        hand.teleport(sim, wrist, dofs)?;
+        if let Err(e) = hand.teleport(sim, wrist, dofs) {
+            hand.remove(sim);
+            return Err(e);
+        }
         if let Some(other) = hand.overlapping_collider(sim) {
+            hand.remove(sim);
             return Err(HandError::InitialOverlap(format!("{other:?}")));
         }
         Ok(hand)
+    }
+
+    /// Take the hand out of the sim (bodies, colliders and joints), e.g. to rebuild it elsewhere.
+    pub fn remove(self, sim: &mut Sim) {
+        for b in self.bodies.iter().rev() {
+            sim.world.remove_body(*b);
+        }
     }
 
     pub fn spec(&self) -> &HandSpec {

@@ -132,10 +132,15 @@ pub struct HandSpec {
 }
 
 impl Default for HandSpec {
-    /// The embedded `embodiments/human_hand.toml` (a test checks that it parses and validates).
+    /// The embedded `embodiments/human_hand.toml` (a test checks that it parses and validates),
+    /// parsed once per process.
     fn default() -> Self {
-        Self::from_toml_str(DEFAULT_TOML, "embodiments/human_hand.toml (embedded)")
-            .unwrap_or_else(|e| panic!("the embedded hand spec is invalid: {e}"))
+        static SPEC: std::sync::OnceLock<HandSpec> = std::sync::OnceLock::new();
+        SPEC.get_or_init(|| {
+            Self::from_toml_str(DEFAULT_TOML, "embodiments/human_hand.toml (embedded)")
+                .unwrap_or_else(|e| panic!("the embedded hand spec is invalid: {e}"))
+        })
+        .clone()
     }
 }
 
