@@ -53,11 +53,11 @@ fn pick_episode() -> f32 {
             .friction(friction::GRIP)
             .mass(0.1),
     );
-    let r = palm_rest_rotation();
-    let grasp = top_down(Vector3::new(0.5, 0.0, 0.025) - r * Vector3::new(0.08, -0.018, 0.095));
-    let pre = top_down(grasp.translation.vector + Vector3::new(0.0, 0.0, 0.08));
-    let lift = top_down(grasp.translation.vector + Vector3::new(0.0, 0.0, 0.1));
     let spec = HandSpec::default();
+    let centre = Vector3::new(0.5, 0.0, 0.025);
+    let grasp = pinch_wrist(&spec, centre, 0.0, 0.0);
+    let pre = pinch_wrist(&spec, centre, 0.0, 0.08);
+    let lift = pinch_wrist(&spec, centre, 0.0, 0.10);
     let q0 = spec.synergy_targets("pinch", 0.0).unwrap();
     let hand = Hand::build(&mut sim, &spec, &pre, Some(&q0)).unwrap();
     let mut ctl = HandController::new(&hand, &sim, HandControlConfig::default());

@@ -139,20 +139,6 @@ fn report(name: &str, o: &Outcome) {
     );
 }
 
-fn env(k: &str, d: f32) -> f32 {
-    std::env::var(k)
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(d)
-}
-
-/// Palm-down wrist pose that puts the object centre `c` at hand-frame point `in_hand`.
-fn top_down_for(c: [f32; 3], in_hand: [f32; 3], raise: f32) -> Isometry3<f32> {
-    let r = palm_rest_rotation();
-    let p = Vector3::from(c) - r * Vector3::from(in_hand) + Vector3::new(0.0, 0.0, raise);
-    Isometry3::from_parts(Translation3::from(p), r)
-}
-
 fn assert_held(name: &str, o: &Outcome) {
     report(name, o);
     assert!(
@@ -172,14 +158,13 @@ fn assert_held(name: &str, o: &Outcome) {
 
 #[test]
 fn hand_pinches_and_lifts_a_5cm_box() {
-    let c = [0.5, 0.0, 0.025];
-    let at = [env("HX", 0.08), env("HY", -0.018), env("HZ", 0.095)];
-    let o = run(
-        Obj::Box5,
-        Synergy::Pinch,
-        top_down_for(c, at, 0.0),
-        top_down_for(c, at, 0.08),
+    let spec = HandSpec::default();
+    let c = Vector3::new(0.5, 0.0, 0.025);
+    let (grasp, pre) = (
+        pinch_wrist(&spec, c, 0.0, 0.0),
+        pinch_wrist(&spec, c, 0.0, 0.08),
     );
+    let o = run(Obj::Box5, Synergy::Pinch, grasp, pre);
     assert_held("box pinch", &o);
     assert!(o.contacts[0] > 0, "the thumb touches the box");
     assert!(
@@ -197,24 +182,35 @@ fn hand_pinches_and_lifts_a_5cm_box() {
 
 #[test]
 fn box_pinch_tolerates_placement_error() {
-    // A scripted human never places the hand exactly: ±1 cm along the fingers and in height.
-    let c = [0.5, 0.0, 0.025];
+    // A scripted human never places the hand exactly: ±1 cm along the fingers and in height,
+    // and any wrist yaw relative to the box (its faces repeat every 90°, so ±45° covers all).
+    let c = Vector3::new(0.5, 0.0, 0.025);
     let mut held = 0;
     let mut n = 0;
-    for dx in [-0.01, 0.0, 0.01] {
-        for dz in [-0.01, 0.0, 0.01] {
-            let at = [0.08 + dx, -0.018, 0.095 + dz];
-            let o = run(
-                Obj::Box5,
-                Synergy::Pinch,
-                top_down_for(c, at, 0.0),
-                top_down_for(c, at, 0.08),
-            );
-            report(&format!("box pinch dx {dx:+} dz {dz:+}"), &o);
-            n += 1;
-            if o.lifted_mm > 90.0 && o.slip_mm > -3.0 && o.slip_mm < 5.0 {
-                held += 1;
-            }
+    for (dx, dz, yaw) in [
+        (-0.01, -0.01, 0.0),
+        (-0.01, 0.01, 0.0),
+        (0.01, -0.01, 0.0),
+        (0.01, 0.01, 0.0),
+        (0.0, 0.0, 0.4),
+        (0.0, 0.0, -0.4),
+        (0.0, 0.0, 0.78),
+        (0.0, 0.0, -0.78),
+        (0.0, 0.0, 2.0),
+    ] {
+        let mut spec = HandSpec::default();
+        spec.placements.pinch[0] += dx;
+        spec.placements.pinch[2] += dz;
+        let o = run(
+            Obj::Box5,
+            Synergy::Pinch,
+            pinch_wrist(&spec, c, yaw, 0.0),
+            pinch_wrist(&spec, c, yaw, 0.08),
+        );
+        report(&format!("box pinch dx {dx:+} dz {dz:+} yaw {yaw:+}"), &o);
+        n += 1;
+        if o.lifted_mm > 90.0 && o.slip_mm > -3.0 && o.slip_mm < 5.0 {
+            held += 1;
         }
     }
     assert_eq!(held, n, "held {held} of {n}");
@@ -222,34 +218,25 @@ fn box_pinch_tolerates_placement_error() {
 
 #[test]
 fn hand_pinches_and_lifts_an_egg() {
-    let c = [0.5, 0.0, 0.03];
-    let at = [env("HX", 0.08), env("HY", -0.018), env("HZ", 0.095)];
-    let o = run(
-        Obj::Egg,
-        Synergy::Pinch,
-        top_down_for(c, at, 0.0),
-        top_down_for(c, at, 0.08),
+    let spec = HandSpec::default();
+    let c = Vector3::new(0.5, 0.0, 0.03);
+    let (grasp, pre) = (
+        pinch_wrist(&spec, c, 0.0, 0.0),
+        pinch_wrist(&spec, c, 0.0, 0.08),
     );
+    let o = run(Obj::Egg, Synergy::Pinch, grasp, pre);
     assert_held("egg pinch", &o);
     assert!(o.contacts[0] > 0, "the thumb touches the egg");
 }
 
 #[test]
 fn hand_side_grasps_a_3cm_cylinder() {
-    // Palm vertical facing +x, fingers along -y, thumb on top: rotation columns x_h, y_h, z_h.
-    let r = UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(
-        nalgebra::Matrix3::from_columns(&[
-            Vector3::new(0.0, -1.0, 0.0),
-            Vector3::new(0.0, 0.0, -1.0),
-            Vector3::new(1.0, 0.0, 0.0),
-        ]),
-    ));
-    let c = Vector3::new(0.5, 0.0, env("CZ", 0.08));
-    let at = Vector3::new(env("HX", 0.09), env("HY", -0.015), env("HZ", 0.053));
-    let grasp = Isometry3::from_parts(Translation3::from(c - r * at), r);
-    let pre = Isometry3::from_parts(
-        Translation3::from(c - r * at - Vector3::new(0.06, 0.0, 0.0)),
-        r,
+    // Palm vertical facing +x, fingers along -y, thumb up; fingers at 8 cm on the 12 cm bottle.
+    let spec = HandSpec::default();
+    let c = Vector3::new(0.5, 0.0, 0.08);
+    let (grasp, pre) = (
+        side_wrist(&spec, c, 0.0, 0.0),
+        side_wrist(&spec, c, 0.0, 0.06),
     );
     let o = run(Obj::Cylinder, Synergy::Lateral, grasp, pre);
     assert_held("cylinder side grasp", &o);
@@ -262,28 +249,22 @@ fn hand_side_grasps_a_3cm_cylinder() {
 }
 
 #[test]
-fn hand_power_grasps_a_3cm_cylinder() {
-    // Palm vertical facing +x, fingers along -y, thumb on top: rotation columns x_h, y_h, z_h.
-    let r = UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(
-        nalgebra::Matrix3::from_columns(&[
-            Vector3::new(0.0, -1.0, 0.0),
-            Vector3::new(0.0, 0.0, -1.0),
-            Vector3::new(1.0, 0.0, 0.0),
-        ]),
-    ));
-    let c = Vector3::new(0.5, 0.0, env("CZ", 0.08));
-    let at = Vector3::new(env("HX", 0.09), env("HY", -0.015), env("HZ", 0.045));
-    let grasp = Isometry3::from_parts(Translation3::from(c - r * at), r);
-    let pre = Isometry3::from_parts(
-        Translation3::from(c - r * at - Vector3::new(0.06, 0.0, 0.0)),
-        r,
+fn hand_power_grasps_a_3cm_cylinder_from_another_side() {
+    // Same side grasp with the power synergy, approaching along -y instead of +x.
+    let mut spec = HandSpec::default();
+    spec.placements.side[2] -= 0.008;
+    let c = Vector3::new(0.5, 0.0, 0.08);
+    let yaw = -std::f32::consts::FRAC_PI_2;
+    let (grasp, pre) = (
+        side_wrist(&spec, c, yaw, 0.0),
+        side_wrist(&spec, c, yaw, 0.06),
     );
     let o = run(Obj::Cylinder, Synergy::Power, grasp, pre);
     assert_held("cylinder power grasp", &o);
     let fingers = o.contacts[..3].iter().filter(|&&n| n > 0).count();
     assert!(
-        fingers >= 2,
-        "at least two fingers touch the cylinder: {:?}",
+        fingers >= 3,
+        "thumb, index and middle touch the cylinder: {:?}",
         o.contacts
     );
 }

@@ -5,10 +5,11 @@
 //! per 240 Hz physics step, before [`Sim::step`], and writes the carrier and finger motor targets
 //! for the end of that step, with velocity feed-forward on the carriers.
 
-use super::model::{Hand, carrier_coords};
+use super::model::{Hand, carrier_coords, palm_rest_rotation};
+use super::spec::HandSpec;
 use crate::geometry::{MIN_JERK_PEAK_RATE, min_jerk};
 use crate::sim::Sim;
-use nalgebra::{Isometry3, Translation3, Vector3};
+use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use rapier3d::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -95,6 +96,30 @@ impl MinJerkSegment {
             * MIN_JERK_PEAK_RATE
             / self.duration) as f32
     }
+}
+
+/// Wrist pose for a top-down pinch of an object centred at `centre` (world, m): palm down,
+/// fingers along the world direction at `yaw` (rad) from +x, the object at the spec's
+/// `placements.pinch`. Raise it by `above` (m) for the pre-grasp.
+pub fn pinch_wrist(spec: &HandSpec, centre: Vector3<f32>, yaw: f32, above: f32) -> Isometry3<f32> {
+    let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw) * palm_rest_rotation();
+    let p = centre - rot * Vector3::from(spec.placements.pinch) + Vector3::new(0.0, 0.0, above);
+    Isometry3::from_parts(Translation3::from(p), rot)
+}
+
+/// Wrist pose for a side grasp of an object centred at `centre` (world, m): palm vertical and
+/// facing the horizontal direction at `yaw` (rad) from +x, thumb up, the object at the spec's
+/// `placements.side`. Back it off by `back` (m) against the approach for the pre-grasp.
+pub fn side_wrist(spec: &HandSpec, centre: Vector3<f32>, yaw: f32, back: f32) -> Isometry3<f32> {
+    let (s, c) = yaw.sin_cos();
+    let z = Vector3::new(c, s, 0.0);
+    let y = Vector3::new(0.0, 0.0, -1.0);
+    let x = y.cross(&z);
+    let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(
+        Matrix3::from_columns(&[x, y, z]),
+    ));
+    let p = centre - rot * Vector3::from(spec.placements.side) - z * back;
+    Isometry3::from_parts(Translation3::from(p), rot)
 }
 
 /// A finger posture family; `closure` ∈ [0, 1] blends its pre-shape into its closed shape.

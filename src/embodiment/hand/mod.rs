@@ -17,10 +17,11 @@ mod spec;
 
 pub use control::{
     HandControlConfig, HandController, MIN_SEGMENT_S, MinJerkSegment, Synergy, WristCommand,
+    pinch_wrist, side_wrist,
 };
 pub use model::{Hand, carrier_coords, palm_rest_rotation, wrist_from_coords};
 pub use spec::{
-    CarrierSpec, FINGER_NAMES, FingerCommon, FingerSpec, HandSpec, JointSpec, PalmSpec,
+    CarrierSpec, FINGER_NAMES, FingerCommon, FingerSpec, HandSpec, JointSpec, PalmSpec, Placements,
     SYNERGY_NAMES, SynergySpec,
 };
 

@@ -120,6 +120,16 @@ pub struct SynergySpec {
     pub closed: Vec<f32>,
 }
 
+/// Object placements in the hand frame, per grasp family.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Placements {
+    /// Object centre for a top-down pinch (m, hand frame).
+    pub pinch: [f32; 3],
+    /// Object centre for a side grasp (m, hand frame).
+    pub side: [f32; 3],
+}
+
 /// The whole hand. Load with [`HandSpec::load`] or take [`HandSpec::default`].
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -127,6 +137,7 @@ pub struct HandSpec {
     pub palm: PalmSpec,
     pub fingers_common: FingerCommon,
     pub carrier: CarrierSpec,
+    pub placements: Placements,
     pub fingers: Vec<FingerSpec>,
     pub synergies: BTreeMap<String, SynergySpec>,
 }
@@ -176,6 +187,10 @@ impl HandSpec {
             ));
         }
         let pos = |x: f32| x.is_finite() && x > 0.0;
+        let pl = &self.placements;
+        if !pl.pinch.iter().chain(&pl.side).all(|x| x.is_finite()) {
+            return Err("placements must be finite".to_string());
+        }
         let p = &self.palm;
         for (field, v) in [
             ("palm.length", p.length),
