@@ -20,6 +20,7 @@ struct Outcome {
     lifted_mm: f32,
     slip_mm: f32,
     contacts: [usize; 4],
+    grasping: bool,
     tilt_deg: f32,
     /// Retargeted gripper width while holding (m).
     width: f32,
@@ -122,6 +123,7 @@ fn run(obj: Obj, synergy: Synergy, grasp: Isometry3<f32>, pre: Isometry3<f32>) -
         lifted_mm: (o.translation().z - hh) * 1000.0,
         slip_mm: (rel - rel0.unwrap_or(rel)) * 1000.0,
         contacts: hand.contacts_with(&sim, oc),
+        grasping: hand.is_grasping(&sim, oc),
         tilt_deg: up.z.clamp(-1.0, 1.0).acos().to_degrees(),
     }
 }
@@ -145,6 +147,11 @@ fn assert_held(name: &str, o: &Outcome) {
         o.lifted_mm > 90.0,
         "{name}: object lifted only {:.1} mm of 100",
         o.lifted_mm
+    );
+    assert!(
+        o.grasping,
+        "{name}: no thumb-opposition contact: {:?}",
+        o.contacts
     );
     // Over the 1.7 s hold the object must not slide down out of the hand. The curling fingers
     // draw it a few mm towards the palm as the grasp settles (measured +1 to +3.5 mm), which

@@ -302,9 +302,9 @@ impl Hand {
         &self.colliders
     }
 
-    /// Bodies of finger `i` in spec order (empty for an unsimulated finger).
+    /// Bodies of finger `i` in spec order (empty for an unsimulated finger or a bad index).
     pub fn finger_bodies(&self, i: usize) -> &[RigidBodyHandle] {
-        &self.finger_bodies[i]
+        self.finger_bodies.get(i).map(Vec::as_slice).unwrap_or(&[])
     }
 
     pub(crate) fn carrier_handles(&self) -> &[MultibodyJointHandle; 6] {
@@ -486,6 +486,15 @@ impl Hand {
             out[slot] += n;
         }
         out
+    }
+}
+
+impl Hand {
+    /// An opposition grasp on `other`: the thumb and at least one other finger or the palm
+    /// touch it. Tasks can use it to tell a grasp from a push.
+    pub fn is_grasping(&self, sim: &Sim, other: ColliderHandle) -> bool {
+        let c = self.contacts_with(sim, other);
+        c[0] > 0 && (c[1] + c[2] + c[3]) > 0
     }
 }
 
