@@ -219,12 +219,14 @@ fn gripper_keypoints_round_trip_to_the_tcp_pose() {
         Translation3::new(0.5, 0.1, 0.2),
         UnitQuaternion::from_euler_angles(3.0, 0.2, -0.7),
     );
-    let w = 0.05;
-    let left = (tcp * nalgebra::Point3::new(0.0, w / 2.0, 0.0)).coords;
-    let right = (tcp * nalgebra::Point3::new(0.0, -w / 2.0, 0.0)).coords;
-    let kp = GripperKeypoints::new(&tcp, left, right);
-    let p = kp.to_proprio().unwrap();
-    assert!((p.position() - tcp.translation.vector).norm() < 1e-6);
-    assert!(p.rotation().angle_to(&tcp.rotation) < 1e-4);
-    assert!((p.width - w).abs() < 1e-6);
+    // Open, half open and fully closed (all three tip points coincide).
+    for w in [0.08, 0.05, 0.0] {
+        let left = (tcp * nalgebra::Point3::new(0.0, w / 2.0, 0.0)).coords;
+        let right = (tcp * nalgebra::Point3::new(0.0, -w / 2.0, 0.0)).coords;
+        let kp = GripperKeypoints::new(&tcp, left, right);
+        let p = kp.to_proprio().unwrap();
+        assert!((p.position() - tcp.translation.vector).norm() < 1e-6);
+        assert!(p.rotation().angle_to(&tcp.rotation) < 1e-4, "width {w}");
+        assert!((p.width - w).abs() < 1e-6);
+    }
 }

@@ -136,19 +136,31 @@ impl HandKeypoints {
 /// from `franka_hand.xacro` (notes/physics.md §3).
 pub const PANDA_TCP_OFFSET: f32 = 0.1034;
 
-/// The Panda gripper's keypoint set `[4]`: left fingertip (+y of the TCP frame), right
-/// fingertip, the TCP, and the hand point `PANDA_TCP_OFFSET` behind the TCP. The fourth point is
-/// there because the first three are collinear, and a Kabsch fit needs a point off that line.
+/// Offset (m) along the TCP x axis of the fifth gripper keypoint, on the side of the hand body.
+pub const PANDA_HAND_SIDE_OFFSET: f32 = 0.05;
+
+/// The Panda gripper's keypoint set `[5]`: left fingertip (+y of the TCP frame), right
+/// fingertip, the TCP, the hand point `PANDA_TCP_OFFSET` behind the TCP, and a point on the
+/// side of the hand body `PANDA_HAND_SIDE_OFFSET` along the TCP x axis from the hand point.
+/// The last two are there because the first three are collinear (and coincide when the
+/// gripper is closed), and a Kabsch fit needs points off that line.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct GripperKeypoints(pub [Vector3<f32>; 4]);
+pub struct GripperKeypoints(pub [Vector3<f32>; 5]);
 
 impl GripperKeypoints {
     /// From the two fingertip positions and the TCP pose (the Panda module supplies them).
     pub fn new(tcp: &Isometry3<f32>, left_tip: Vector3<f32>, right_tip: Vector3<f32>) -> Self {
-        let hand = tcp
-            .transform_point(&nalgebra::Point3::new(0.0, 0.0, -PANDA_TCP_OFFSET))
-            .coords;
-        Self([left_tip, right_tip, tcp.translation.vector, hand])
+        let at = |x: f32, z: f32| {
+            tcp.transform_point(&nalgebra::Point3::new(x, 0.0, z))
+                .coords
+        };
+        Self([
+            left_tip,
+            right_tip,
+            tcp.translation.vector,
+            at(0.0, -PANDA_TCP_OFFSET),
+            at(PANDA_HAND_SIDE_OFFSET, -PANDA_TCP_OFFSET),
+        ])
     }
 
     /// The set in the TCP frame for an opening `width` (m).
@@ -158,13 +170,14 @@ impl GripperKeypoints {
             Vector3::new(0.0, -width / 2.0, 0.0),
             Vector3::zeros(),
             Vector3::new(0.0, 0.0, -PANDA_TCP_OFFSET),
+            Vector3::new(PANDA_HAND_SIDE_OFFSET, 0.0, -PANDA_TCP_OFFSET),
         ])
     }
 
     /// Back to the unified representation by Kabsch (the point-policy baseline's inverse map):
     /// position = fingertip midpoint, width = fingertip distance.
     pub fn to_proprio(&self) -> Result<Proprio, KabschError> {
-        let [l, r, _, _] = self.0;
+        let [l, r, ..] = self.0;
         let width = (l - r).norm();
         let fit = kabsch(&Self::canonical(width).0, &self.0)?;
         Ok(Proprio::new((l + r) / 2.0, &fit.rotation, width))
