@@ -5,7 +5,7 @@
 //! per 240 Hz physics step, before [`Sim::step`], and writes the carrier and finger motor targets
 //! for the end of that step, with velocity feed-forward on the carriers.
 
-use super::model::{Hand, carrier_coords, palm_rest_rotation};
+use super::model::{Hand, carrier_axis, carrier_coords, palm_rest_rotation};
 use super::spec::HandSpec;
 use crate::geometry::{MIN_JERK_PEAK_RATE, min_jerk};
 use crate::sim::Sim;
@@ -286,11 +286,7 @@ impl HandController {
         let c1 = [c1[0], c1[1], c1z, c1[3], c1[4], c1[5]];
         let w = &mut sim.world;
         for (k, h) in hand.carrier_handles().iter().enumerate() {
-            let axis = if k < 3 {
-                JointAxis::LinX
-            } else {
-                JointAxis::AngX
-            };
+            let axis = carrier_axis(k).1;
             if let Some((mb, link)) = w.multibody_joints.get_mut(*h)
                 && let Some(l) = mb.link_mut(link)
                 && let Some(m) = l.joint.data.motor(axis).copied()

@@ -49,7 +49,7 @@ pub fn wrist_from_coords(c: &[f32; 6]) -> Isometry3<f32> {
 pub struct Hand {
     spec: HandSpec,
     root: RigidBodyHandle,
-    /// x, y, z, yaw, pitch, roll.
+    /// Joint of each carrier coordinate x, y, z (one 3-DoF joint), yaw, pitch, roll.
     carriers: [MultibodyJointHandle; 6],
     palm: RigidBodyHandle,
     /// One per simulated finger DoF, in DoF order.
@@ -94,14 +94,16 @@ impl Hand {
                     .can_sleep(false),
             )
         };
-        let lin = |axis: rapier3d::math::Vector| -> GenericJoint {
-            PrismaticJointBuilder::new(axis)
-                .motor_model(MotorModel::AccelerationBased)
-                .motor_position(0.0, kp, kd)
-                .motor_max_force(c.max_force)
-                .build()
-                .into()
-        };
+        // x, y, z in one 3-DoF joint: one link fewer per axis in the dense multibody mass
+        // matrix, which dominates the step cost.
+        let mut lin = GenericJointBuilder::new(JointAxesMask::ANG_AXES);
+        for axis in [JointAxis::LinX, JointAxis::LinY, JointAxis::LinZ] {
+            lin = lin
+                .motor_model(axis, MotorModel::AccelerationBased)
+                .motor_position(axis, 0.0, kp, kd)
+                .motor_max_force(axis, c.max_force);
+        }
+        let lin = lin.build();
         let ang = |axis: rapier3d::math::Vector| -> GenericJoint {
             RevoluteJointBuilder::new(axis)
                 .motor_model(MotorModel::AccelerationBased)
@@ -111,9 +113,7 @@ impl Hand {
                 .into()
         };
         let mut joints: Vec<GenericJoint> = vec![
-            lin(rapier3d::math::Vector::X),
-            lin(rapier3d::math::Vector::Y),
-            lin(rapier3d::math::Vector::Z),
+            lin,
             ang(rapier3d::math::Vector::Z),
             ang(rapier3d::math::Vector::Y),
         ];
@@ -142,13 +142,15 @@ impl Hand {
         let mut carriers = Vec::with_capacity(6);
         let mut all_bodies = vec![root];
         for (k, j) in joints.into_iter().enumerate() {
-            let child = if k == 5 { palm } else { carrier_body(w) };
+            let child = if k == 3 { palm } else { carrier_body(w) };
             all_bodies.push(child);
             let h = w
                 .multibody_joints
                 .insert(parent, child, j, true)
                 .ok_or(HandError::Build("carrier joint rejected by rapier"))?;
-            carriers.push(h);
+            // The translation joint carries three coordinates.
+            let n = if k == 0 { 3 } else { 1 };
+            carriers.extend(std::iter::repeat_n(h, n));
             parent = child;
         }
 
@@ -324,7 +326,7 @@ impl Hand {
     pub fn carrier_state(&self, sim: &Sim) -> [f32; 6] {
         let mut out = [0.0; 6];
         for (o, (k, h)) in out.iter_mut().zip(self.carriers.iter().enumerate()) {
-            *o = joint_coord(sim, *h, if k < 3 { 0 } else { 3 });
+            *o = joint_coord(sim, *h, carrier_axis(k).0);
         }
         out
     }
@@ -364,7 +366,7 @@ impl Hand {
             .iter()
             .zip(coords)
             .enumerate()
-            .map(|(k, (h, c))| (*h, if k < 3 { 0 } else { 3 }, c))
+            .map(|(k, (h, c))| (*h, carrier_axis(k).0, c))
             .chain(
                 self.finger_joints
                     .iter()
@@ -392,13 +394,16 @@ impl Hand {
             let l = mb
                 .link_mut(*link)
                 .ok_or(HandError::Build("hand link missing"))?;
-            let dof = l.assembly_id();
+            // Free coordinates of a joint are numbered from its first DoF: the translation
+            // joint's x, y, z are DoFs 0, 1, 2; a revolute joint's angle is its DoF 0.
+            let dof = l.assembly_id() + if *axis < 3 { *axis } else { 0 };
             disp[dof] = value - l.joint.coords()[*axis];
-            let jaxis = if *axis == 0 {
-                JointAxis::LinX
-            } else {
-                JointAxis::AngX
-            };
+            let jaxis = [
+                JointAxis::LinX,
+                JointAxis::LinY,
+                JointAxis::LinZ,
+                JointAxis::AngX,
+            ][*axis];
             let m = l.joint.data.motor(jaxis).copied();
             if let Some(m) = m {
                 l.joint
@@ -495,6 +500,16 @@ impl Hand {
     pub fn is_grasping(&self, sim: &Sim, other: ColliderHandle) -> bool {
         let c = self.contacts_with(sim, other);
         c[0] > 0 && (c[1] + c[2] + c[3]) > 0
+    }
+}
+
+/// Coordinate index and motor axis of carrier coordinate `k` (x, y, z, yaw, pitch, roll).
+pub(crate) fn carrier_axis(k: usize) -> (usize, JointAxis) {
+    match k {
+        0 => (0, JointAxis::LinX),
+        1 => (1, JointAxis::LinY),
+        2 => (2, JointAxis::LinZ),
+        _ => (3, JointAxis::AngX),
     }
 }
 
