@@ -1,5 +1,10 @@
 //! The hand as rapier bodies: one multibody from a fixed root through six motorised carrier DoFs
-//! (x, y, z, yaw, pitch, roll) to the palm, and from the palm to the finger phalanges.
+//! (x, y, z in one 3-DoF prismatic joint, then yaw, pitch, roll revolute joints) to the palm,
+//! and from the palm to the finger phalanges.
+//!
+//! Cost: the step is dominated by rapier's dense multibody mass matrix (≈ 50 % of a pick
+//! episode's profile, plus ≈ 15 % LU solves), which grows with links × DoFs²; the hand has
+//! 14 links and 16 DoFs.
 //!
 //! Why a fixed root and carriers: a kinematic multibody root is overwritten by the step
 //! (notes/physics.md, pitfall b). Why one multibody: the carrier, palm and fingers then solve
