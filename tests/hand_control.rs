@@ -176,3 +176,83 @@ fn commands_with_nan_closure_or_offset_are_harmless() {
             .all(|x| x.is_finite())
     );
 }
+
+#[test]
+fn tremor_has_the_requested_rms_and_band() {
+    use rand::SeedableRng;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+    let tr = Tremor::new(3.0, &mut rng);
+    let n = 24_000;
+    let ms: f64 = (0..n)
+        .map(|i| tr.offset_at(i as f64 / 2400.0).norm_squared() as f64)
+        .sum::<f64>()
+        / n as f64;
+    let rms_mm = ms.sqrt() * 1e3;
+    println!("tremor: requested 3 mm rms, measured {rms_mm:.3} mm over 10 s");
+    assert!((rms_mm - 3.0).abs() < 0.15, "tremor rms {rms_mm} mm");
+    // Same seed, same tremor; zero amplitude, no tremor.
+    let again = Tremor::new(3.0, &mut rand_chacha::ChaCha8Rng::seed_from_u64(4));
+    assert_eq!(tr, again);
+    let none = Tremor::new(0.0, &mut rng);
+    assert_eq!(none.offset_at(0.37), Vector3::zeros());
+}
+
+#[test]
+fn overshoot_plan_passes_the_target_and_comes_back() {
+    let from = top_down([0.3, 0.0, 0.2]);
+    let to = top_down([0.5, 0.0, 0.2]);
+    let plan = MinJerkSegment::overshoot(from, to, 0.0, 0.03, 1.0, 3.0);
+    assert_eq!(plan.len(), 2);
+    assert!((plan[0].to.translation.x - 0.53).abs() < 1e-6);
+    assert_eq!(plan[1].start, plan[0].end());
+    assert_eq!(plan[1].to, to);
+
+    // The controller follows the plan: the wrist passes x = 0.52 and ends at the target.
+    let mut sim = Sim::new(SimConfig::default());
+    let hand = Hand::build(&mut sim, &HandSpec::default(), &from, None).unwrap();
+    let mut ctl = HandController::new(&hand, &sim, HandControlConfig::default());
+    ctl.follow(plan);
+    let mut max_x: f32 = 0.0;
+    while !ctl.segment_done(sim.time() - 0.3) {
+        ctl.apply(&mut sim, &hand);
+        sim.step();
+        max_x = max_x.max(hand.wrist_pose(&sim).translation.x);
+    }
+    let end = hand.wrist_pose(&sim).translation.vector;
+    println!(
+        "overshoot 3 cm: wrist peaked at x = {max_x:.4}, ended at {:.4}",
+        end.x
+    );
+    assert!(max_x > 0.525, "peak x {max_x}");
+    assert!((end - to.translation.vector).norm() < 1e-3);
+}
+
+#[test]
+fn chained_plan_with_a_hesitation_holds_in_between() {
+    let a = top_down([0.3, 0.0, 0.2]);
+    let b = top_down([0.4, 0.1, 0.2]);
+    let c = top_down([0.5, 0.0, 0.25]);
+    let mut plan = MinJerkSegment::chain(a, 0.0, &[(b, 1.0)], 3.0);
+    let pause = MinJerkSegment::hold_for(b, plan[0].end(), 0.4);
+    plan.push(pause);
+    plan.extend(MinJerkSegment::chain(b, pause.end(), &[(c, 1.0)], 3.0));
+    let mut sim = Sim::new(SimConfig::default());
+    let hand = Hand::build(&mut sim, &HandSpec::default(), &a, None).unwrap();
+    let mut ctl = HandController::new(&hand, &sim, HandControlConfig::default());
+    ctl.follow(plan.clone());
+    let mid_pause = pause.start + 0.3;
+    let mut at_pause = None;
+    while !ctl.segment_done(sim.time() - 0.2) {
+        ctl.apply(&mut sim, &hand);
+        sim.step();
+        if at_pause.is_none() && sim.time() >= mid_pause {
+            at_pause = Some(hand.wrist_pose(&sim).translation.vector);
+        }
+    }
+    let p = at_pause.unwrap();
+    assert!(
+        (p - b.translation.vector).norm() < 1e-3,
+        "during the pause the wrist is at b: {p:?}"
+    );
+    assert!((hand.wrist_pose(&sim).translation.vector - c.translation.vector).norm() < 1e-3);
+}

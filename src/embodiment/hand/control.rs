@@ -7,6 +7,7 @@
 
 use super::model::{Hand, carrier_axis, carrier_coords, palm_rest_rotation};
 use super::spec::HandSpec;
+use super::style::Tremor;
 use crate::geometry::{MIN_JERK_PEAK_RATE, min_jerk};
 use crate::sim::Sim;
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
@@ -62,6 +63,58 @@ impl MinJerkSegment {
     /// A segment that holds `pose` from `start` on.
     pub fn hold(pose: Isometry3<f32>, start: f64) -> Self {
         Self::new(pose, pose, start, MIN_SEGMENT_S)
+    }
+
+    /// A pause: holds `pose` from `start` for `duration` s (the style gap's hesitation).
+    pub fn hold_for(pose: Isometry3<f32>, start: f64, duration: f64) -> Self {
+        Self::new(pose, pose, start, duration)
+    }
+
+    /// Back-to-back segments from `from` through `waypoints` (pose, peak speed in m/s), each
+    /// starting when the previous one ends.
+    pub fn chain(
+        from: Isometry3<f32>,
+        start: f64,
+        waypoints: &[(Isometry3<f32>, f32)],
+        peak_ang_speed: f32,
+    ) -> Vec<Self> {
+        let mut out = Vec::with_capacity(waypoints.len());
+        let (mut at, mut t) = (from, start);
+        for (pose, v) in waypoints {
+            let s = Self::with_peak_speed(at, *pose, t, *v, peak_ang_speed);
+            t = s.end();
+            at = *pose;
+            out.push(s);
+        }
+        out
+    }
+
+    /// A reach that overshoots `to` by `overshoot` m along the reach direction, then corrects
+    /// back at 30 % of the peak speed (late human corrections are slower): two segments.
+    /// A zero-length reach or overshoot gives the plain reach.
+    pub fn overshoot(
+        from: Isometry3<f32>,
+        to: Isometry3<f32>,
+        start: f64,
+        overshoot: f32,
+        peak_speed: f32,
+        peak_ang_speed: f32,
+    ) -> Vec<Self> {
+        let d = to.translation.vector - from.translation.vector;
+        if !(overshoot.is_finite() && overshoot > 0.0) || d.norm() < 1e-6 {
+            return vec![Self::with_peak_speed(
+                from,
+                to,
+                start,
+                peak_speed,
+                peak_ang_speed,
+            )];
+        }
+        let mut past = to;
+        past.translation.vector += d.normalize() * overshoot;
+        let first = Self::with_peak_speed(from, past, start, peak_speed, peak_ang_speed);
+        let back = Self::with_peak_speed(past, to, first.end(), 0.3 * peak_speed, peak_ang_speed);
+        vec![first, back]
     }
 
     pub fn end(&self) -> f64 {
@@ -198,11 +251,14 @@ impl Default for HandControlConfig {
 #[derive(Clone, Debug)]
 pub struct HandController {
     config: HandControlConfig,
-    segment: MinJerkSegment,
+    /// Segments by start time; never empty. The active one is the last that has started.
+    plan: Vec<MinJerkSegment>,
     synergy: Synergy,
     closure: f32,
-    /// Additive wrist offset (m), e.g. tremor from the embodiment gap's style knob.
+    /// Constant additive wrist offset (m).
     offset: Vector3<f32>,
+    /// Time-varying additive wrist offset: the style gap's tremor.
+    tremor: Option<Tremor>,
     last_coords: Option<[f32; 6]>,
 }
 
@@ -211,10 +267,11 @@ impl HandController {
     pub fn new(hand: &Hand, sim: &Sim, config: HandControlConfig) -> Self {
         Self {
             config,
-            segment: MinJerkSegment::hold(hand.wrist_pose(sim), sim.time()),
+            plan: vec![MinJerkSegment::hold(hand.wrist_pose(sim), sim.time())],
             synergy: Synergy::Open,
             closure: 0.0,
             offset: Vector3::zeros(),
+            tremor: None,
             last_coords: Some(hand.carrier_state(sim)),
         }
     }
@@ -229,16 +286,16 @@ impl HandController {
         match wrist {
             WristCommand::Keep => {}
             WristCommand::MoveTo { pose, peak_speed } => {
-                let from = self.segment.pose_at(now);
-                self.segment = MinJerkSegment::with_peak_speed(
+                let from = self.active(now).pose_at(now);
+                self.plan = vec![MinJerkSegment::with_peak_speed(
                     from,
                     pose,
                     now,
                     peak_speed,
                     self.config.peak_ang_speed,
-                );
+                )];
             }
-            WristCommand::Segment(s) => self.segment = s,
+            WristCommand::Segment(s) => self.plan = vec![s],
         }
         self.synergy = synergy;
         self.closure = if closure.is_nan() {
@@ -255,19 +312,51 @@ impl HandController {
         }
     }
 
+    /// Follow a whole plan (e.g. from [`MinJerkSegment::chain`] or
+    /// [`MinJerkSegment::overshoot`]); segments are sorted by start. An empty plan is ignored.
+    pub fn follow(&mut self, mut plan: Vec<MinJerkSegment>) {
+        if plan.is_empty() {
+            return;
+        }
+        plan.sort_by(|a, b| a.start.total_cmp(&b.start));
+        self.plan = plan;
+    }
+
+    /// Add tremor to the wrist (or remove it with `None`).
+    pub fn set_tremor(&mut self, tremor: Option<Tremor>) {
+        self.tremor = tremor;
+    }
+
+    /// The last segment of the plan.
     pub fn segment(&self) -> &MinJerkSegment {
-        &self.segment
+        self.plan.last().unwrap_or(&self.plan[0])
     }
 
-    /// True once the current segment has ended at sim time `now`.
+    /// The whole plan.
+    pub fn plan(&self) -> &[MinJerkSegment] {
+        &self.plan
+    }
+
+    fn active(&self, t: f64) -> &MinJerkSegment {
+        self.plan
+            .iter()
+            .rev()
+            .find(|s| s.start <= t)
+            .unwrap_or(&self.plan[0])
+    }
+
+    /// True once the whole plan has ended at sim time `now`.
     pub fn segment_done(&self, now: f64) -> bool {
-        now >= self.segment.end()
+        now >= self.segment().end()
     }
 
-    /// The commanded wrist pose at `t`, offset included.
+    /// The commanded wrist pose at `t`, offset and tremor included.
     pub fn target_at(&self, t: f64) -> Isometry3<f32> {
-        let mut p = self.segment.pose_at(t);
+        let mut p = self.active(t).pose_at(t);
         p.translation.vector += self.offset;
+        if let Some(tr) = &self.tremor {
+            p.translation.vector += tr.offset_at(t);
+        }
         p
     }
 

@@ -7,13 +7,17 @@
 //!
 //! - [`HandSpec`]: geometry, joints, gains and synergies as data, with plain-nalgebra FK;
 //! - [`Hand`]: the rapier bodies and joints in one [`crate::sim::Sim`];
-//! - [`HandController`]: minimum-jerk wrist segments and synergy fingers.
+//! - [`HandController`]: minimum-jerk wrist plans and synergy fingers, with [`pinch_wrist`] and
+//!   [`side_wrist`] to aim the wrist at an object;
+//! - [`Tremor`] and the [`MinJerkSegment`] plan builders (`hold_for`, `chain`, `overshoot`):
+//!   the style knobs of the embodiment gap as wrist motion.
 //!
 //! Hand frame: x distal, z palmar, y = z × x (ulnar for a right hand).
 
 mod control;
 mod model;
 mod spec;
+mod style;
 
 pub use control::{
     HandControlConfig, HandController, MIN_SEGMENT_S, MinJerkSegment, Synergy, WristCommand,
@@ -24,6 +28,7 @@ pub use spec::{
     CarrierSpec, FINGER_NAMES, FingerCommon, FingerSpec, HandSpec, JointSpec, PalmSpec, Placements,
     SYNERGY_NAMES, SynergySpec,
 };
+pub use style::{TREMOR_BAND_HZ, Tremor};
 
 /// What can go wrong building or loading the hand.
 #[derive(Debug, thiserror::Error)]
