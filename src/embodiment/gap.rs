@@ -104,8 +104,9 @@ pub struct StyleGap {
     /// Overshoot past a waypoint before correcting (m, range [0, 0.1]). 3 cm at g = 1, the size
     /// of fast human reaches that are corrected late.
     pub overshoot_m: f32,
-    /// Wrist tremor amplitude (mm, range [0, 10]). Physiological tremor is ≲ 1 mm; 3 mm at
-    /// g = 1 stands for a fatigued or hurried demonstrator.
+    /// Wrist tremor, RMS displacement at 8–12 Hz (mm, range [0, 10]; see
+    /// `hand::Tremor`). Physiological tremor is ≲ 1 mm; 3 mm at g = 1 stands for a fatigued or
+    /// hurried demonstrator.
     pub tremor_mm: f32,
 }
 

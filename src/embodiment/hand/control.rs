@@ -367,12 +367,11 @@ impl HandController {
         let mut c0 = carrier_coords(&self.target_at(t), self.last_coords.as_ref());
         let c1 = carrier_coords(&self.target_at(t + dt), Some(&c0));
         self.last_coords = Some(c0);
+        let vel: [f32; 6] = std::array::from_fn(|k| (c1[k] - c0[k]) / dt as f32);
         // Gravity compensation for the AccelerationBased z servo: its steady-state error under
         // gravity is g/ω², so aim that much higher.
-        let w = 2.0 * std::f32::consts::PI * hand.spec().carrier.frequency_hz;
-        c0[2] += sim.config().gravity / (w * w);
-        let c1z = c1[2] + sim.config().gravity / (w * w);
-        let c1 = [c1[0], c1[1], c1z, c1[3], c1[4], c1[5]];
+        let omega = 2.0 * std::f32::consts::PI * hand.spec().carrier.frequency_hz;
+        c0[2] += sim.config().gravity / (omega * omega);
         let w = &mut sim.world;
         for (k, h) in hand.carrier_handles().iter().enumerate() {
             let axis = carrier_axis(k).1;
@@ -380,10 +379,9 @@ impl HandController {
                 && let Some(l) = mb.link_mut(link)
                 && let Some(m) = l.joint.data.motor(axis).copied()
             {
-                let vel = (c1[k] - c0[k]) / dt as f32;
                 l.joint
                     .data
-                    .set_motor(axis, c0[k], vel, m.stiffness, m.damping);
+                    .set_motor(axis, c0[k], vel[k], m.stiffness, m.damping);
             }
         }
         let targets = hand
