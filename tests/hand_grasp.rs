@@ -53,6 +53,17 @@ fn add_object(sim: &mut Sim, obj: Obj, xy: [f32; 2]) -> (RigidBodyHandle, Collid
 
 /// Approach (from `pre` to `grasp`), close `synergy` over 0.5 s, lift 10 cm, hold 1 s.
 fn run(obj: Obj, synergy: Synergy, grasp: Isometry3<f32>, pre: Isometry3<f32>) -> Outcome {
+    run_at(obj, synergy, grasp, pre, 0.5)
+}
+
+/// [`run`] with approach and lift peaking at `speed` m/s.
+fn run_at(
+    obj: Obj,
+    synergy: Synergy,
+    grasp: Isometry3<f32>,
+    pre: Isometry3<f32>,
+    speed: f32,
+) -> Outcome {
     let mut sim = Sim::new(SimConfig::default());
     let (ob, oc, hh) = add_object(&mut sim, obj, [0.5, 0.0]);
     let spec = HandSpec::default();
@@ -73,7 +84,7 @@ fn run(obj: Obj, synergy: Synergy, grasp: Isometry3<f32>, pre: Isometry3<f32>) -
                 (
                     WristCommand::MoveTo {
                         pose: grasp,
-                        peak_speed: 0.5,
+                        peak_speed: speed,
                     },
                     0.0,
                 )
@@ -85,7 +96,7 @@ fn run(obj: Obj, synergy: Synergy, grasp: Isometry3<f32>, pre: Isometry3<f32>) -
                 (
                     WristCommand::MoveTo {
                         pose: lift,
-                        peak_speed: 0.5,
+                        peak_speed: speed,
                     },
                     1.0,
                 )
@@ -319,4 +330,18 @@ fn flat_hand_pushes_a_box_along_the_table() {
     assert!(p.x - 0.5 > 0.07, "box pushed only {:.3} m", p.x - 0.5);
     assert!(p.y.abs() < 0.02, "box drifted {:.3} m sideways", p.y);
     assert!(tilt < 10.0, "box tipped {tilt}°");
+}
+
+#[test]
+fn box_pinch_holds_through_a_1_m_per_s_lift() {
+    // Human speed: approach and lift peak at 1 m/s. The 10 cm lift then takes 0.19 s and peaks
+    // at 5.77·L/T² ≈ 16 m/s² (1.7 g) of acceleration, on a box held by friction alone.
+    let spec = HandSpec::default();
+    let c = Vector3::new(0.5, 0.0, 0.025);
+    let (grasp, pre) = (
+        pinch_wrist(&spec, c, 0.0, 0.0),
+        pinch_wrist(&spec, c, 0.0, 0.08),
+    );
+    let o = run_at(Obj::Box5, Synergy::Pinch, grasp, pre, 1.0);
+    assert_held("box pinch, 1 m/s lift", &o);
 }
