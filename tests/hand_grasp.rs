@@ -345,3 +345,52 @@ fn box_pinch_holds_through_a_1_m_per_s_lift() {
     let o = run_at(Obj::Box5, Synergy::Pinch, grasp, pre, 1.0);
     assert_held("box pinch, 1 m/s lift", &o);
 }
+
+#[test]
+fn side_grasp_and_egg_pinch_tolerate_placement_error() {
+    // ±1 cm along the fingers and across them, and an arbitrary approach direction.
+    let offsets = [
+        (-0.01, 0.0, 0.0),
+        (0.01, 0.0, 0.0),
+        (0.0, -0.01, 0.0),
+        (0.0, 0.01, 0.0),
+        (0.0, 0.0, 2.5),
+    ];
+    let mut failures = Vec::new();
+    for (dx, dy, yaw) in offsets {
+        let mut spec = HandSpec::default();
+        spec.placements.side[0] += dx;
+        spec.placements.side[1] += dy;
+        spec.placements.pinch[0] += dx;
+        spec.placements.pinch[1] += dy;
+        let bottle = Vector3::new(0.5, 0.0, 0.08);
+        let egg = Vector3::new(0.5, 0.0, 0.03);
+        for (name, o) in [
+            (
+                "cylinder side grasp",
+                run(
+                    Obj::Cylinder,
+                    Synergy::Lateral,
+                    side_wrist(&spec, bottle, yaw, 0.0),
+                    side_wrist(&spec, bottle, yaw, 0.06),
+                ),
+            ),
+            (
+                "egg pinch",
+                run(
+                    Obj::Egg,
+                    Synergy::Pinch,
+                    pinch_wrist(&spec, egg, yaw, 0.0),
+                    pinch_wrist(&spec, egg, yaw, 0.08),
+                ),
+            ),
+        ] {
+            let label = format!("{name} dx {dx:+} dy {dy:+} yaw {yaw}");
+            report(&label, &o);
+            if !(o.lifted_mm > 90.0 && o.slip_mm > -3.0 && o.slip_mm < 5.0 && o.grasping) {
+                failures.push(label);
+            }
+        }
+    }
+    assert!(failures.is_empty(), "dropped: {failures:?}");
+}
