@@ -1,5 +1,10 @@
 //! The hand as rapier bodies: one multibody from a fixed root through six motorised carrier DoFs
-//! (x, y, z, yaw, pitch, roll) to the palm, and from the palm to the finger phalanges.
+//! (x, y, z in one 3-DoF prismatic joint, then yaw, pitch, roll revolute joints) to the palm,
+//! and from the palm to the finger phalanges.
+//!
+//! Cost: the step is dominated by rapier's dense multibody mass matrix (≈ 50 % of a pick
+//! episode's profile, plus ≈ 15 % LU solves), which grows with links × DoFs²; the hand has
+//! 14 links and 16 DoFs.
 //!
 //! Why a fixed root and carriers: a kinematic multibody root is overwritten by the step
 //! (notes/physics.md, pitfall b). Why one multibody: the carrier, palm and fingers then solve
@@ -49,7 +54,7 @@ pub fn wrist_from_coords(c: &[f32; 6]) -> Isometry3<f32> {
 pub struct Hand {
     spec: HandSpec,
     root: RigidBodyHandle,
-    /// x, y, z, yaw, pitch, roll.
+    /// Joint of each carrier coordinate x, y, z (one 3-DoF joint), yaw, pitch, roll.
     carriers: [MultibodyJointHandle; 6],
     palm: RigidBodyHandle,
     /// One per simulated finger DoF, in DoF order.
@@ -57,6 +62,8 @@ pub struct Hand {
     /// Bodies per finger (empty for unsimulated fingers), one per joint.
     finger_bodies: Vec<Vec<RigidBodyHandle>>,
     colliders: Vec<ColliderHandle>,
+    /// Every body of the hand, root first, in insertion order.
+    bodies: Vec<RigidBodyHandle>,
     mass: f32,
 }
 
@@ -92,14 +99,16 @@ impl Hand {
                     .can_sleep(false),
             )
         };
-        let lin = |axis: rapier3d::math::Vector| -> GenericJoint {
-            PrismaticJointBuilder::new(axis)
-                .motor_model(MotorModel::AccelerationBased)
-                .motor_position(0.0, kp, kd)
-                .motor_max_force(c.max_force)
-                .build()
-                .into()
-        };
+        // x, y, z in one 3-DoF joint: one link fewer per axis in the dense multibody mass
+        // matrix, which dominates the step cost.
+        let mut lin = GenericJointBuilder::new(JointAxesMask::ANG_AXES);
+        for axis in [JointAxis::LinX, JointAxis::LinY, JointAxis::LinZ] {
+            lin = lin
+                .motor_model(axis, MotorModel::AccelerationBased)
+                .motor_position(axis, 0.0, kp, kd)
+                .motor_max_force(axis, c.max_force);
+        }
+        let lin = lin.build();
         let ang = |axis: rapier3d::math::Vector| -> GenericJoint {
             RevoluteJointBuilder::new(axis)
                 .motor_model(MotorModel::AccelerationBased)
@@ -109,9 +118,7 @@ impl Hand {
                 .into()
         };
         let mut joints: Vec<GenericJoint> = vec![
-            lin(rapier3d::math::Vector::X),
-            lin(rapier3d::math::Vector::Y),
-            lin(rapier3d::math::Vector::Z),
+            lin,
             ang(rapier3d::math::Vector::Z),
             ang(rapier3d::math::Vector::Y),
         ];
@@ -125,24 +132,30 @@ impl Hand {
 
         let p = &spec.palm;
         let palm = w.insert_body(RigidBodyBuilder::dynamic().can_sleep(false));
-        let mut colliders = vec![w.colliders.insert_with_parent(
-            ColliderBuilder::cuboid(p.length / 2.0, p.breadth / 2.0, p.thickness / 2.0)
-                .translation(rapier3d::math::Vector::new(p.length / 2.0, 0.0, 0.0))
-                .mass(p.mass)
-                .friction(friction::GRIP),
-            palm,
-            &mut w.bodies,
-        )];
+        let mut colliders = vec![
+            w.colliders.insert_with_parent(
+                ColliderBuilder::cuboid(p.length / 2.0, p.breadth / 2.0, p.thickness / 2.0)
+                    .translation(rapier3d::math::Vector::new(p.length / 2.0, 0.0, 0.0))
+                    .mass(p.mass)
+                    .friction(friction::GRIP),
+                palm,
+                &mut w.bodies,
+            ),
+        ];
 
         let mut parent = root;
         let mut carriers = Vec::with_capacity(6);
+        let mut all_bodies = vec![root];
         for (k, j) in joints.into_iter().enumerate() {
-            let child = if k == 5 { palm } else { carrier_body(w) };
+            let child = if k == 3 { palm } else { carrier_body(w) };
+            all_bodies.push(child);
             let h = w
                 .multibody_joints
                 .insert(parent, child, j, true)
                 .ok_or(HandError::Build("carrier joint rejected by rapier"))?;
-            carriers.push(h);
+            // The translation joint carries three coordinates.
+            let n = if k == 0 { 3 } else { 1 };
+            carriers.extend(std::iter::repeat_n(h, n));
             parent = child;
         }
 
@@ -179,6 +192,7 @@ impl Hand {
                         ));
                     }
                     let body = w.insert_body(rb);
+                    all_bodies.push(body);
                     if j.length > 0.0 {
                         // The last phalanx's rounded end is the fingertip.
                         let seg = if i + 1 == n {
@@ -186,14 +200,16 @@ impl Hand {
                         } else {
                             j.length
                         };
-                        colliders.push(w.colliders.insert_with_parent(
-                            ColliderBuilder::capsule_x(seg / 2.0, j.radius)
-                                .translation(rapier3d::math::Vector::new(seg / 2.0, 0.0, 0.0))
-                                .density(fc.density)
-                                .friction(friction::GRIP),
-                            body,
-                            &mut w.bodies,
-                        ));
+                        colliders.push(
+                            w.colliders.insert_with_parent(
+                                ColliderBuilder::capsule_x(seg / 2.0, j.radius)
+                                    .translation(rapier3d::math::Vector::new(seg / 2.0, 0.0, 0.0))
+                                    .density(fc.density)
+                                    .friction(friction::GRIP),
+                                body,
+                                &mut w.bodies,
+                            ),
+                        );
                     }
                     let h = w
                         .multibody_joints
@@ -240,6 +256,7 @@ impl Hand {
             finger_joints,
             finger_bodies,
             colliders,
+            bodies: all_bodies,
             mass,
         };
         let default_dofs;
@@ -252,11 +269,22 @@ impl Hand {
                 &default_dofs
             }
         };
-        hand.teleport(sim, wrist, dofs)?;
+        if let Err(e) = hand.teleport(sim, wrist, dofs) {
+            hand.remove(sim);
+            return Err(e);
+        }
         if let Some(other) = hand.overlapping_collider(sim) {
+            hand.remove(sim);
             return Err(HandError::InitialOverlap(format!("{other:?}")));
         }
         Ok(hand)
+    }
+
+    /// Take the hand out of the sim (bodies, colliders and joints), e.g. to rebuild it elsewhere.
+    pub fn remove(self, sim: &mut Sim) {
+        for b in self.bodies.iter().rev() {
+            sim.world.remove_body(*b);
+        }
     }
 
     pub fn spec(&self) -> &HandSpec {
@@ -281,9 +309,9 @@ impl Hand {
         &self.colliders
     }
 
-    /// Bodies of finger `i` in spec order (empty for an unsimulated finger).
+    /// Bodies of finger `i` in spec order (empty for an unsimulated finger or a bad index).
     pub fn finger_bodies(&self, i: usize) -> &[RigidBodyHandle] {
-        &self.finger_bodies[i]
+        self.finger_bodies.get(i).map(Vec::as_slice).unwrap_or(&[])
     }
 
     pub(crate) fn carrier_handles(&self) -> &[MultibodyJointHandle; 6] {
@@ -303,7 +331,7 @@ impl Hand {
     pub fn carrier_state(&self, sim: &Sim) -> [f32; 6] {
         let mut out = [0.0; 6];
         for (o, (k, h)) in out.iter_mut().zip(self.carriers.iter().enumerate()) {
-            *o = joint_coord(sim, *h, if k < 3 { 0 } else { 3 });
+            *o = joint_coord(sim, *h, carrier_axis(k).0);
         }
         out
     }
@@ -343,7 +371,7 @@ impl Hand {
             .iter()
             .zip(coords)
             .enumerate()
-            .map(|(k, (h, c))| (*h, if k < 3 { 0 } else { 3 }, c))
+            .map(|(k, (h, c))| (*h, carrier_axis(k).0, c))
             .chain(
                 self.finger_joints
                     .iter()
@@ -371,13 +399,16 @@ impl Hand {
             let l = mb
                 .link_mut(*link)
                 .ok_or(HandError::Build("hand link missing"))?;
-            let dof = l.assembly_id();
+            // Free coordinates of a joint are numbered from its first DoF: the translation
+            // joint's x, y, z are DoFs 0, 1, 2; a revolute joint's angle is its DoF 0.
+            let dof = l.assembly_id() + if *axis < 3 { *axis } else { 0 };
             disp[dof] = value - l.joint.coords()[*axis];
-            let jaxis = if *axis == 0 {
-                JointAxis::LinX
-            } else {
-                JointAxis::AngX
-            };
+            let jaxis = [
+                JointAxis::LinX,
+                JointAxis::LinY,
+                JointAxis::LinZ,
+                JointAxis::AngX,
+            ][*axis];
             let m = l.joint.data.motor(jaxis).copied();
             if let Some(m) = m {
                 l.joint
@@ -465,6 +496,25 @@ impl Hand {
             out[slot] += n;
         }
         out
+    }
+}
+
+impl Hand {
+    /// An opposition grasp on `other`: the thumb and at least one other finger or the palm
+    /// touch it. Tasks can use it to tell a grasp from a push.
+    pub fn is_grasping(&self, sim: &Sim, other: ColliderHandle) -> bool {
+        let c = self.contacts_with(sim, other);
+        c[0] > 0 && (c[1] + c[2] + c[3]) > 0
+    }
+}
+
+/// Coordinate index and motor axis of carrier coordinate `k` (x, y, z, yaw, pitch, roll).
+pub(crate) fn carrier_axis(k: usize) -> (usize, JointAxis) {
+    match k {
+        0 => (0, JointAxis::LinX),
+        1 => (1, JointAxis::LinY),
+        2 => (2, JointAxis::LinZ),
+        _ => (3, JointAxis::AngX),
     }
 }
 

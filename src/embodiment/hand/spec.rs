@@ -120,6 +120,16 @@ pub struct SynergySpec {
     pub closed: Vec<f32>,
 }
 
+/// Object placements in the hand frame, per grasp family.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Placements {
+    /// Object centre for a top-down pinch (m, hand frame).
+    pub pinch: [f32; 3],
+    /// Object centre for a side grasp (m, hand frame).
+    pub side: [f32; 3],
+}
+
 /// The whole hand. Load with [`HandSpec::load`] or take [`HandSpec::default`].
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -127,15 +137,21 @@ pub struct HandSpec {
     pub palm: PalmSpec,
     pub fingers_common: FingerCommon,
     pub carrier: CarrierSpec,
+    pub placements: Placements,
     pub fingers: Vec<FingerSpec>,
     pub synergies: BTreeMap<String, SynergySpec>,
 }
 
 impl Default for HandSpec {
-    /// The embedded `embodiments/human_hand.toml` (a test checks that it parses and validates).
+    /// The embedded `embodiments/human_hand.toml` (a test checks that it parses and validates),
+    /// parsed once per process.
     fn default() -> Self {
-        Self::from_toml_str(DEFAULT_TOML, "embodiments/human_hand.toml (embedded)")
-            .unwrap_or_else(|e| panic!("the embedded hand spec is invalid: {e}"))
+        static SPEC: std::sync::OnceLock<HandSpec> = std::sync::OnceLock::new();
+        SPEC.get_or_init(|| {
+            Self::from_toml_str(DEFAULT_TOML, "embodiments/human_hand.toml (embedded)")
+                .unwrap_or_else(|e| panic!("the embedded hand spec is invalid: {e}"))
+        })
+        .clone()
     }
 }
 
@@ -166,9 +182,15 @@ impl HandSpec {
     fn validate(&self) -> Result<(), String> {
         let names: Vec<&str> = self.fingers.iter().map(|f| f.name.as_str()).collect();
         if names != FINGER_NAMES {
-            return Err(format!("fingers must be {FINGER_NAMES:?} in that order, got {names:?}"));
+            return Err(format!(
+                "fingers must be {FINGER_NAMES:?} in that order, got {names:?}"
+            ));
         }
         let pos = |x: f32| x.is_finite() && x > 0.0;
+        let pl = &self.placements;
+        if !pl.pinch.iter().chain(&pl.side).all(|x| x.is_finite()) {
+            return Err("placements must be finite".to_string());
+        }
         let p = &self.palm;
         for (field, v) in [
             ("palm.length", p.length),
@@ -224,9 +246,12 @@ impl HandSpec {
                 let [lo, hi] = j.range_deg;
                 let axis = Vector3::from(j.axis);
                 if !(lo.is_finite() && hi.is_finite() && lo < hi) {
-                    return Err(format!("{}.range_deg must be [lo, hi] with lo < hi", j.name));
+                    return Err(format!(
+                        "{}.range_deg must be [lo, hi] with lo < hi",
+                        j.name
+                    ));
                 }
-                if !(axis.norm() > 1e-6) {
+                if !axis.norm().is_finite() || axis.norm() <= 1e-6 {
                     return Err(format!("{}.axis must be a non-zero vector", j.name));
                 }
                 if !(j.length.is_finite() && j.length >= 0.0) {
@@ -286,7 +311,11 @@ impl HandSpec {
         for f in &self.fingers {
             if f.simulated() {
                 let n = f.joints.len();
-                out.push(dofs.get(k..k + n).map(<[f32]>::to_vec).unwrap_or(vec![0.0; n]));
+                out.push(
+                    dofs.get(k..k + n)
+                        .map(<[f32]>::to_vec)
+                        .unwrap_or(vec![0.0; n]),
+                );
                 k += n;
             } else {
                 out.push(Vec::new());
@@ -343,7 +372,11 @@ impl HandSpec {
     /// Synergy joint targets (rad) at `closure` ∈ [0, 1] (clamped; NaN counts as 0).
     pub fn synergy_targets(&self, name: &str, closure: f32) -> Option<Vec<f32>> {
         let s = self.synergies.get(name)?;
-        let c = if closure.is_nan() { 0.0 } else { closure.clamp(0.0, 1.0) };
+        let c = if closure.is_nan() {
+            0.0
+        } else {
+            closure.clamp(0.0, 1.0)
+        };
         Some(
             s.pre
                 .iter()
