@@ -7,6 +7,12 @@ fn main() {
         let r = run_human_expert(t.as_ref(), &gap, s).unwrap();
         let o = &r.observations;
         let minz = o.iter().map(|x| x.proprio.pos[2]).fold(1.0f32, f32::min);
-        println!("seed {s}: {} start {:.3?} end {:.3?} min grasp z {minz:.3} steps {}", r.success, o[0].keypoints[0], o.last().unwrap().keypoints[0], o.len());
+        println!(
+            "seed {s}: {} start {:.3?} end {:.3?} min grasp z {minz:.3} steps {}",
+            r.success,
+            o[0].keypoints[0],
+            o.last().unwrap().keypoints[0],
+            o.len()
+        );
     }
 }

@@ -9,6 +9,7 @@
 pub mod embodiment;
 pub mod expert;
 pub mod geometry;
+pub mod replay;
 pub mod rollout;
 pub mod sim;
 pub mod task;

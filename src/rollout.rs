@@ -2,12 +2,12 @@
 //! rollouts. It observes the unified state, sends one target per control step, and records.
 
 use crate::embodiment::Proprio;
-use crate::embodiment::panda::{
-    CartesianController, CartesianTarget, ControllerConfig, Panda, PandaModel,
-};
 use crate::embodiment::gap::Gap;
 use crate::embodiment::hand::{Hand, HandController, HandSpec, Synergy};
 use crate::embodiment::keypoints::HandKeypoints;
+use crate::embodiment::panda::{
+    CartesianController, CartesianTarget, ControllerConfig, Panda, PandaModel,
+};
 use crate::expert::Script;
 use crate::sim::{Sim, SimConfig};
 use crate::task::{self, SceneInstance, StartState, Task};
@@ -162,7 +162,9 @@ pub fn run_human_expert(
     gap: &Gap,
     seed: u64,
 ) -> Result<Recording, crate::embodiment::hand::HandError> {
-    use crate::expert::human::{HumanDriver, apply_gap, hand_control_config, mimic, wrist_for_grasp};
+    use crate::expert::human::{
+        HumanDriver, apply_gap, hand_control_config, mimic, wrist_for_grasp,
+    };
     let start = task.scene().draw_start(&mut episode_rng(seed, 0));
     let mut sim = Sim::new(SimConfig::default());
     let inst = task::scene::build(task.scene(), &start, &mut sim);
@@ -224,6 +226,7 @@ pub fn run_human_expert(
         observations.push(o);
         body_keypoints.push(k);
     }
+    smooth_proprio(&mut observations, HUMAN_SMOOTHING_HALF_WINDOW);
     let success = task.success(&sim, &inst);
     Ok(Recording {
         task: task.name().to_string(),
@@ -234,4 +237,34 @@ pub fn run_human_expert(
         body_keypoints,
         success,
     })
+}
+
+/// Half-width of the centred moving average applied to retargeted human trajectories.
+///
+/// Hand-video pipelines smooth pose estimates over time before retargeting (a HaMeR track is
+/// jittery frame to frame); without it, 5 mm of keypoint noise turns into ≈ 7° of wrist
+/// jitter per step, which no arm would be asked to follow. What survives the smoothing is the
+/// observation gap. ±2 steps = a 0.5 s window at 10 Hz.
+pub const HUMAN_SMOOTHING_HALF_WINDOW: usize = 2;
+
+/// Centred moving average of the proprio over ±`half` steps (shrinking at the ends), with the
+/// rotation re-projected onto a valid 6D rotation.
+pub fn smooth_proprio(obs: &mut [Observation], half: usize) {
+    if half == 0 || obs.len() < 2 {
+        return;
+    }
+    let raw: Vec<[f32; 10]> = obs.iter().map(|o| o.proprio.to_vec()).collect();
+    for (i, o) in obs.iter_mut().enumerate() {
+        let (lo, hi) = (i.saturating_sub(half), (i + half).min(raw.len() - 1));
+        let mut m = [0.0f32; 10];
+        for r in &raw[lo..=hi] {
+            for k in 0..10 {
+                m[k] += r[k];
+            }
+        }
+        let n = (hi - lo + 1) as f32;
+        m.iter_mut().for_each(|v| *v /= n);
+        let p = Proprio::from_slice(&m).expect("finite mean of finite proprios");
+        o.proprio = Proprio::new(p.position(), &p.rotation(), p.width);
+    }
 }

@@ -7,7 +7,9 @@
 //! flat-hand pushes, in-hand rolls) through [`crate::task::Task::human_variant`].
 
 use crate::embodiment::gap::Gap;
-use crate::embodiment::hand::{Hand, HandControlConfig, HandController, HandSpec, Synergy, WristCommand};
+use crate::embodiment::hand::{
+    Hand, HandControlConfig, HandController, HandSpec, Synergy, WristCommand,
+};
 use crate::embodiment::keypoints::HandKeypoints;
 use crate::embodiment::retarget::{Retargeter, hand_to_grasp};
 use crate::expert::Waypoint;
@@ -29,6 +31,9 @@ pub struct HumanWaypoint {
     /// the mismatch). Fingertip pushes: no (a human keeps the tips across the push, or the push
     /// veers off the plate's centre).
     pub rollable: bool,
+    /// The move works in contact with the scene (pushing, carrying near the table): humans
+    /// slow down there, so the gap's speed ratio applies only as its square root.
+    pub contact: bool,
 }
 
 /// Map a robot gripper opening (m) to a pinch closure: open at 8 cm, shut at 0.
@@ -47,29 +52,40 @@ pub fn mimic(plan: &[Waypoint]) -> Vec<HumanWaypoint> {
             min_duration: w.min_duration,
             dwell: w.dwell,
             rollable: true,
+            contact: w.tcp.translation.z < 0.05,
         })
         .collect()
 }
 
 /// Apply the task-independent knobs of `gap` to a human plan.
-pub fn apply_gap(plan: &[HumanWaypoint], gap: &Gap, rng: &mut dyn rand::RngCore) -> Vec<HumanWaypoint> {
+pub fn apply_gap(
+    plan: &[HumanWaypoint],
+    gap: &Gap,
+    rng: &mut dyn rand::RngCore,
+) -> Vec<HumanWaypoint> {
     let ratio = gap.speed.ratio as f64;
     // One wrist roll about the approach axis for the whole demo.
     let max_roll = (gap.grasp.wrist_offset_deg as f64).to_radians();
-    let roll = if max_roll > 0.0 { rng.random_range(-max_roll..=max_roll) } else { 0.0 };
+    let roll = if max_roll > 0.0 {
+        rng.random_range(-max_roll..=max_roll)
+    } else {
+        0.0
+    };
     let roll_q = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), roll);
     let beyond = gap.reach.beyond_m as f64;
     let n = plan.len();
     let mut out = Vec::with_capacity(n + 4);
     let mut prev_closure = 0.0;
-    let mut prev_z = f64::INFINITY;
+    let mut prev_contact = false;
     for (i, w) in plan.iter().enumerate() {
         let mut w = *w;
-        // Humans are fast in free space and more careful in contact with the table's objects:
-        // moves that stay within 5 cm of the table speed up by only √ratio.
-        let near_table = w.grasp.translation.z < 0.05 && prev_z < 0.05;
-        prev_z = w.grasp.translation.z;
-        let r = if near_table { ratio.sqrt() } else { ratio };
+        // Humans are fast in free space and more careful in contact with the scene.
+        let r = if w.contact && prev_contact {
+            ratio.sqrt()
+        } else {
+            ratio
+        };
+        prev_contact = w.contact;
         w.peak_speed *= r;
         w.min_duration /= r;
         w.dwell /= ratio;
@@ -92,11 +108,16 @@ pub fn apply_gap(plan: &[HumanWaypoint], gap: &Gap, rng: &mut dyn rand::RngCore)
         if let Some(last) = out.last() {
             let last: &HumanWaypoint = last;
             let travel = w.grasp.translation.vector - last.grasp.translation.vector;
-            // Only in free space (target ≥ 8 cm up): pushing or carrying, humans track closely.
-            let free = w.grasp.translation.z >= 0.08 && last.grasp.translation.z >= 0.08;
-            if gap.style.overshoot_m > 0.0 && free && travel.norm() > 0.08 && (w.closure - prev_closure).abs() < 0.25 {
+            // Only in free space: in contact (pushing, placing) humans track closely.
+            let free = !w.contact && !last.contact;
+            if gap.style.overshoot_m > 0.0
+                && free
+                && travel.norm() > 0.08
+                && (w.closure - prev_closure).abs() < 0.25
+            {
                 let mut over = w;
-                over.grasp.translation.vector += travel.normalize() * rng.random_range(0.0..=gap.style.overshoot_m as f64);
+                over.grasp.translation.vector +=
+                    travel.normalize() * rng.random_range(0.0..=gap.style.overshoot_m as f64);
                 over.dwell = 0.0;
                 out.push(over);
                 w.min_duration = 0.2;
@@ -132,8 +153,15 @@ struct Move {
 
 /// The wrist pose that puts the grasp frame at `grasp` with the fingers at `closure` of
 /// `synergy`: the grasp point moves in the hand as the fingers close.
-pub fn wrist_for_grasp(spec: &HandSpec, grasp: &Isometry3<f64>, synergy: Synergy, closure: f64) -> Isometry3<f32> {
-    let q = spec.synergy_targets(synergy.name(), closure as f32).unwrap_or_else(|| vec![0.0; spec.num_dofs()]);
+pub fn wrist_for_grasp(
+    spec: &HandSpec,
+    grasp: &Isometry3<f64>,
+    synergy: Synergy,
+    closure: f64,
+) -> Isometry3<f32> {
+    let q = spec
+        .synergy_targets(synergy.name(), closure as f32)
+        .unwrap_or_else(|| vec![0.0; spec.num_dofs()]);
     let kp = HandKeypoints::from_model(spec, &Isometry3::identity(), &q);
     let mid = (kp.thumb_tip() + kp.index_tip()) / 2.0;
     let grasp_in_wrist = Isometry3::from_parts(Translation3::from(mid), hand_to_grasp());
@@ -142,14 +170,27 @@ pub fn wrist_for_grasp(spec: &HandSpec, grasp: &Isometry3<f64>, synergy: Synergy
 
 /// The grasp frame the retargeting will report for a wrist pose with fingers at `closure` of
 /// `synergy` (the inverse of [`wrist_for_grasp`]).
-pub fn grasp_for_wrist(spec: &HandSpec, wrist: &Isometry3<f64>, synergy: Synergy, closure: f64) -> Isometry3<f64> {
+pub fn grasp_for_wrist(
+    spec: &HandSpec,
+    wrist: &Isometry3<f64>,
+    synergy: Synergy,
+    closure: f64,
+) -> Isometry3<f64> {
     let at_identity = wrist_for_grasp(spec, &Isometry3::identity(), synergy, closure).cast::<f64>();
     wrist * at_identity.inverse()
 }
 
 impl HumanDriver {
     /// Plan the moves from `start` (the grasp pose where the hand begins).
-    pub fn new(hand: Hand, ctrl: HandController, spec: HandSpec, start: (Isometry3<f64>, Synergy, f64), plan: &[HumanWaypoint], gap: &Gap, rng: &mut dyn rand::RngCore) -> Self {
+    pub fn new(
+        hand: Hand,
+        ctrl: HandController,
+        spec: HandSpec,
+        start: (Isometry3<f64>, Synergy, f64),
+        plan: &[HumanWaypoint],
+        gap: &Gap,
+        rng: &mut dyn rand::RngCore,
+    ) -> Self {
         let mut moves = Vec::new();
         let (mut at, mut syn, mut closure) = start;
         for w in plan {
@@ -161,18 +202,43 @@ impl HumanDriver {
             let ticks = ((duration * 10.0).ceil() as usize).max(1);
             // A synergy change happens at the start of the move, from an open hand.
             let closure_from = if w.synergy != syn { 0.0 } else { closure };
-            moves.push(Move { wrist: wrist_for_grasp(&spec, &w.grasp, w.synergy, w.closure), ticks, synergy: w.synergy, closure_from, closure_to: w.closure });
+            moves.push(Move {
+                wrist: wrist_for_grasp(&spec, &w.grasp, w.synergy, w.closure),
+                ticks,
+                synergy: w.synergy,
+                closure_from,
+                closure_to: w.closure,
+            });
             let dwell = (w.dwell * 10.0).round() as usize;
             if dwell > 0 {
-                moves.push(Move { wrist: wrist_for_grasp(&spec, &w.grasp, w.synergy, w.closure), ticks: dwell, synergy: w.synergy, closure_from: w.closure, closure_to: w.closure });
+                moves.push(Move {
+                    wrist: wrist_for_grasp(&spec, &w.grasp, w.synergy, w.closure),
+                    ticks: dwell,
+                    synergy: w.synergy,
+                    closure_from: w.closure,
+                    closure_to: w.closure,
+                });
             }
             at = w.grasp;
             syn = w.synergy;
             closure = w.closure;
         }
         let retarget = Retargeter::new(&spec);
-        let tremor_phase = [rng.random_range(0.0..6.3), rng.random_range(0.0..6.3), rng.random_range(0.0..6.3)];
-        Self { hand, ctrl, retarget, spec, moves, tick: 0, tremor_mm: gap.style.tremor_mm as f64, tremor_phase }
+        let tremor_phase = [
+            rng.random_range(0.0..6.3),
+            rng.random_range(0.0..6.3),
+            rng.random_range(0.0..6.3),
+        ];
+        Self {
+            hand,
+            ctrl,
+            retarget,
+            spec,
+            moves,
+            tick: 0,
+            tremor_mm: gap.style.tremor_mm as f64,
+            tremor_phase,
+        }
     }
 
     /// Number of 10 Hz control steps in the plan.
@@ -191,7 +257,11 @@ impl HumanDriver {
             let a = self.tremor_mm * 1e-3;
             let t = sim.time() * 2.0 * std::f64::consts::PI * 9.0;
             let ph = self.tremor_phase;
-            let o = Vector3::new((t + ph[0]).sin(), (1.1 * t + ph[1]).sin(), (0.9 * t + ph[2]).sin()) * a;
+            let o = Vector3::new(
+                (t + ph[0]).sin(),
+                (1.1 * t + ph[1]).sin(),
+                (0.9 * t + ph[2]).sin(),
+            ) * a;
             self.ctrl.set_offset(o.cast());
         }
         self.ctrl.apply(sim, &self.hand);
@@ -211,12 +281,18 @@ impl HumanDriver {
         let now = sim.time();
         let wrist = if k == 0 {
             let from = self.ctrl.target_at(now);
-            WristCommand::Segment(crate::embodiment::hand::MinJerkSegment::new(from, m.wrist, now, m.ticks as f64 / 10.0))
+            WristCommand::Segment(crate::embodiment::hand::MinJerkSegment::new(
+                from,
+                m.wrist,
+                now,
+                m.ticks as f64 / 10.0,
+            ))
         } else {
             WristCommand::Keep
         };
         let s = (k + 1) as f64 / m.ticks as f64;
-        let closure = m.closure_from + (m.closure_to - m.closure_from) * crate::trajectory::min_jerk(s);
+        let closure =
+            m.closure_from + (m.closure_to - m.closure_from) * crate::trajectory::min_jerk(s);
         self.ctrl.command(now, wrist, m.synergy, closure as f32);
         self.tick += 1;
         true
@@ -225,5 +301,8 @@ impl HumanDriver {
 
 /// Default controller settings for the human hand: human peak speeds up to 1.5 m/s.
 pub fn hand_control_config() -> HandControlConfig {
-    HandControlConfig { peak_speed: 1.0, peak_ang_speed: 4.0 }
+    HandControlConfig {
+        peak_speed: 1.0,
+        peak_ang_speed: 4.0,
+    }
 }

@@ -60,14 +60,24 @@ fn facing(p: Vector3<f64>, dir: Vector3<f64>) -> Isometry3<f64> {
 
 /// The wrist pose of a flat-hand push: palm vertical and facing `dir`, the ulnar edge of the
 /// palm 4 mm above the table, the palm's surface at `contact` (a point on the table).
-fn flat_hand_wrist(contact: Vector3<f64>, dir: Vector3<f64>, spec: &crate::embodiment::hand::HandSpec) -> Isometry3<f64> {
+fn flat_hand_wrist(
+    contact: Vector3<f64>,
+    dir: Vector3<f64>,
+    spec: &crate::embodiment::hand::HandSpec,
+) -> Isometry3<f64> {
     use nalgebra::{Matrix3, Rotation3};
     let x = dir.cross(&Vector3::z());
     let y = -Vector3::z();
-    let r = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, dir])));
+    let r = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(
+        Matrix3::from_columns(&[x, y, dir]),
+    ));
     let palm = &spec.palm;
     // Hand-frame point of the palm surface: mid-length, just above the ulnar edge.
-    let local = Vector3::new(palm.length as f64 / 2.0, palm.breadth as f64 / 2.0, palm.thickness as f64 / 2.0);
+    let local = Vector3::new(
+        palm.length as f64 / 2.0,
+        palm.breadth as f64 / 2.0,
+        palm.thickness as f64 / 2.0,
+    );
     let mut p = contact - r * local;
     p.z = contact.z + palm.breadth as f64 / 2.0 + 0.004;
     Isometry3::from_parts(p.into(), r)
@@ -132,7 +142,13 @@ impl Task for PushPlate {
     ) -> Vec<HumanWaypoint> {
         use rand::Rng;
         if !rng.random_bool(gap.grasp.side_share.clamp(0.0, 1.0) as f64) {
-            return plan.into_iter().map(|w| HumanWaypoint { rollable: false, ..w }).collect();
+            return plan
+                .into_iter()
+                .map(|w| HumanWaypoint {
+                    rollable: false,
+                    ..w
+                })
+                .collect();
         }
         let spec = crate::embodiment::hand::HandSpec::default();
         let start = &inst.start.objects["plate"];
@@ -144,10 +160,13 @@ impl Task for PushPlate {
         let c1 = self.target() - dir * self.radius;
         let flat = |c: Vector3<f64>, up: f64| {
             let w = flat_hand_wrist(c, dir, &spec);
-            let w = Isometry3::from_parts((w.translation.vector + Vector3::z() * up).into(), w.rotation);
+            let w = Isometry3::from_parts(
+                (w.translation.vector + Vector3::z() * up).into(),
+                w.rotation,
+            );
             grasp_for_wrist(&spec, &w, Synergy::Flat, 1.0)
         };
-        let wp = |grasp, peak_speed, dwell| HumanWaypoint {
+        let wp = |grasp, peak_speed, dwell, contact| HumanWaypoint {
             grasp,
             synergy: Synergy::Flat,
             closure: 1.0,
@@ -155,13 +174,14 @@ impl Task for PushPlate {
             min_duration: 0.5,
             dwell,
             rollable: false,
+            contact,
         };
         vec![
-            wp(flat(c0, 0.12), 0.5, 0.0),
-            wp(flat(c0, 0.0), 0.25, 0.1),
-            wp(flat(c1, 0.0), self.p.push_speed, 0.2),
-            wp(flat(c1 - dir * 0.04, 0.0), 0.2, 0.0),
-            wp(flat(c1 - dir * 0.04, 0.12), 0.3, 0.0),
+            wp(flat(c0, 0.12), 0.5, 0.0, false),
+            wp(flat(c0, 0.0), 0.25, 0.1, true),
+            wp(flat(c1, 0.0), self.p.push_speed, 0.2, true),
+            wp(flat(c1 - dir * 0.04, 0.0), 0.2, 0.0, true),
+            wp(flat(c1 - dir * 0.04, 0.12), 0.3, 0.0, false),
         ]
     }
 }

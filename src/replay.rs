@@ -1,0 +1,123 @@
+//! Robot feasibility of a human demonstration, *measured*: its retargeted actions are executed
+//! on the Panda, through the same Cartesian controller and limits, from the same initial object
+//! state. The demo is robot-feasible if the task then succeeds (DESIGN §4).
+
+use crate::embodiment::panda::{CartesianTarget, PandaModel};
+use crate::rollout::{PandaScene, Recording};
+use crate::task::Task;
+use nalgebra::Isometry3;
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+
+/// Seconds the Panda may keep tracking the last action after the demo ends: a lagging arm
+/// gets the chance to finish, as a teleoperator would wait.
+pub const SETTLE_S: f64 = 1.0;
+
+/// Why a replay failed, by the first cause in this order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ReplayFailure {
+    /// Some action lies outside the Panda's reachable, joint-limited workspace.
+    Unreachable,
+    /// A robot link other than the finger pads hit the table or an object.
+    Collision,
+    /// The velocity limits held the arm back and it fell behind the demo by > 2 cm.
+    VelocityLag,
+    /// The gripper closed on nothing where the human was holding something.
+    GraspLost,
+    /// None of the above, and the task still failed.
+    TaskFailed,
+}
+
+impl std::fmt::Display for ReplayFailure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let s = match self {
+            Self::Unreachable => "unreachable",
+            Self::Collision => "collision",
+            Self::VelocityLag => "velocity-lag",
+            Self::GraspLost => "grasp-lost",
+            Self::TaskFailed => "task-failed",
+        };
+        f.write_str(s)
+    }
+}
+
+/// What a replay measured.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ReplayOutcome {
+    pub feasible: bool,
+    pub failure: Option<ReplayFailure>,
+    pub unreachable_steps: usize,
+    pub collision_steps: usize,
+    pub velocity_limited_steps: usize,
+    /// Largest distance between the TCP and its interpolated target (m).
+    pub max_tracking_error_m: f64,
+}
+
+/// The Cartesian target of an action (a proprio vector).
+pub fn action_target(a: &crate::embodiment::Proprio) -> CartesianTarget {
+    CartesianTarget {
+        tcp: Isometry3::from_parts(
+            a.position().cast::<f64>().into(),
+            a.rotation().cast::<f64>(),
+        ),
+        width: a.width as f64,
+    }
+}
+
+/// Replay a recording's actions on the Panda from its recorded start state.
+pub fn replay_on_panda(task: &dyn Task, model: Arc<PandaModel>, rec: &Recording) -> ReplayOutcome {
+    let mut scene = PandaScene::new(task, model, &rec.start);
+    let (mut unreachable, mut collision, mut limited, mut max_err) = (0, 0, 0, 0.0f64);
+    let mut closed_on_nothing = false;
+    let settle = (SETTLE_S * crate::rollout::CONTROL_HZ) as usize;
+    let actions = rec.observations.iter().skip(1).map(|o| o.proprio);
+    let last = rec.observations.last().map(|o| o.proprio);
+    for a in actions.chain(std::iter::repeat_n(last, settle).flatten()) {
+        let target = action_target(&a);
+        let flags = scene.act(target);
+        unreachable += flags.unreachable as usize;
+        limited += flags.velocity_limited as usize;
+        max_err = max_err.max(flags.max_pos_error);
+        collision += robot_collides(&scene) as usize;
+        closed_on_nothing |= target.width < 0.02 && scene.panda.width(&scene.sim) < 0.003;
+    }
+    let feasible = task.success(&scene.sim, &scene.inst);
+    let failure = (!feasible).then(|| {
+        if unreachable > 0 {
+            ReplayFailure::Unreachable
+        } else if collision > 0 {
+            ReplayFailure::Collision
+        } else if limited > 0 && max_err > 0.02 {
+            ReplayFailure::VelocityLag
+        } else if closed_on_nothing {
+            ReplayFailure::GraspLost
+        } else {
+            ReplayFailure::TaskFailed
+        }
+    });
+    ReplayOutcome {
+        feasible,
+        failure,
+        unreachable_steps: unreachable,
+        collision_steps: collision,
+        velocity_limited_steps: limited,
+        max_tracking_error_m: max_err,
+    }
+}
+
+/// Whether any Panda collider other than the fingers touches something outside the robot.
+fn robot_collides(scene: &PandaScene) -> bool {
+    let w = &scene.sim.world;
+    let fingers = scene.panda.finger_bodies();
+    let is_robot = |c| scene.panda.owns(&scene.sim, c);
+    let is_finger = |c: rapier3d::prelude::ColliderHandle| {
+        w.colliders[c]
+            .parent()
+            .is_some_and(|b| fingers.contains(&b))
+    };
+    w.narrow_phase.contact_pairs().any(|p| {
+        let (a, b) = (p.collider1, p.collider2);
+        p.has_any_active_contact() && is_robot(a) != is_robot(b) && !(is_finger(a) || is_finger(b))
+    })
+}
