@@ -3,6 +3,8 @@
 //! Data flows one way (DESIGN §1): `sim` → `embodiment` → `task` → `expert` → `data` →
 //! `diffusion` / `xdiff` → `eval` → `study`.
 
+pub mod data;
 pub mod embodiment;
+pub mod fsutil;
 pub mod geometry;
 pub mod sim;
