@@ -546,12 +546,39 @@ const REQUIRED: [(Topic, &str, &str); 4] = [
     (Topic::Scene, SCENE_TOPIC, foxglove::SCENE_UPDATE_SCHEMA),
 ];
 
+/// Cap on one record or decompressed chunk. Ours are about 1 MiB; without a cap, a corrupted
+/// chunk header makes the mcap reader try to allocate whatever size it claims and abort.
+const RECORD_LIMIT: usize = 64 << 20;
+
+/// Calls `f` on every record of the file, chunks unpacked, with chunk CRCs checked.
+fn for_each_record(
+    bytes: &[u8],
+    mut f: impl FnMut(Record<'_>) -> Result<(), DataError>,
+) -> Result<(), DataError> {
+    let mut reader = ::mcap::sans_io::LinearReader::new_with_options(
+        ::mcap::sans_io::LinearReaderOptions::default()
+            .with_record_length_limit(RECORD_LIMIT)
+            .with_validate_chunk_crcs(true),
+    );
+    let mut rest = bytes;
+    while let Some(event) = reader.next_event() {
+        match event? {
+            ::mcap::sans_io::LinearReadEvent::ReadRequest(need) => {
+                let n = need.min(rest.len());
+                reader.insert(n).copy_from_slice(&rest[..n]);
+                reader.notify_read(n);
+                rest = &rest[n..];
+            }
+            ::mcap::sans_io::LinearReadEvent::Record { data, opcode } => {
+                f(::mcap::parse_record(opcode, data)?)?
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Decodes MCAP bytes written by [`DatasetWriter`] back into a [`Dataset`], exactly.
 pub fn decode_dataset(bytes: &[u8]) -> Result<Dataset, DataError> {
-    let records = ::mcap::read::ChunkFlattener::new_with_options(
-        bytes,
-        ::mcap::read::Options::ValidateChunkCrcs.into(),
-    )?;
     let mut schemas: BTreeMap<u16, (String, String)> = BTreeMap::new();
     let mut channels: BTreeMap<u16, Topic> = BTreeMap::new();
     let mut seen = [false; 4];
@@ -561,8 +588,8 @@ pub fn decode_dataset(bytes: &[u8]) -> Result<Dataset, DataError> {
     let mut dataset_record: Option<BTreeMap<String, String>> = None;
     let mut footer = false;
 
-    for record in records {
-        match record? {
+    for_each_record(bytes, |record| {
+        match record {
             Record::Schema { header, .. } => {
                 schemas.insert(header.id, (header.name, header.encoding));
             }
@@ -630,7 +657,8 @@ pub fn decode_dataset(bytes: &[u8]) -> Result<Dataset, DataError> {
             Record::Footer(_) => footer = true,
             _ => {}
         }
-    }
+        Ok(())
+    })?;
     if !footer {
         return Err(DataError::Truncated("no footer record".into()));
     }
