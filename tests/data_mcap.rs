@@ -387,3 +387,15 @@ fn tempdir(tag: &str) -> std::path::PathBuf {
     std::fs::create_dir_all(&d).unwrap();
     d
 }
+
+/// Writes a sample dataset for checks with other tools (the official `mcap` Python reader and
+/// protobuf's strict descriptor pool; or open it in Foxglove):
+/// `XDIFF_SAMPLE_MCAP=/tmp/sample.mcap cargo test --release --test data_mcap -- --ignored sample`
+#[test]
+#[ignore = "writes a file for external tools; needs XDIFF_SAMPLE_MCAP"]
+fn write_sample_file_for_external_tools() {
+    let path = std::env::var("XDIFF_SAMPLE_MCAP").expect("set XDIFF_SAMPLE_MCAP");
+    let ds = synthetic::dataset(4, 42, &SyntheticConfig::default());
+    write_dataset(&path, &ds).unwrap();
+    assert_eq!(read_dataset(&path).unwrap(), ds);
+}

@@ -588,3 +588,181 @@ pub fn encode_scene_update(scene: &[Primitive], t_ns: u64) -> Vec<u8> {
     }
     e.into_bytes()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::collections::BTreeSet;
+
+    /// `(file name, deps, defined type names, referenced type names)` of each file in a set,
+    /// decoded with our own decoder.
+    type FileInfo = (String, Vec<String>, Vec<String>, Vec<String>);
+
+    fn files(set: &[u8]) -> Vec<FileInfo> {
+        let mut out = Vec::new();
+        let mut d = Dec::new(set);
+        while let Some((1, v)) = d.next_field().unwrap() {
+            let mut f = Dec::new(v.as_bytes(1, "file").unwrap());
+            let (mut name, mut package, mut deps, mut defs, mut refs) =
+                (String::new(), String::new(), vec![], vec![], vec![]);
+            let mut messages = vec![];
+            while let Some((n, v)) = f.next_field().unwrap() {
+                match n {
+                    1 => name = v.as_str(1, "name").unwrap().to_string(),
+                    2 => package = v.as_str(2, "package").unwrap().to_string(),
+                    3 => deps.push(v.as_str(3, "dependency").unwrap().to_string()),
+                    4 => messages.push(v.as_bytes(4, "message_type").unwrap()),
+                    _ => {}
+                }
+            }
+            for m in messages {
+                let mut md = Dec::new(m);
+                let mut mname = String::new();
+                let mut enums = vec![];
+                while let Some((n, v)) = md.next_field().unwrap() {
+                    match n {
+                        1 => mname = v.as_str(1, "name").unwrap().to_string(),
+                        2 => {
+                            let mut fd = Dec::new(v.as_bytes(2, "field").unwrap());
+                            while let Some((n, v)) = fd.next_field().unwrap() {
+                                if n == 6 {
+                                    refs.push(v.as_str(6, "type_name").unwrap().to_string());
+                                }
+                            }
+                        }
+                        4 => {
+                            let mut ed = Dec::new(v.as_bytes(4, "enum_type").unwrap());
+                            while let Some((n, v)) = ed.next_field().unwrap() {
+                                if n == 1 {
+                                    enums.push(v.as_str(1, "name").unwrap().to_string());
+                                }
+                            }
+                        }
+                        _ => {}
+                    }
+                }
+                let full = format!(".{package}.{mname}");
+                defs.extend(enums.iter().map(|e| format!("{full}.{e}")));
+                defs.push(full);
+            }
+            out.push((name, deps, defs, refs));
+        }
+        out
+    }
+
+    fn check_closed_and_ordered(set: &[u8], root: &str) {
+        let files = files(set);
+        let mut seen_files = BTreeSet::new();
+        let mut defined = BTreeSet::new();
+        for (name, deps, defs, _) in &files {
+            for d in deps {
+                assert!(
+                    seen_files.contains(d),
+                    "{name} imports {d} before it is defined"
+                );
+            }
+            seen_files.insert(name.clone());
+            defined.extend(defs.iter().cloned());
+        }
+        for (name, _, _, refs) in &files {
+            for r in refs {
+                assert!(defined.contains(r), "{name} refers to undefined {r}");
+            }
+        }
+        assert!(defined.contains(&format!(".{root}")), "{root} not defined");
+    }
+
+    #[test]
+    fn descriptor_sets_are_closed_and_in_dependency_order() {
+        check_closed_and_ordered(&frame_transforms_descriptor(), FRAME_TRANSFORMS_SCHEMA);
+        check_closed_and_ordered(&scene_update_descriptor(), SCENE_UPDATE_SCHEMA);
+    }
+
+    #[test]
+    fn frame_transforms_round_trip() {
+        let frames = vec![
+            FramePose {
+                name: "a".into(),
+                parent: "world".into(),
+                translation: [-0.0, 1.5, f32::MIN_POSITIVE],
+                rotation: [0.0, 0.0, 0.38268343, 0.9238795],
+            },
+            FramePose {
+                name: String::new(),
+                parent: "a".into(),
+                translation: [0.0; 3],
+                rotation: [0.0; 4],
+            },
+        ];
+        let back =
+            decode_frame_transforms(&encode_frame_transforms(&frames, 1_500_000_000)).unwrap();
+        assert_eq!(format!("{frames:?}"), format!("{back:?}"));
+    }
+
+    /// Counts `(cubes, spheres, cylinders)` per entity of an encoded `SceneUpdate`.
+    fn shapes(update: &[u8]) -> Vec<(String, [usize; 3])> {
+        let mut out = vec![];
+        let mut d = Dec::new(update);
+        while let Some((n, v)) = d.next_field().unwrap() {
+            if n != 2 {
+                continue;
+            }
+            let mut e = Dec::new(v.as_bytes(2, "entities").unwrap());
+            let mut id = String::new();
+            let mut c = [0; 3];
+            while let Some((n, v)) = e.next_field().unwrap() {
+                match n {
+                    3 => id = v.as_str(3, "id").unwrap().to_string(),
+                    8..=10 => c[n as usize - 8] += 1,
+                    _ => {}
+                }
+            }
+            out.push((id, c));
+        }
+        out
+    }
+
+    #[test]
+    fn a_capsule_is_drawn_as_a_cylinder_and_two_spheres() {
+        let p = |name: &str, shape| Primitive {
+            name: name.into(),
+            frame: "world".into(),
+            translation: [0.0; 3],
+            rotation: [0.0, 0.0, 0.0, 1.0],
+            shape,
+            color: [1.0; 4],
+        };
+        let scene = [
+            p(
+                "b",
+                Shape::Box {
+                    half_extents: [1.0; 3],
+                },
+            ),
+            p("s", Shape::Sphere { radius: 1.0 }),
+            p(
+                "c",
+                Shape::Cylinder {
+                    radius: 1.0,
+                    half_height: 1.0,
+                },
+            ),
+            p(
+                "k",
+                Shape::Capsule {
+                    radius: 1.0,
+                    half_height: 1.0,
+                },
+            ),
+        ];
+        assert_eq!(
+            shapes(&encode_scene_update(&scene, 0)),
+            vec![
+                ("b".to_string(), [1, 0, 0]),
+                ("s".to_string(), [0, 1, 0]),
+                ("c".to_string(), [0, 0, 1]),
+                ("k".to_string(), [0, 2, 1]),
+            ]
+        );
+    }
+}
