@@ -121,12 +121,6 @@ impl From<McapError> for DataError {
     }
 }
 
-impl From<std::io::Error> for DataError {
-    fn from(e: std::io::Error) -> Self {
-        DataError::Mcap(McapError::Io(e))
-    }
-}
-
 const STEP_DESC: FileDesc = FileDesc {
     name: "xdiffusion/Step.proto",
     package: "xdiffusion",

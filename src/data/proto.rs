@@ -89,11 +89,22 @@ impl Enc {
         self.bytes(field, v.as_bytes());
     }
 
-    /// A nested message written by `f`.
+    /// A nested message written by `f`, in place: the length is reserved as one byte and
+    /// widened afterwards only if the message is 128 bytes or longer (saves an allocation per
+    /// nested message; a dataset has hundreds of thousands).
     pub fn message(&mut self, field: u32, f: impl FnOnce(&mut Enc)) {
-        let mut inner = Enc::new();
-        f(&mut inner);
-        self.bytes(field, &inner.buf);
+        self.tag(field, LEN);
+        let start = self.buf.len();
+        self.buf.push(0);
+        f(self);
+        let len = self.buf.len() - start - 1;
+        if len < 0x80 {
+            self.buf[start] = len as u8;
+        } else {
+            let mut prefix = Enc::new();
+            prefix.varint(len as u64);
+            self.buf.splice(start..start + 1, prefix.buf);
+        }
     }
 
     /// `repeated float`, packed, from consecutive slices (e.g. proprio then keypoints).
