@@ -721,6 +721,11 @@ pub fn decode_dataset(bytes: &[u8]) -> Result<Dataset, DataError> {
         })?;
         ep.steps.push(s.step);
     }
+    if let Some(t) = tf.keys().next() {
+        return Err(DataError::Corrupt(format!(
+            "`/tf` message at {t} ns belongs to no step"
+        )));
+    }
     for (k, ep) in episodes.iter().enumerate() {
         if ep.steps.len() != heads[&(k as u32)].steps as usize {
             return Err(DataError::Corrupt(format!(
