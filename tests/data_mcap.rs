@@ -399,3 +399,127 @@ fn write_sample_file_for_external_tools() {
     write_dataset(&path, &ds).unwrap();
     assert_eq!(read_dataset(&path).unwrap(), ds);
 }
+
+#[test]
+fn update_meta_rewrites_labels_and_keeps_the_steps() {
+    let dir = tempdir("update");
+    let path = dir.join("ds.mcap");
+    let ds = synthetic::dataset(3, 50, &small_cfg());
+    write_dataset(&path, &ds).unwrap();
+    xdiffusion::data::update_meta(&path, |i, m| {
+        m.robot_feasible = Some(i == 1);
+        m.kstar = Some(vec![Some(i as u16)]);
+    })
+    .unwrap();
+    let back = read_dataset(&path).unwrap();
+    for (i, (a, b)) in ds.episodes.iter().zip(&back.episodes).enumerate() {
+        assert_eq!(a.steps, b.steps);
+        assert_eq!(b.meta.robot_feasible, Some(i == 1));
+        assert_eq!(b.meta.kstar, Some(vec![Some(i as u16)]));
+    }
+    assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1);
+}
+
+#[test]
+fn flat_states_and_actions_have_the_documented_shapes() {
+    let ep = synthetic::episode(5, Embodiment::Robot, &small_cfg());
+    let d = ep.state_dim().unwrap();
+    assert_eq!(d, 10 + 3 * 3);
+    let s = ep.states_flat();
+    assert_eq!(s.len(), ep.steps.len() * d);
+    assert_eq!(&s[d..2 * d], ep.steps[1].state_vec().as_slice());
+    let a = ep.actions_flat();
+    assert_eq!(&a[10..20], &ep.steps[1].action);
+}
+
+mod property {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// Any finite f32, drawn from raw bit patterns so subnormals, signed zeros and extremes
+    /// come up, not just "nice" numbers.
+    fn finite() -> impl Strategy<Value = f32> {
+        any::<u32>().prop_map(|b| {
+            let x = f32::from_bits(b);
+            if x.is_finite() {
+                x
+            } else {
+                f32::from_bits(b & 0x807f_ffff)
+            }
+        })
+    }
+
+    fn step(p: usize, hand: bool, t_ns: u64) -> impl Strategy<Value = xdiffusion::data::Step> {
+        (
+            prop::array::uniform10(finite()),
+            prop::collection::vec(prop::array::uniform3(finite()), p),
+            prop::array::uniform10(finite()),
+            prop::collection::vec(
+                (
+                    "[a-z_0-9é]{0,8}",
+                    prop::array::uniform3(finite()),
+                    prop::array::uniform4(finite()),
+                ),
+                0..4,
+            ),
+            prop::collection::vec(prop::array::uniform3(finite()), 21),
+        )
+            .prop_map(move |(proprio, keypoints, action, frames, h)| {
+                xdiffusion::data::Step {
+                    t_ns,
+                    proprio,
+                    keypoints,
+                    action,
+                    frames: frames
+                        .into_iter()
+                        .map(|(name, translation, rotation)| FramePose {
+                            parent: format!("{name}_parent"),
+                            name,
+                            translation,
+                            rotation,
+                        })
+                        .collect(),
+                    hand_keypoints: hand.then_some(h),
+                }
+            })
+    }
+
+    fn episode() -> impl Strategy<Value = Episode> {
+        (
+            0usize..4,
+            any::<bool>(),
+            0usize..5,
+            any::<u64>(),
+            any::<f64>(),
+            finite(),
+        )
+            .prop_flat_map(|(p, hand, n, seed, g, level)| {
+                let steps: Vec<_> = (0..n)
+                    .map(|i| step(p, hand, 7 + 100_000_000 * i as u64))
+                    .collect();
+                (steps, Just((seed, g, level)))
+            })
+            .prop_map(|(steps, (seed, g, level))| {
+                let mut meta = EpisodeMeta::new("push-plate", Embodiment::Human, level, seed);
+                if g.is_finite() {
+                    meta.gap = serde_json::json!({ "knob": g });
+                }
+                meta.kstar = Some(vec![Some(seed as u16), None]);
+                Episode {
+                    meta,
+                    steps,
+                    scene: vec![],
+                }
+            })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+        #[test]
+        fn any_valid_dataset_round_trips_bit_for_bit(eps in prop::collection::vec(episode(), 0..4)) {
+            let ds = Dataset::new(eps);
+            let back = decode_dataset(&encode_dataset(&ds).unwrap()).unwrap();
+            prop_assert_eq!(format!("{ds:?}"), format!("{back:?}"));
+        }
+    }
+}

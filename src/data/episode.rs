@@ -207,6 +207,21 @@ impl Episode {
         self.steps.first().map(Step::state_dim)
     }
 
+    /// All states, row-major `[T, 10 + 3P]`.
+    pub fn states_flat(&self) -> Vec<f32> {
+        let mut v = Vec::with_capacity(self.steps.len() * self.state_dim().unwrap_or(0));
+        for s in &self.steps {
+            v.extend_from_slice(&s.proprio);
+            v.extend_from_slice(s.keypoints.as_flattened());
+        }
+        v
+    }
+
+    /// All actions, row-major `[T, 10]`.
+    pub fn actions_flat(&self) -> Vec<f32> {
+        self.steps.iter().flat_map(|s| s.action).collect()
+    }
+
     /// Episode duration (s) from the first to the last step.
     pub fn duration_s(&self) -> f64 {
         match (self.steps.first(), self.steps.last()) {

@@ -381,6 +381,20 @@ pub fn write_dataset(path: impl AsRef<Path>, dataset: &Dataset) -> Result<(), Da
     w.commit().map_err(|e| e.in_file(path))
 }
 
+/// Rewrites the labels of every episode in the file at `path` (e.g. `robot_feasible` after a
+/// replay, or k* after classification), atomically: on any error the old file stays as it was.
+pub fn update_meta(
+    path: impl AsRef<Path>,
+    mut f: impl FnMut(usize, &mut EpisodeMeta),
+) -> Result<(), DataError> {
+    let path = path.as_ref();
+    let mut ds = read_dataset(path)?;
+    for (i, ep) in ds.episodes.iter_mut().enumerate() {
+        f(i, &mut ep.meta);
+    }
+    write_dataset(path, &ds)
+}
+
 /// The MCAP bytes of `dataset`.
 pub fn encode_dataset(dataset: &Dataset) -> Result<Vec<u8>, DataError> {
     let mut w = DatasetWriter::new(Cursor::new(Vec::new()))?;

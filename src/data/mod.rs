@@ -19,6 +19,7 @@ pub use episode::{
     Dataset, Embodiment, Episode, EpisodeMeta, FramePose, HAND_KEYPOINTS, Primitive, Shape, Step,
 };
 pub use mcap::{
-    DataError, DatasetWriter, decode_dataset, encode_dataset, read_dataset, write_dataset,
+    DataError, DatasetWriter, decode_dataset, encode_dataset, read_dataset, update_meta,
+    write_dataset,
 };
 pub use summary::{DatasetSummary, EpisodeSummary, KstarSummary};
