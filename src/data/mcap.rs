@@ -16,6 +16,15 @@
 //! plus one second. One timeline (rather than one topic per episode) keeps Foxglove's topic list
 //! short and lets a user scrub through the whole dataset.
 //!
+//! **Why CBOR for the labels.** serde_json's default float parser is not correctly rounded (its
+//! `float_roundtrip` feature would rebuild all of burn); read back through JSON, the f32-widened
+//! gap values of the synthetic episodes came back one ULP off and the round-trip tests failed.
+//! CBOR stores floats as their bits.
+//!
+//! **In Foxglove.** Open the file, add a 3D panel (frames come from `/tf`, primitives from
+//! `/scene`, which are locked to their frames), and plot e.g. `/xdiff/step.state[2]` (grasp z)
+//! against time.
+//!
 //! **Determinism.** Identical input gives identical bytes: no wall-clock time anywhere,
 //! single-threaded zstd at a fixed level, a fixed chunk size, and sorted maps only.
 //!
