@@ -17,8 +17,9 @@
 //! short and lets a user scrub through the whole dataset.
 //!
 //! **Why CBOR for the labels.** serde_json's default float parser is not correctly rounded (its
-//! `float_roundtrip` feature would rebuild all of burn); read back through JSON, the f32-widened
-//! gap values of the synthetic episodes came back one ULP off and the round-trip tests failed.
+//! `float_roundtrip` feature would rebuild all of burn); read back through JSON, the gap value
+//! `speed_ratio` of the synthetic human episodes, 1.2000000094994903, came back one ULP off
+//! (…905), and the round-trip tests failed.
 //! CBOR stores floats as their bits.
 //!
 //! **In Foxglove.** Open the file, add a 3D panel (frames come from `/tf`, primitives from
