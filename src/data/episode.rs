@@ -15,9 +15,22 @@ pub use crate::embodiment::proprio::PROPRIO_DIM;
 /// Number of hand keypoints: the wrist plus 4 per finger, in MANO order (DESIGN §2).
 pub const HAND_KEYPOINTS: usize = 21;
 
-/// Which body produced an episode.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+/// Which body produced an episode. `clap::ValueEnum` so the CLI takes `--embodiment robot|human`.
+#[derive(
+    Clone,
+    Copy,
+    Debug,
+    PartialEq,
+    Eq,
+    PartialOrd,
+    Ord,
+    Hash,
+    Serialize,
+    Deserialize,
+    clap::ValueEnum,
+)]
 #[serde(rename_all = "lowercase")]
+#[value(rename_all = "lowercase")]
 pub enum Embodiment {
     Robot,
     Human,
