@@ -159,6 +159,23 @@ fn truncated_files_are_typed_errors_at_every_cut() {
 }
 
 #[test]
+fn a_small_file_cut_at_every_byte_is_an_error() {
+    let cfg = SyntheticConfig {
+        steps: 3,
+        keypoints: 1,
+        frames: 2,
+    };
+    let bytes = encode_dataset(&synthetic::dataset(2, 9, &cfg)).unwrap();
+    for cut in 0..bytes.len() {
+        assert!(
+            decode_dataset(&bytes[..cut]).is_err(),
+            "cut at {cut} of {} decoded",
+            bytes.len()
+        );
+    }
+}
+
+#[test]
 fn garbage_is_a_typed_error() {
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     for len in [0usize, 1, 8, 64, 5000] {
