@@ -17,24 +17,23 @@ use std::sync::atomic::{AtomicU64, Ordering};
 /// A file-system failure, naming the path that failed.
 #[derive(Debug, thiserror::Error)]
 pub enum FsError {
-    #[error("{path}: cannot {op}: {source}")]
+    #[error("{path}: cannot {op}: {error}")]
     Io {
         path: PathBuf,
         /// What was being attempted: "create", "write", "sync", "rename", ...
         op: &'static str,
-        #[source]
-        source: io::Error,
+        error: io::Error,
     },
     #[error("{path}: not a file path (it has no file name)")]
     NoFileName { path: PathBuf },
 }
 
 impl FsError {
-    fn io(path: &Path, op: &'static str, source: io::Error) -> Self {
+    fn io(path: &Path, op: &'static str, error: io::Error) -> Self {
         FsError::Io {
             path: path.to_path_buf(),
             op,
-            source,
+            error,
         }
     }
 }

@@ -70,18 +70,19 @@ const NS_PER_S: u64 = 1_000_000_000;
 pub enum DataError {
     #[error(transparent)]
     Fs(#[from] FsError),
-    #[error("{path}: {source}")]
+    // Causes are part of the message (not `#[source]`) so that `anyhow`'s `{:#}` does not
+    // print them twice.
+    #[error("{path}: {error}")]
     File {
         path: PathBuf,
-        #[source]
-        source: Box<DataError>,
+        error: Box<DataError>,
     },
     #[error("not an MCAP file (bad magic bytes)")]
     NotMcap,
     #[error("MCAP file is truncated: {0}")]
     Truncated(String),
     #[error("MCAP: {0}")]
-    Mcap(#[source] McapError),
+    Mcap(McapError),
     #[error("missing channel `{topic}`: not an xdiffusion dataset, or written by another tool")]
     MissingChannel { topic: &'static str },
     #[error(
@@ -93,12 +94,11 @@ pub enum DataError {
         found: String,
         found_encoding: String,
     },
-    #[error("cannot decode a `{topic}` message at log time {log_time} ns: {source}")]
+    #[error("cannot decode a `{topic}` message at log time {log_time} ns: {error}")]
     Decode {
         topic: &'static str,
         log_time: u64,
-        #[source]
-        source: ProtoError,
+        error: ProtoError,
     },
     #[error("episode {episode}: cannot decode its labels: {detail}")]
     Labels { episode: u32, detail: String },
@@ -116,7 +116,7 @@ impl DataError {
     fn in_file(self, path: &Path) -> Self {
         DataError::File {
             path: path.to_path_buf(),
-            source: Box::new(self),
+            error: Box::new(self),
         }
     }
 }
@@ -529,7 +529,7 @@ pub fn read_dataset(path: impl AsRef<Path>) -> Result<Dataset, DataError> {
         DataError::Fs(FsError::Io {
             path: path.to_path_buf(),
             op: "read",
-            source: e,
+            error: e,
         })
     })?;
     decode_dataset(&bytes).map_err(|e| e.in_file(path))
@@ -654,14 +654,13 @@ pub fn decode_dataset(bytes: &[u8]) -> Result<Dataset, DataError> {
                     }
                     Topic::Step => steps.push(decode_step(&data, t)?),
                     Topic::Tf => {
-                        let frames =
-                            foxglove::decode_frame_transforms(&data).map_err(|source| {
-                                DataError::Decode {
-                                    topic: TF_TOPIC,
-                                    log_time: t,
-                                    source,
-                                }
-                            })?;
+                        let frames = foxglove::decode_frame_transforms(&data).map_err(|error| {
+                            DataError::Decode {
+                                topic: TF_TOPIC,
+                                log_time: t,
+                                error,
+                            }
+                        })?;
                         if tf.insert(t, frames).is_some() {
                             return Err(DataError::Corrupt(format!(
                                 "two `/tf` messages at {t} ns"
@@ -763,10 +762,10 @@ pub fn decode_dataset(bytes: &[u8]) -> Result<Dataset, DataError> {
 }
 
 fn decode_episode(data: &[u8], log_time: u64) -> Result<(u32, EpisodeHead), DataError> {
-    let err = |source| DataError::Decode {
+    let err = |error| DataError::Decode {
         topic: EPISODE_TOPIC,
         log_time,
-        source,
+        error,
     };
     let mut d = Dec::new(data);
     let (mut index, mut offset, mut steps, mut cbor) = (0, 0, 0, None);
@@ -802,15 +801,15 @@ fn triples(v: &[f32]) -> Vec<[f32; 3]> {
 }
 
 fn decode_step(data: &[u8], log_time: u64) -> Result<StepBody, DataError> {
-    let err = |source| DataError::Decode {
+    let err = |error| DataError::Decode {
         topic: STEP_TOPIC,
         log_time,
-        source,
+        error,
     };
     let bad = |field, name, detail: String| DataError::Decode {
         topic: STEP_TOPIC,
         log_time,
-        source: ProtoError::Field {
+        error: ProtoError::Field {
             field,
             name,
             detail,
