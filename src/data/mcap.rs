@@ -113,6 +113,14 @@ pub enum DataError {
 }
 
 impl DataError {
+    /// The error without its file context, for matching on the kind.
+    pub fn kind(&self) -> &DataError {
+        match self {
+            DataError::File { error, .. } => error.kind(),
+            e => e,
+        }
+    }
+
     fn in_file(self, path: &Path) -> Self {
         DataError::File {
             path: path.to_path_buf(),
