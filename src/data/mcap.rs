@@ -27,7 +27,8 @@
 //! against time.
 //!
 //! **Determinism.** Identical input gives identical bytes: no wall-clock time anywhere,
-//! single-threaded zstd at a fixed level, a fixed chunk size, and sorted maps only.
+//! single-threaded zstd at a fixed level, a fixed chunk size, and sorted maps only. (The MCAP
+//! header names the writing crate version, so two crate versions differ in those bytes.)
 //!
 //! **Integrity.** A dataset-level metadata record `xdiffusion.dataset` (episode and step
 //! counts) is written last, and chunk CRCs are checked, so a file cut short or corrupted is an
