@@ -6,8 +6,10 @@
 // Joint-indexed loops over several parallel arrays read better with an index.
 #![allow(clippy::needless_range_loop)]
 
+pub mod data;
 pub mod embodiment;
 pub mod expert;
+pub mod fsutil;
 pub mod geometry;
 pub mod replay;
 pub mod rollout;
