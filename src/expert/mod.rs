@@ -3,5 +3,6 @@
 
 pub mod pick;
 pub mod script;
+pub mod tabletop;
 
 pub use script::{Script, Waypoint};

@@ -4,8 +4,11 @@
 //! a small value implementing [`Task`]: the success test and the expert's plan. Building the
 //! world, randomizing the start, reading keypoints and running episodes are shared.
 
+pub mod close_drawer;
+pub mod contact;
 pub mod push_plate;
 pub mod scene;
+pub mod serve_egg;
 
 use crate::expert::Waypoint;
 use crate::sim::Sim;
@@ -25,11 +28,13 @@ pub trait Task: Send + Sync {
 }
 
 /// Task names, in the paper's order.
-pub const NAMES: [&str; 1] = ["push-plate"];
+pub const NAMES: [&str; 3] = ["close-drawer", "serve-egg", "push-plate"];
 
 /// The scene files shipped with the crate.
 pub fn embedded_scene(name: &str) -> Option<&'static str> {
     match name {
+        "close-drawer" => Some(include_str!("../../scenes/close-drawer.toml")),
+        "serve-egg" => Some(include_str!("../../scenes/serve-egg.toml")),
         "push-plate" => Some(include_str!("../../scenes/push-plate.toml")),
         _ => None,
     }
@@ -62,6 +67,8 @@ pub fn from_scene_text(name: &str, text: &str, file: &str) -> Result<Box<dyn Tas
         .into());
     }
     Ok(match name {
+        "close-drawer" => Box::new(close_drawer::CloseDrawer::new(scene, file)?),
+        "serve-egg" => Box::new(serve_egg::ServeEgg::new(scene, file)?),
         "push-plate" => Box::new(push_plate::PushPlate::new(scene, file)?),
         _ => return Err(TaskError::Unknown(name.to_string())),
     })

@@ -258,6 +258,18 @@ impl Scene {
         Ok(())
     }
 
+    /// The object called `name`; the error names `file` and says which task needs it.
+    pub fn object(&self, name: &str, file: &str, why: &str) -> Result<&ObjectSpec, SceneError> {
+        self.objects
+            .iter()
+            .find(|o| o.name == name)
+            .ok_or_else(|| SceneError::Invalid {
+                file: file.into(),
+                field: format!("objects.{name}"),
+                problem: format!("missing: {why}"),
+            })
+    }
+
     /// A typed view of the `[task]` table.
     pub fn task_params<T: serde::de::DeserializeOwned>(&self, file: &str) -> Result<T, SceneError> {
         toml::Value::Table(self.task.clone())

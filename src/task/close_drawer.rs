@@ -1,0 +1,124 @@
+//! Close Drawer: push an open drawer shut with the closed fingertips.
+
+use super::scene::{Scene, SceneError, iso};
+use super::{SceneInstance, Task, object_pose};
+use crate::expert::Waypoint;
+use crate::expert::tabletop::{FINGER_HALF_DEPTH, Push, PushTiming};
+use crate::sim::Sim;
+use nalgebra::{Point3, Vector3};
+use rand::Rng;
+use serde::Deserialize;
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Params {
+    joint: String,
+    tolerance: f64,
+    push_point: [f64; 3],
+    standoff: f64,
+    overshoot: f64,
+    jitter: f64,
+    speed_jitter: f64,
+    push: PushTiming,
+}
+
+pub struct CloseDrawer {
+    scene: Scene,
+    p: Params,
+    /// Names of the joint's parent (the cabinet) and child (the drawer).
+    parent: String,
+    child: String,
+    /// Opening direction in the parent frame (unit).
+    axis: Vector3<f64>,
+    /// The child's closed position in the parent frame.
+    closed: Vector3<f64>,
+}
+
+impl CloseDrawer {
+    pub fn new(scene: Scene, file: &str) -> Result<Self, SceneError> {
+        let p: Params = scene.task_params(file)?;
+        let j = scene
+            .joints
+            .iter()
+            .find(|j| j.name == p.joint)
+            .ok_or_else(|| SceneError::Invalid {
+                file: file.into(),
+                field: "task.joint".into(),
+                problem: format!("no [[joints]] entry named {:?}", p.joint),
+            })?;
+        if !(p.tolerance.is_finite() && p.tolerance > 0.0) {
+            return Err(SceneError::Invalid {
+                file: file.into(),
+                field: "task.tolerance".into(),
+                problem: "must be > 0 m".into(),
+            });
+        }
+        let why = "close-drawer's joint names it";
+        let parent = scene.object(&j.parent, file, why)?;
+        let child = scene.object(&j.child, file, why)?;
+        let closed = (iso(&parent.start).inverse() * iso(&child.start))
+            .translation
+            .vector;
+        Ok(Self {
+            axis: Vector3::from(j.axis).normalize(),
+            parent: j.parent.clone(),
+            child: j.child.clone(),
+            closed,
+            scene,
+            p,
+        })
+    }
+
+    /// How far the drawer is open (m) along its slide.
+    pub fn opening(&self, sim: &Sim, inst: &SceneInstance) -> f64 {
+        let parent = object_pose(sim, inst, &self.parent);
+        let child = object_pose(sim, inst, &self.child).translation.vector;
+        (parent.inverse() * Point3::from(child) - Point3::from(self.closed)).dot(&self.axis)
+    }
+
+    /// The expert's push from this start, with operator noise from `rng`: the plan a human
+    /// variant can start from.
+    pub fn push(&self, inst: &SceneInstance, rng: &mut dyn rand::RngCore) -> Push {
+        let p = &self.p;
+        let parent = iso(&inst.start.objects[&self.parent]);
+        // The start pose of a jointed child is its closed pose; the joint opens it at build.
+        let closed_child = iso(&inst.start.objects[&self.child]);
+        let opening = inst.start.joints[&p.joint];
+        let open_dir = parent.rotation * self.axis;
+        let dir = Vector3::new(-open_dir.x, -open_dir.y, 0.0).normalize();
+        let across = Vector3::new(-dir.y, dir.x, 0.0);
+        let j = p.jitter;
+        let noise = across * rng.random_range(-j..=j) + Vector3::z() * rng.random_range(-j..=j);
+        let face_closed = (closed_child * Point3::from(Vector3::from(p.push_point))).coords + noise;
+        let face_open = face_closed + open_dir * opening;
+        let mut timing = p.push;
+        let k = 1.0 + rng.random_range(-p.speed_jitter..=p.speed_jitter);
+        timing.speed *= k;
+        timing.travel *= k;
+        timing.vertical *= k;
+        Push {
+            from: face_open - dir * (FINGER_HALF_DEPTH + p.standoff),
+            to: face_closed - dir * (FINGER_HALF_DEPTH - p.overshoot),
+            timing,
+        }
+    }
+}
+
+impl Task for CloseDrawer {
+    fn name(&self) -> &'static str {
+        "close-drawer"
+    }
+
+    fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
+    /// The drawer is shut to within `tolerance` of its closed stop.
+    fn success(&self, sim: &Sim, inst: &SceneInstance) -> bool {
+        self.opening(sim, inst) <= self.p.tolerance
+    }
+
+    fn robot_plan(&self, inst: &SceneInstance, rng: &mut dyn rand::RngCore) -> Vec<Waypoint> {
+        self.push(inst, rng).waypoints()
+    }
+}
