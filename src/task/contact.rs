@@ -13,9 +13,18 @@ use rapier3d::prelude::*;
 /// millimetre apart or inside.
 const TOUCH: f32 = 0.002;
 
+/// World pose of a collider from its body's pose: a body moved by `set_position` carries its
+/// colliders only at the next step, and a test that moves one must not read stale shapes.
+fn pose(sim: &Sim, c: &Collider) -> Pose {
+    match (c.parent(), c.position_wrt_parent()) {
+        (Some(b), Some(local)) => *sim.world.bodies[b].position() * *local,
+        _ => *c.position(),
+    }
+}
+
 /// Signed distance (m; < 0 when overlapping) between two colliders, if below `reach`.
-fn gap(a: &Collider, b: &Collider, reach: f32) -> Option<f32> {
-    query::contact(a.position(), a.shape(), b.position(), b.shape(), reach)
+fn gap(sim: &Sim, a: &Collider, b: &Collider, reach: f32) -> Option<f32> {
+    query::contact(&pose(sim, a), a.shape(), &pose(sim, b), b.shape(), reach)
         .ok()
         .flatten()
         .map(|c| c.dist)
@@ -31,7 +40,7 @@ fn touches_where(sim: &Sim, a: RigidBodyHandle, mut other: impl FnMut(&Collider)
             cb.parent() != Some(a)
                 && ca.collision_groups().test(cb.collision_groups())
                 && other(cb)
-                && gap(ca, cb, TOUCH).is_some()
+                && gap(sim, ca, cb, TOUCH).is_some()
         })
     })
 }
@@ -48,7 +57,9 @@ pub fn resting_only_on(sim: &Sim, a: RigidBodyHandle, b: RigidBodyHandle) -> boo
 
 /// Whether body `a` touches the table (or the floor).
 pub fn touching_table(sim: &Sim, a: RigidBodyHandle) -> bool {
-    touches_where(sim, a, |c| c.collision_groups().memberships == groups::TABLE)
+    touches_where(sim, a, |c| {
+        c.collision_groups().memberships == groups::TABLE
+    })
 }
 
 /// The deepest overlap (m, ≥ 0) of a collider of `bodies` with any collider of another body
@@ -67,7 +78,7 @@ pub fn deepest_penetration(
                 if cb.parent() == Some(b) || !ca.collision_groups().test(cb.collision_groups()) {
                     continue;
                 }
-                if let Some(d) = gap(ca, cb, 0.0).filter(|d| -d > worst.0) {
+                if let Some(d) = gap(sim, ca, cb, 0.0).filter(|d| -d > worst.0) {
                     worst = (-d, Some((ha, hb)));
                 }
             }

@@ -58,7 +58,10 @@ impl ServeEgg {
             }
         }
         if !(0.0..=0.08).contains(&p.speeds.open) {
-            return Err(bad("task.speeds.open", "must be within the gripper's 0–0.08 m"));
+            return Err(bad(
+                "task.speeds.open",
+                "must be within the gripper's 0–0.08 m",
+            ));
         }
         Ok(Self {
             scene,

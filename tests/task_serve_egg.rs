@@ -1,0 +1,153 @@
+//! Serve Egg: the success test can fail, the start states are physical, and the expert's grasp
+//! is a contact grasp that carries the egg through the air.
+
+use rapier3d::math::Vector;
+use std::sync::Arc;
+use xdiffusion::embodiment::panda::{CartesianTarget, PandaModel};
+use xdiffusion::expert::Script;
+use xdiffusion::rollout::{PandaScene, episode_rng, run_robot_expert};
+use xdiffusion::task::serve_egg::ServeEgg;
+use xdiffusion::task::{Scene, Task, contact, embedded_scene};
+
+fn task() -> ServeEgg {
+    let file = "scenes/serve-egg.toml";
+    let text = embedded_scene("serve-egg").expect("registered");
+    ServeEgg::new(Scene::from_toml(text, file).expect("valid"), file).expect("valid")
+}
+
+fn scene(t: &ServeEgg, seed: u64) -> PandaScene {
+    let start = t.scene().draw_start(&mut episode_rng(seed, 0));
+    PandaScene::new(t, Arc::new(PandaModel::embedded()), &start)
+}
+
+/// Put the egg (lying, as it starts) with its centre at `dx, dy` from the plate's centre and
+/// `z` above the table, at rest; then let it settle for `settle` steps (gravity on).
+fn put_egg(s: &mut PandaScene, dx: f32, dy: f32, z: f32, settle: usize) {
+    let c = s.sim.world.bodies[s.inst.body("plate")].translation();
+    let b = &mut s.sim.world.bodies[s.inst.body("egg")];
+    let mut p = *b.position();
+    p.translation = Vector::new(c.x + dx, c.y + dy, z);
+    b.set_position(p, true);
+    b.set_linvel(Vector::ZERO, true);
+    b.set_angvel(Vector::ZERO, true);
+    for _ in 0..settle {
+        s.sim.step();
+    }
+}
+
+#[test]
+fn the_untouched_start_is_not_a_success() {
+    let t = task();
+    for seed in 0..20 {
+        let mut s = scene(&t, seed);
+        for _ in 0..240 {
+            s.sim.step();
+        }
+        assert!(!t.success(&s.sim, &s.inst), "seed {seed}");
+    }
+}
+
+#[test]
+fn only_an_egg_resting_near_the_plate_centre_is_a_success() {
+    let t = task();
+    // Resting on the plate, 1 cm off centre: a success.
+    let mut s = scene(&t, 1);
+    put_egg(&mut s, 0.01, 0.0, 0.036, 480);
+    assert!(t.success(&s.sim, &s.inst), "egg at the centre");
+    // On the plate but 6 cm off centre (the tolerance is 3 cm): not a success.
+    let mut s = scene(&t, 1);
+    put_egg(&mut s, 0.0, -0.06, 0.036, 480);
+    let egg = s.inst.body("egg");
+    assert!(
+        contact::touching(&s.sim, egg, s.inst.body("plate")),
+        "it is on the plate"
+    );
+    assert!(!t.success(&s.sim, &s.inst), "egg near the rim");
+    // Dropped beside the plate, on the table: not a success.
+    let mut s = scene(&t, 1);
+    put_egg(&mut s, 0.0, -0.14, 0.03, 480);
+    assert!(contact::touching_table(&s.sim, egg), "it is on the table");
+    assert!(!t.success(&s.sim, &s.inst), "egg on the table");
+    // Over the centre but 3 cm up, not resting on the plate (held, or still falling).
+    let mut s = scene(&t, 1);
+    put_egg(&mut s, 0.0, 0.0, 0.066, 0);
+    assert!(!t.success(&s.sim, &s.inst), "egg in the air");
+    // Falling fast onto the plate centre: not at rest yet.
+    let mut s = scene(&t, 1);
+    put_egg(&mut s, 0.0, 0.0, 0.0345, 0);
+    s.sim.world.bodies[egg].set_linvel(Vector::new(0.0, 0.0, -0.3), true);
+    assert!(!t.success(&s.sim, &s.inst), "egg still moving");
+}
+
+#[test]
+fn no_start_state_overlaps_the_robot_or_another_object() {
+    let t = task();
+    for seed in 0..50 {
+        let s = scene(&t, seed);
+        let bodies: Vec<_> = s.inst.objects.values().copied().collect();
+        let (depth, pair) = contact::deepest_penetration(&s.sim, &bodies);
+        assert!(depth < 1e-3, "seed {seed}: {depth} m overlap of {pair:?}");
+        let (egg, plate) = (s.inst.body("egg"), s.inst.body("plate"));
+        assert!(!contact::touching(&s.sim, egg, plate), "seed {seed}");
+    }
+    // The check can fail: an egg sunk 1 cm into the plate.
+    let mut s = scene(&t, 0);
+    put_egg(&mut s, 0.0, 0.0, 0.024, 0);
+    let (depth, _) = contact::deepest_penetration(&s.sim, &[s.inst.body("egg")]);
+    assert!(depth > 0.005, "overlap {depth}");
+}
+
+#[test]
+fn the_expert_carries_the_egg_through_the_air_in_a_contact_grasp() {
+    let t = task();
+    let model = Arc::new(PandaModel::embedded());
+    for seed in 0..6 {
+        let r = run_robot_expert(&t, model.clone(), seed);
+        assert!(r.success, "seed {seed}");
+        // Keypoint 0 is the egg's centre: it went up by most of the hover height, so the egg
+        // was lifted in the fingers, not pushed along the table.
+        let top = r
+            .observations
+            .iter()
+            .map(|o| o.keypoints[0][2])
+            .fold(0.0f32, f32::max);
+        assert!(top > 0.09, "seed {seed}: egg peak height {top}");
+        // While it was up there, the gripper was closed on it: the width is the egg's diameter.
+        let up = r
+            .observations
+            .iter()
+            .find(|o| o.keypoints[0][2] > 0.09)
+            .expect("lifted");
+        let w = up.proprio.width;
+        assert!(
+            (0.040..0.046).contains(&w),
+            "seed {seed}: width {w} while carrying"
+        );
+    }
+}
+
+#[test]
+fn a_grasp_above_the_egg_leaves_it_on_the_table() {
+    // The expert's plan with the grasp 3 cm too high: the jaw closes on air. A plausible wrong
+    // outcome (a misjudged depth) must not count.
+    let t = task();
+    let model = Arc::new(PandaModel::embedded());
+    let seed = 2;
+    let start = t.scene().draw_start(&mut episode_rng(seed, 0));
+    let mut s = PandaScene::new(&t, model, &start);
+    let mut plan = t.pick_place(&s.inst, &mut episode_rng(seed, 1));
+    plan.grasp.translation.vector.z += 0.03;
+    let script = Script::new(
+        s.panda.tcp_pose(&s.sim),
+        s.panda.width(&s.sim),
+        &plan.waypoints(),
+    );
+    for (tcp, width) in script.targets(10.0) {
+        s.act(CartesianTarget { tcp, width });
+    }
+    assert!(
+        contact::touching_table(&s.sim, s.inst.body("egg")),
+        "the egg stayed down"
+    );
+    assert!(!t.success(&s.sim, &s.inst));
+}
