@@ -50,9 +50,9 @@ pub enum PickPhase {
 #[derive(Clone, Copy, Debug, serde::Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct PickPlaceSpeeds {
-    /// Free-space moves (approach, retreat).
+    /// Free-space moves (the approach).
     pub travel: f64,
-    /// Vertical moves close to the table (descend, lower).
+    /// Vertical moves close to the table (descend, lift, lower, retreat).
     pub vertical: f64,
     /// Carrying the object.
     pub carry: f64,
@@ -108,7 +108,12 @@ impl PickPlace {
                     .min_duration(0.8)
                     .dwell(0.2),
             ),
-            (Retreat, Waypoint::new(above(&self.place), s.open, s.travel)),
+            // Straight up at the slow vertical speed: a fast retreat lags behind its target under
+            // the joint velocity limits and swings the open fingers sideways into the object.
+            (
+                Retreat,
+                Waypoint::new(above(&self.place), s.open, s.vertical),
+            ),
         ]
     }
 
@@ -139,9 +144,10 @@ pub enum PushPhase {
 pub struct PushTiming {
     /// The push itself.
     pub speed: f64,
-    /// Moves through free space.
+    /// Moves through free space (the approach).
     pub travel: f64,
-    /// Vertical moves and the back-off.
+    /// Vertical moves and the back-off: short moves that would otherwise be too fast for the
+    /// joint velocity limits, whose lag bends the path.
     pub vertical: f64,
     /// TCP height of the approach and retreat (m).
     pub hover: f64,
@@ -194,7 +200,7 @@ impl Push {
             ),
             (Push, Waypoint::new(at(self.to), 0.0, t.speed).dwell(t.hold)),
             (BackOff, Waypoint::new(at(back), 0.0, t.vertical)),
-            (Retreat, Waypoint::new(at(up(back)), 0.0, t.travel)),
+            (Retreat, Waypoint::new(at(up(back)), 0.0, t.vertical)),
         ]
     }
 
