@@ -1,8 +1,11 @@
 //! Close Drawer: the success test can fail, the start states are physical, and the expert
 //! closes the drawer by pushing it.
 
+use std::collections::BTreeSet;
 use std::sync::Arc;
-use xdiffusion::embodiment::panda::PandaModel;
+use xdiffusion::embodiment::panda::{CartesianTarget, PandaModel};
+use xdiffusion::expert::Script;
+use xdiffusion::expert::tabletop::Push;
 use xdiffusion::rollout::{PandaScene, episode_rng, run_robot_expert};
 use xdiffusion::task::close_drawer::CloseDrawer;
 use xdiffusion::task::{Scene, Task, contact, embedded_scene};
@@ -112,26 +115,55 @@ fn no_start_state_overlaps_the_robot_or_another_object() {
     assert!(depth > 0.01, "overlap {depth}");
 }
 
+/// Run the expert's push for `seed`, edited by `edit`; also return the Panda links that touched
+/// the drawer at any control step.
+fn run_push(
+    t: &CloseDrawer,
+    seed: u64,
+    edit: impl Fn(&mut Push),
+) -> (PandaScene, BTreeSet<String>) {
+    let mut s = scene(t, seed);
+    let mut push = t.push(&s.inst, &mut episode_rng(seed, 1));
+    edit(&mut push);
+    let start = (s.panda.tcp_pose(&s.sim), s.panda.width(&s.sim));
+    let script = Script::new(start.0, start.1, &push.waypoints());
+    let drawer = s.inst.body("drawer");
+    let mut touched = BTreeSet::new();
+    for (tcp, width) in script.targets(10.0) {
+        s.act(CartesianTarget { tcp, width });
+        for (name, link) in &s.panda.links {
+            if contact::touching(&s.sim, *link, drawer) {
+                touched.insert(name.clone());
+            }
+        }
+    }
+    (s, touched)
+}
+
+#[test]
+fn the_expert_pushes_with_its_fingertips_only() {
+    let t = task();
+    for seed in [1u64, 4, 9] {
+        let (s, touched) = run_push(&t, seed, |_| {});
+        assert!(t.success(&s.sim, &s.inst), "seed {seed}");
+        assert!(
+            !touched.is_empty(),
+            "seed {seed}: the drawer was pushed by contact"
+        );
+        assert!(
+            touched.iter().all(|l| l.contains("finger")),
+            "seed {seed}: touched by {touched:?}"
+        );
+    }
+}
+
 #[test]
 fn a_push_that_stops_short_leaves_the_drawer_open() {
     // The expert's push with its end moved 5 cm back along the push line: a plausible wrong
     // outcome (the operator let go too early) must not count.
     let t = task();
-    let model = Arc::new(PandaModel::embedded());
     for seed in [0u64, 7] {
-        let start = t.scene().draw_start(&mut episode_rng(seed, 0));
-        let mut s = PandaScene::new(&t, model.clone(), &start);
-        let mut push = t.push(&s.inst, &mut episode_rng(seed, 1));
-        let dir = push.direction();
-        push.to -= dir * 0.05;
-        let script = xdiffusion::expert::Script::new(
-            s.panda.tcp_pose(&s.sim),
-            s.panda.width(&s.sim),
-            &push.waypoints(),
-        );
-        for (tcp, width) in script.targets(10.0) {
-            s.act(xdiffusion::embodiment::panda::CartesianTarget { tcp, width });
-        }
+        let (s, _) = run_push(&t, seed, |p| p.to -= p.direction() * 0.05);
         let o = t.opening(&s.sim, &s.inst);
         assert!((0.03..0.07).contains(&o), "seed {seed}: opening {o}");
         assert!(!t.success(&s.sim, &s.inst), "seed {seed}");

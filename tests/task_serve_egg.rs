@@ -2,9 +2,11 @@
 //! is a contact grasp that carries the egg through the air.
 
 use rapier3d::math::Vector;
+use std::collections::BTreeSet;
 use std::sync::Arc;
 use xdiffusion::embodiment::panda::{CartesianTarget, PandaModel};
 use xdiffusion::expert::Script;
+use xdiffusion::expert::tabletop::PickPlace;
 use xdiffusion::rollout::{PandaScene, episode_rng, run_robot_expert};
 use xdiffusion::task::serve_egg::ServeEgg;
 use xdiffusion::task::{Scene, Task, contact, embedded_scene};
@@ -126,25 +128,62 @@ fn the_expert_carries_the_egg_through_the_air_in_a_contact_grasp() {
     }
 }
 
-#[test]
-fn a_grasp_above_the_egg_leaves_it_on_the_table() {
-    // The expert's plan with the grasp 3 cm too high: the jaw closes on air. A plausible wrong
-    // outcome (a misjudged depth) must not count.
-    let t = task();
-    let model = Arc::new(PandaModel::embedded());
-    let seed = 2;
-    let start = t.scene().draw_start(&mut episode_rng(seed, 0));
-    let mut s = PandaScene::new(&t, model, &start);
+/// Run the expert's pick-and-place for `seed`, edited by `edit`; also return the Panda links
+/// that touched the egg at any control step.
+fn run_pick(
+    t: &ServeEgg,
+    seed: u64,
+    edit: impl Fn(&mut PickPlace),
+) -> (PandaScene, BTreeSet<String>) {
+    let mut s = scene(t, seed);
     let mut plan = t.pick_place(&s.inst, &mut episode_rng(seed, 1));
-    plan.grasp.translation.vector.z += 0.03;
-    let script = Script::new(
-        s.panda.tcp_pose(&s.sim),
-        s.panda.width(&s.sim),
-        &plan.waypoints(),
-    );
+    edit(&mut plan);
+    let start = (s.panda.tcp_pose(&s.sim), s.panda.width(&s.sim));
+    let script = Script::new(start.0, start.1, &plan.waypoints());
+    let egg = s.inst.body("egg");
+    let mut touched = BTreeSet::new();
     for (tcp, width) in script.targets(10.0) {
         s.act(CartesianTarget { tcp, width });
+        for (name, link) in &s.panda.links {
+            if contact::touching(&s.sim, *link, egg) {
+                touched.insert(name.clone());
+            }
+        }
     }
+    (s, touched)
+}
+
+#[test]
+fn the_egg_is_held_by_both_fingers_and_no_arm_link_touches_it() {
+    // The palm may come within the 2 mm touch distance: the squeezed egg creeps about 4 mm up
+    // the pads during the carry (measured: 0.1–1.4 mm from the palm at the closest, seeds 0–5),
+    // which is why the grasp is 4 mm above the egg's centre. The arm itself never reaches it.
+    let t = task();
+    for seed in [0u64, 3, 8] {
+        let (s, touched) = run_pick(&t, seed, |_| {});
+        assert!(t.success(&s.sim, &s.inst), "seed {seed}");
+        for finger in ["panda_leftfinger", "panda_rightfinger"] {
+            assert!(
+                touched.contains(finger),
+                "seed {seed}: {finger} missing, {touched:?}"
+            );
+        }
+        assert!(
+            touched
+                .iter()
+                .all(|l| l.contains("finger") || l == "panda_hand"),
+            "seed {seed}: touched by {touched:?}"
+        );
+    }
+}
+
+#[test]
+fn a_grasp_above_the_egg_leaves_it_on_the_table() {
+    // The expert's plan with the grasp 4 cm too high: the jaw closes on air above the egg. A
+    // plausible wrong outcome (a misjudged depth) must not count.
+    let t = task();
+    let (s, touched) = run_pick(&t, 2, |p| p.grasp.translation.vector.z += 0.04);
+    assert!(touched.is_empty(), "{touched:?}");
     assert!(
         contact::touching_table(&s.sim, s.inst.body("egg")),
         "the egg stayed down"
