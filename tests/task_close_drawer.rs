@@ -195,3 +195,18 @@ fn the_expert_closes_the_drawer_from_wide_and_narrow_openings() {
         .fold((1.0f64, 0.0f64), |(l, h), o| (l.min(*o), h.max(*o)));
     assert!(hi - lo > 0.06, "the seeds cover openings {lo}..{hi}");
 }
+
+#[test]
+fn a_task_table_naming_a_missing_joint_is_a_typed_error_naming_the_field() {
+    let text = embedded_scene("close-drawer")
+        .expect("registered")
+        .replace("joint = \"slide\"", "joint = \"hinge\"");
+    let err = xdiffusion::task::from_scene_text("close-drawer", &text, "my-drawer.toml")
+        .err()
+        .expect("rejected")
+        .to_string();
+    assert!(
+        err.contains("my-drawer.toml") && err.contains("task.joint"),
+        "{err}"
+    );
+}

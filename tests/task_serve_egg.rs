@@ -190,3 +190,19 @@ fn a_grasp_above_the_egg_leaves_it_on_the_table() {
     );
     assert!(!t.success(&s.sim, &s.inst));
 }
+
+#[test]
+fn an_egg_that_is_not_a_capsule_is_a_typed_error_naming_the_field() {
+    let text = embedded_scene("serve-egg").expect("registered").replace(
+        "capsule = { radius = 0.022, half_height = 0.008 }",
+        "sphere = { radius = 0.022 }",
+    );
+    let err = xdiffusion::task::from_scene_text("serve-egg", &text, "my-egg.toml")
+        .err()
+        .expect("rejected")
+        .to_string();
+    assert!(
+        err.contains("my-egg.toml") && err.contains("objects.egg.shapes[0]"),
+        "{err}"
+    );
+}
