@@ -37,6 +37,9 @@ fn experts_are_bit_identical_with_one_and_two_threads() {
         let (one, two) = (fingerprint(name, 1), fingerprint(name, 2));
         assert_eq!(one.len(), 4);
         assert!(one == two, "{name}: 1 and 2 threads differ");
-        assert!(one[0] != one[1], "{name}: seeds 0 and 1 gave the same episode");
+        assert!(
+            one[0] != one[1],
+            "{name}: seeds 0 and 1 gave the same episode"
+        );
     }
 }
