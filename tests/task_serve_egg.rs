@@ -206,3 +206,15 @@ fn an_egg_that_is_not_a_capsule_is_a_typed_error_naming_the_field() {
         "{err}"
     );
 }
+
+#[test]
+fn a_zero_carry_speed_is_a_typed_error_naming_the_field() {
+    let text = embedded_scene("serve-egg")
+        .expect("registered")
+        .replace("carry = 0.35", "carry = 0.0");
+    let err = xdiffusion::task::from_scene_text("serve-egg", &text, "my-egg.toml")
+        .err()
+        .expect("rejected")
+        .to_string();
+    assert!(err.contains("task.speeds.carry"), "{err}");
+}

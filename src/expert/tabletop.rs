@@ -62,6 +62,32 @@ pub struct PickPlaceSpeeds {
     pub open: f64,
 }
 
+/// The first of `fields` that is not a positive finite number, as (field, problem).
+fn first_non_positive(fields: &[(&'static str, f64)]) -> Result<(), (&'static str, &'static str)> {
+    match fields.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
+        Some((f, _)) => Err((f, "must be > 0")),
+        None => Ok(()),
+    }
+}
+
+impl PickPlaceSpeeds {
+    /// Reject speeds that would stall a script and openings the gripper cannot make; the error
+    /// names the field.
+    pub fn check(&self) -> Result<(), (&'static str, &'static str)> {
+        first_non_positive(&[
+            ("travel", self.travel),
+            ("vertical", self.vertical),
+            ("carry", self.carry),
+            ("hover", self.hover),
+            ("open", self.open),
+        ])?;
+        if self.open > 2.0 * crate::embodiment::panda::limits::FINGER_STROKE {
+            return Err(("open", "must be ≤ 0.08 m, the gripper's stroke"));
+        }
+        Ok(())
+    }
+}
+
 /// A top-down pick at `grasp` and place at `place` (TCP poses).
 #[derive(Clone, Copy, Debug)]
 pub struct PickPlace {
@@ -166,6 +192,22 @@ pub struct Push {
     /// TCP where the push ends.
     pub to: Vector3<f64>,
     pub timing: PushTiming,
+}
+
+impl PushTiming {
+    /// Reject speeds that would stall a script; the error names the field.
+    pub fn check(&self) -> Result<(), (&'static str, &'static str)> {
+        first_non_positive(&[
+            ("speed", self.speed),
+            ("travel", self.travel),
+            ("vertical", self.vertical),
+            ("hover", self.hover),
+        ])?;
+        if !(self.back_off.is_finite() && self.back_off >= 0.0 && self.hold >= 0.0) {
+            return Err(("back_off", "back_off and hold must be ≥ 0"));
+        }
+        Ok(())
+    }
 }
 
 /// Half the depth of a Panda finger along the push direction (m): the pad box is 17 mm deep.

@@ -53,6 +53,11 @@ impl CloseDrawer {
                 problem: "must be > 0 m".into(),
             });
         }
+        p.push.check().map_err(|(f, problem)| SceneError::Invalid {
+            file: file.into(),
+            field: format!("task.push.{f}"),
+            problem: problem.into(),
+        })?;
         let why = "close-drawer's joint names it";
         let parent = scene.object(&j.parent, file, why)?;
         let child = scene.object(&j.child, file, why)?;

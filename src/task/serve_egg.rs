@@ -51,18 +51,14 @@ impl ServeEgg {
         for (field, v) in [
             ("task.tolerance", p.tolerance),
             ("task.max_speed", p.max_speed),
-            ("task.speeds.hover", p.speeds.hover),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(bad(field, "must be > 0"));
             }
         }
-        if !(0.0..=0.08).contains(&p.speeds.open) {
-            return Err(bad(
-                "task.speeds.open",
-                "must be within the gripper's 0–0.08 m",
-            ));
-        }
+        p.speeds
+            .check()
+            .map_err(|(f, problem)| bad(&format!("task.speeds.{f}"), problem))?;
         Ok(Self {
             scene,
             p,
