@@ -4,5 +4,6 @@
 pub mod human;
 pub mod pick;
 pub mod script;
+pub mod tabletop;
 
 pub use script::{Script, Waypoint};
