@@ -11,6 +11,7 @@ pub mod embodiment;
 pub mod expert;
 pub mod fsutil;
 pub mod geometry;
+pub mod record;
 pub mod replay;
 pub mod rollout;
 pub mod sim;

@@ -2,8 +2,11 @@
 //! on the Panda, through the same Cartesian controller and limits, from the same initial object
 //! state. The demo is robot-feasible if the task then succeeds (DESIGN §4).
 
+use crate::data::Episode;
+use crate::embodiment::Proprio;
 use crate::embodiment::panda::{CartesianTarget, PandaModel};
 use crate::rollout::{PandaScene, Recording};
+use crate::task::StartState;
 use crate::task::Task;
 use nalgebra::Isometry3;
 use serde::{Deserialize, Serialize};
@@ -67,13 +70,79 @@ pub fn action_target(a: &crate::embodiment::Proprio) -> CartesianTarget {
 
 /// Replay a recording's actions on the Panda from its recorded start state.
 pub fn replay_on_panda(task: &dyn Task, model: Arc<PandaModel>, rec: &Recording) -> ReplayOutcome {
-    let mut scene = PandaScene::new(task, model, &rec.start);
+    let actions: Vec<Proprio> = rec.observations.iter().skip(1).map(|o| o.proprio).collect();
+    replay_actions(task, model, &rec.start, &actions)
+}
+
+/// Why a stored episode cannot be replayed.
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    #[error("episode {index} (seed {seed}): {problem}")]
+    Episode {
+        index: usize,
+        seed: u64,
+        problem: String,
+    },
+}
+
+/// Replay a stored episode (its `start` label and its actions).
+pub fn replay_episode(
+    task: &dyn Task,
+    model: Arc<PandaModel>,
+    index: usize,
+    ep: &Episode,
+) -> Result<ReplayOutcome, ReplayError> {
+    let bad = |problem: String| ReplayError::Episode {
+        index,
+        seed: ep.meta.seed,
+        problem,
+    };
+    if ep.meta.task != task.name() {
+        return Err(bad(format!(
+            "is a {} episode, not {}",
+            ep.meta.task,
+            task.name()
+        )));
+    }
+    let start: StartState = ep
+        .meta
+        .extra
+        .get("start")
+        .cloned()
+        .ok_or_else(|| bad("has no `start` label: it was not written by `xdiff generate`".into()))
+        .and_then(|v| {
+            serde_json::from_value(v).map_err(|e| bad(format!("bad `start` label: {e}")))
+        })?;
+    let actions = ep
+        .steps
+        .iter()
+        .enumerate()
+        .map(|(t, s)| {
+            Proprio::from_slice(&s.action)
+                .ok_or_else(|| bad(format!("step {t}: non-finite action")))
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(replay_actions(task, model, &start, &actions))
+}
+
+/// Execute `actions` (one per 10 Hz step) on the Panda from `start`, then hold the last one
+/// for [`SETTLE_S`], and judge the task.
+pub fn replay_actions(
+    task: &dyn Task,
+    model: Arc<PandaModel>,
+    start: &StartState,
+    actions: &[Proprio],
+) -> ReplayOutcome {
+    let mut scene = PandaScene::new(task, model, start);
     let (mut unreachable, mut collision, mut limited, mut max_err) = (0, 0, 0, 0.0f64);
     let mut closed_on_nothing = false;
     let settle = (SETTLE_S * crate::rollout::CONTROL_HZ) as usize;
-    let actions = rec.observations.iter().skip(1).map(|o| o.proprio);
-    let last = rec.observations.last().map(|o| o.proprio);
-    for a in actions.chain(std::iter::repeat_n(last, settle).flatten()) {
+    let last = actions.last().copied();
+    for a in actions
+        .iter()
+        .copied()
+        .chain(std::iter::repeat_n(last, settle).flatten())
+    {
         let target = action_target(&a);
         let flags = scene.act(target);
         unreachable += flags.unreachable as usize;

@@ -9,6 +9,7 @@ use crate::embodiment::panda::{
     CartesianController, CartesianTarget, ControllerConfig, Panda, PandaModel,
 };
 use crate::expert::Script;
+use crate::record::{self, NamedBodies};
 use crate::sim::{Sim, SimConfig};
 use crate::task::{self, SceneInstance, StartState, Task};
 use rand::SeedableRng;
@@ -66,6 +67,13 @@ impl PandaScene {
             .collect()
     }
 
+    /// The Panda's links and the scene's objects, by name.
+    pub fn named_bodies(&self) -> NamedBodies {
+        let mut v = self.panda.links.clone();
+        v.extend(self.inst.objects.iter().map(|(n, h)| (n.clone(), *h)));
+        v
+    }
+
     pub fn observe(&self, task: &dyn Task) -> Observation {
         Observation {
             proprio: self.panda.proprio(&self.sim),
@@ -107,16 +115,14 @@ pub struct Recording {
     /// The body's own keypoints at each step, as a pose estimator would see them: the 21 MANO
     /// hand keypoints (noised as the gap says), or the Panda's fingertips and TCP.
     pub body_keypoints: Vec<Vec<[f32; 3]>>,
+    /// Every body's pose at each step (raw sim state, for visualisation).
+    pub frames: Vec<Vec<crate::data::FramePose>>,
+    /// What to draw: the primitives of every recorded body.
+    pub scene: Vec<crate::data::Primitive>,
     pub success: bool,
 }
 
-/// Which body acted.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Embodiment {
-    Robot,
-    Human,
-}
+pub use crate::data::Embodiment;
 
 /// RNG streams of an episode seed: independent for the start state and the expert's noise.
 pub fn episode_rng(seed: u64, stream: u64) -> rand_chacha::ChaCha8Rng {
@@ -135,14 +141,18 @@ pub fn run_robot_expert(task: &dyn Task, model: Arc<PandaModel>, seed: u64) -> R
         scene.panda.width(&scene.sim),
         &plan,
     );
+    let named = scene.named_bodies();
     let mut observations = vec![scene.observe(task)];
     let mut body_keypoints = vec![scene.gripper_keypoints()];
+    let mut frames = vec![record::frames(&scene.sim, &named)];
     let max_steps = (task.scene().max_seconds * CONTROL_HZ) as usize;
     for (tcp, width) in script.targets(CONTROL_HZ).into_iter().take(max_steps) {
         scene.act(CartesianTarget { tcp, width });
         observations.push(scene.observe(task));
         body_keypoints.push(scene.gripper_keypoints());
+        frames.push(record::frames(&scene.sim, &named));
     }
+    let scene_prims = record::primitives(&scene.sim, &named, |n| color_of(task, n));
     let success = task.success(&scene.sim, &scene.inst);
     Recording {
         task: task.name().to_string(),
@@ -151,6 +161,8 @@ pub fn run_robot_expert(task: &dyn Task, model: Arc<PandaModel>, seed: u64) -> R
         start,
         observations,
         body_keypoints,
+        frames,
+        scene: scene_prims,
         success,
     }
 }
@@ -214,8 +226,16 @@ pub fn run_human_expert(
             kp,
         )
     };
+    let mut named: NamedBodies = vec![("hand/palm".into(), driver.hand.palm_body())];
+    for (i, f) in driver.spec().fingers.iter().enumerate() {
+        for (k, b) in driver.hand.finger_bodies(i).iter().enumerate() {
+            named.push((format!("hand/{}/{k}", f.name), *b));
+        }
+    }
+    named.extend(inst.objects.iter().map(|(n, h)| (n.clone(), *h)));
     let (o, k) = observe(&sim, &driver);
     let (mut observations, mut body_keypoints) = (vec![o], vec![k]);
+    let mut frames = vec![record::frames(&sim, &named)];
     let max_steps = (task.scene().max_seconds * CONTROL_HZ * 2.0) as usize;
     let per_tick = (CONTROL_HZ.recip() / sim.dt() as f64).round() as usize;
     while observations.len() <= max_steps && driver.command(&sim) {
@@ -225,7 +245,9 @@ pub fn run_human_expert(
         let (o, k) = observe(&sim, &driver);
         observations.push(o);
         body_keypoints.push(k);
+        frames.push(record::frames(&sim, &named));
     }
+    let scene_prims = record::primitives(&sim, &named, |n| color_of(task, n));
     smooth_proprio(&mut observations, HUMAN_SMOOTHING_HALF_WINDOW);
     let success = task.success(&sim, &inst);
     Ok(Recording {
@@ -235,8 +257,21 @@ pub fn run_human_expert(
         start,
         observations,
         body_keypoints,
+        frames,
+        scene: scene_prims,
         success,
     })
+}
+
+/// Display colour: the scene file's for objects, Franka white for the robot, skin for the hand.
+fn color_of(task: &dyn Task, name: &str) -> [f32; 4] {
+    if let Some(o) = task.scene().objects.iter().find(|o| o.name == name) {
+        o.color
+    } else if name.starts_with("hand/") {
+        [0.87, 0.72, 0.6, 1.0]
+    } else {
+        [0.92, 0.92, 0.92, 1.0]
+    }
 }
 
 /// Half-width of the centred moving average applied to retargeted human trajectories.
