@@ -1,0 +1,632 @@
+//! The trainer: one loop for every method, which differ only in the data and the per-sample
+//! gate (DESIGN §5 "Gated loss").
+//!
+//! Each step draws a batch `[B]` of windows, a step `k: [B]` and noise `ε: [B, T_p, A]`, forms
+//! `x_k`, and minimizes `Σ w_i ‖ε̂_i − ε_i‖² / Σ w_i` (per-sample mean over `T_p·A`). All draws
+//! come from ChaCha8 streams keyed by `(seed, step)`, so a run is a pure function of its seed,
+//! resuming needs only the step counter, and the thread count cannot change the draws.
+//!
+//! **Gating.** A sample carries `k_min: Option<u16>`: robot samples `Some(0)`, a human sample
+//! `Some(k*)`, a sample never admitted `None`. See [`GateSampling`] for how k is drawn.
+
+use std::path::Path;
+use std::time::Instant;
+
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use serde::{Deserialize, Serialize};
+
+use super::checkpoint::{self, CheckpointMeta};
+use super::denoiser::{
+    Denoiser, DenoiserConfig, MlpConfig, NetShape, StepHyper, StepStats, TrainBatch, UnetConfig,
+};
+use super::normalize::ObsActNormalizer;
+use super::sampler::SamplerConfig;
+use super::schedule::{BetaSchedule, NoiseSchedule};
+use super::window::{Horizons, Window};
+use super::{DiffusionError, K, Result};
+
+/// How a gated sample's k is drawn and weighted.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum GateSampling {
+    /// Draw k ∈ [k_min, K) and weight the sample by `(K − k_min)/K`. Default: no batch slot is
+    /// wasted on a masked (sample, k) pair, and the weight makes the expected per-sample
+    /// contribution `Σ_{k ≥ k_min} ℓ_k / K`, the same as [`Self::Masked`], so the paper's
+    /// objective is kept while the gradient has lower variance. `None` samples are never drawn.
+    #[default]
+    Admissible,
+    /// The paper's literal form: draw k ∈ [0, K) for everyone and set `w = 1[k ≥ k_min]`;
+    /// the loss normalizes by the counted samples. Wastes the masked slots.
+    Masked,
+    /// Ignore `k_min`: every sample at every k with weight 1 (naive co-training).
+    Off,
+}
+
+/// Named presets (`--quick` vs the full study).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Profile {
+    /// Minutes on 2 cores: residual MLP, 3000 steps.
+    Quick,
+    /// The full profile: the U-Net, 20 000 steps.
+    Paper,
+}
+
+/// Every knob of a training run; saved in each checkpoint so a result can be rerun.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainConfig {
+    /// Network and its size.
+    pub net: DenoiserConfig,
+    /// β schedule (K = 100 steps).
+    pub schedule: BetaSchedule,
+    /// T_o / T_p / T_a.
+    pub horizons: Horizons,
+    /// Optimizer steps in total (the cosine LR decays to 0 at this step).
+    pub steps: u64,
+    /// Batch size B (128 by default).
+    pub batch_size: usize,
+    /// Peak learning rate (1e-4, Chi et al.).
+    pub lr: f64,
+    /// AdamW (β1, β2) = (0.95, 0.999).
+    pub betas: (f64, f64),
+    /// AdamW ε = 1e-8.
+    pub adam_eps: f64,
+    /// Decoupled weight decay 1e-6.
+    pub weight_decay: f64,
+    /// Linear LR warm-up steps before the cosine decay (diffusers `cosine` schedule).
+    pub warmup_steps: u64,
+    /// Global gradient-norm clip (5; the reference has none, LeRobot uses 10).
+    pub clip_norm: Option<f32>,
+    /// EMA power (0.75) of Chi's EMAModel warm-up.
+    pub ema_power: f64,
+    /// EMA decay cap (0.9999).
+    pub ema_max: f64,
+    /// How gated samples are drawn.
+    pub gate: GateSampling,
+    /// Seed of the weights, batch order, k and noise.
+    pub seed: u64,
+    /// Write a checkpoint every this many steps (0 = only at the end) when a directory is given.
+    pub checkpoint_every: u64,
+    /// The sampler a policy built from this run uses.
+    pub sampler: SamplerConfig,
+}
+
+impl TrainConfig {
+    /// A preset profile.
+    pub fn profile(p: Profile) -> Self {
+        let base = Self {
+            net: DenoiserConfig::Mlp(MlpConfig::default()),
+            schedule: BetaSchedule::SquaredcosCapV2,
+            horizons: Horizons::default(),
+            steps: 3000,
+            batch_size: 128,
+            lr: 1e-4,
+            betas: (0.95, 0.999),
+            adam_eps: 1e-8,
+            weight_decay: 1e-6,
+            warmup_steps: 200,
+            clip_norm: Some(5.0),
+            ema_power: 0.75,
+            ema_max: 0.9999,
+            gate: GateSampling::Admissible,
+            seed: 0,
+            checkpoint_every: 1000,
+            sampler: SamplerConfig::default(),
+        };
+        match p {
+            Profile::Quick => base,
+            Profile::Paper => Self {
+                net: DenoiserConfig::Unet(UnetConfig::default()),
+                steps: 20_000,
+                warmup_steps: 500,
+                checkpoint_every: 2000,
+                ..base
+            },
+        }
+    }
+
+    /// `quick` profile.
+    pub fn quick() -> Self {
+        Self::profile(Profile::Quick)
+    }
+
+    /// `paper` profile.
+    pub fn paper() -> Self {
+        Self::profile(Profile::Paper)
+    }
+
+    /// Range checks, naming the field.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |f: &str, r: String| Err(DiffusionError::config(f, r));
+        self.horizons.validate()?;
+        if self.steps == 0 {
+            return bad("train.steps", "must be ≥ 1".into());
+        }
+        if self.batch_size == 0 {
+            return bad("train.batch_size", "must be ≥ 1".into());
+        }
+        if !(self.lr > 0.0 && self.lr.is_finite()) {
+            return bad("train.lr", format!("must be positive, got {}", self.lr));
+        }
+        let b_ok = |b: f64| (0.0..1.0).contains(&b);
+        if !(b_ok(self.betas.0) && b_ok(self.betas.1)) {
+            return bad(
+                "train.betas",
+                format!("each must be in [0, 1), got {:?}", self.betas),
+            );
+        }
+        if !(self.adam_eps > 0.0) || self.weight_decay < 0.0 {
+            return bad(
+                "train.adam_eps/weight_decay",
+                "eps > 0 and weight_decay ≥ 0".into(),
+            );
+        }
+        if let Some(c) = self.clip_norm
+            && !(c > 0.0)
+        {
+            return bad("train.clip_norm", format!("must be positive, got {c}"));
+        }
+        if !(self.ema_power > 0.0) || !(0.0..=1.0).contains(&self.ema_max) {
+            return bad(
+                "train.ema_power/ema_max",
+                "power > 0 and max in [0, 1]".into(),
+            );
+        }
+        Ok(())
+    }
+
+    /// LR multiplier at `step` (0-based): linear 0 → 1 over the warm-up, then half a cosine to
+    /// 0 at `steps` (diffusers `get_cosine_schedule_with_warmup`, stepped per batch).
+    pub fn lr_at(&self, step: u64) -> f64 {
+        if step < self.warmup_steps {
+            return self.lr * step as f64 / self.warmup_steps.max(1) as f64;
+        }
+        let progress = (step - self.warmup_steps) as f64
+            / (self.steps.saturating_sub(self.warmup_steps)).max(1) as f64;
+        self.lr * (0.5 * (1.0 + (std::f64::consts::PI * progress).cos())).max(0.0)
+    }
+
+    /// EMA decay for the update after `updates` earlier ones (Chi's EMAModel, inv_gamma 1,
+    /// update_after_step 0): 0 for the first two, then `1 − (1 + s)^−power` capped.
+    pub fn ema_decay_at(&self, updates: u64) -> f32 {
+        let s = updates.saturating_sub(1);
+        if s == 0 {
+            return 0.0;
+        }
+        (1.0 - (1.0 + s as f64).powf(-self.ema_power)).clamp(0.0, self.ema_max) as f32
+    }
+}
+
+/// Training windows plus each one's gate.
+#[derive(Clone, Debug)]
+pub struct TrainSet {
+    /// Windows in raw units.
+    pub windows: Vec<Window>,
+    /// Per window: `Some(k_min)` (robot = 0) or `None` (never admitted).
+    pub k_min: Vec<Option<u16>>,
+}
+
+impl TrainSet {
+    /// Every window supervised at every k (robot data).
+    pub fn ungated(windows: Vec<Window>) -> Self {
+        let k_min = vec![Some(0); windows.len()];
+        Self { windows, k_min }
+    }
+}
+
+/// Summary of a run.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct TrainReport {
+    /// Steps completed (including any done before a resume).
+    pub steps: u64,
+    /// Loss per step of this process's run.
+    pub losses: Vec<f32>,
+    /// Mean loss over the last 10 % of steps run here.
+    pub final_loss: f32,
+    /// Trainable parameters.
+    pub params: usize,
+    /// Wall time of this process's training.
+    pub train_s: f64,
+    /// Steps per second.
+    pub steps_per_s: f64,
+    /// Share of windows that can ever be counted (`k_min` is `Some` and `< K`).
+    pub admitted_share: f64,
+    /// Mean share of batch samples with non-zero weight.
+    pub counted_share: f64,
+}
+
+/// Draws for one step.
+struct Draw {
+    idx: Vec<usize>,
+    k: Vec<u16>,
+    w: Vec<f32>,
+}
+
+/// Owns the denoiser, the normalized data and the step counter.
+pub struct Trainer {
+    cfg: TrainConfig,
+    den: Box<dyn Denoiser>,
+    norm: ObsActNormalizer,
+    schedule: NoiseSchedule,
+    shape: NetShape,
+    obs: Vec<f32>,
+    act: Vec<f32>,
+    k_min: Vec<Option<u16>>,
+    /// Indices the batch stream draws from.
+    pool: Vec<usize>,
+    step: u64,
+    fingerprint: u64,
+    perm_cache: Option<(u64, Vec<usize>)>,
+    counted_total: u64,
+    drawn_total: u64,
+}
+
+/// A ChaCha8 stream for `(seed, domain, index)`.
+pub(crate) fn stream(seed: u64, domain: u64, index: u64) -> ChaCha8Rng {
+    let mut r = ChaCha8Rng::seed_from_u64(seed ^ domain.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    r.set_stream(index);
+    r
+}
+
+const DOMAIN_PERM: u64 = 1;
+const DOMAIN_STEP: u64 = 2;
+
+impl Trainer {
+    /// Validates everything, normalizes the data and initializes the network from `cfg.seed`.
+    pub fn new(cfg: TrainConfig, set: &TrainSet, norm: ObsActNormalizer) -> Result<Self> {
+        cfg.validate()?;
+        let h = cfg.horizons;
+        let (s, a) = (norm.obs.dim(), norm.action.dim());
+        let shape = NetShape {
+            horizon: h.t_p,
+            action_dim: a,
+            cond_dim: h.t_o * s,
+        };
+        if set.windows.is_empty() {
+            return Err(DiffusionError::data("train_set.windows", "no windows"));
+        }
+        if set.k_min.len() != set.windows.len() {
+            return Err(DiffusionError::data(
+                "train_set.k_min",
+                format!(
+                    "{} gates for {} windows",
+                    set.k_min.len(),
+                    set.windows.len()
+                ),
+            ));
+        }
+        let mut obs = Vec::with_capacity(set.windows.len() * shape.cond_dim);
+        let mut act = Vec::with_capacity(set.windows.len() * shape.chunk_len());
+        for (i, w) in set.windows.iter().enumerate() {
+            if w.obs.len() != shape.cond_dim || w.actions.len() != shape.chunk_len() {
+                return Err(DiffusionError::data(
+                    &format!("train_set.windows[{i}]"),
+                    format!(
+                        "obs/actions have {}/{} values, expected T_o·S = {} and T_p·A = {}",
+                        w.obs.len(),
+                        w.actions.len(),
+                        shape.cond_dim,
+                        shape.chunk_len()
+                    ),
+                ));
+            }
+            let (o0, a0) = (obs.len(), act.len());
+            obs.extend_from_slice(&w.obs);
+            act.extend_from_slice(&w.actions);
+            norm.obs.normalize(&mut obs[o0..]);
+            norm.action.normalize(&mut act[a0..]);
+        }
+        if let Some(i) = obs.iter().chain(&act).position(|v| !v.is_finite()) {
+            return Err(DiffusionError::data(
+                "train_set.windows",
+                format!("non-finite value at flat index {i}"),
+            ));
+        }
+        let schedule = NoiseSchedule::new(cfg.schedule, K)?;
+        let pool: Vec<usize> = match cfg.gate {
+            GateSampling::Admissible => (0..set.k_min.len())
+                .filter(|&i| matches!(set.k_min[i], Some(m) if (m as usize) < K))
+                .collect(),
+            GateSampling::Masked | GateSampling::Off => (0..set.k_min.len()).collect(),
+        };
+        if pool.is_empty() {
+            return Err(DiffusionError::data(
+                "train_set.k_min",
+                "no window is ever admitted",
+            ));
+        }
+        let mut fp_bytes: Vec<u8> =
+            Vec::with_capacity((obs.len() + act.len()) * 4 + set.k_min.len() * 4);
+        for v in obs.iter().chain(&act) {
+            fp_bytes.extend_from_slice(&v.to_le_bytes());
+        }
+        for g in &set.k_min {
+            fp_bytes.extend_from_slice(&g.map(|m| m as i32).unwrap_or(-1).to_le_bytes());
+        }
+        let den = cfg.net.build(shape, cfg.seed)?;
+        Ok(Self {
+            fingerprint: super::fnv1a(&fp_bytes),
+            cfg,
+            den,
+            norm,
+            schedule,
+            shape,
+            obs,
+            act,
+            k_min: set.k_min.clone(),
+            pool,
+            step: 0,
+            perm_cache: None,
+            counted_total: 0,
+            drawn_total: 0,
+        })
+    }
+
+    /// Resumes from a checkpoint directory written by [`Self::save_checkpoint`]. The config
+    /// and data must be the ones the checkpoint was trained with.
+    pub fn resume(
+        dir: &Path,
+        cfg: TrainConfig,
+        set: &TrainSet,
+        norm: ObsActNormalizer,
+    ) -> Result<Self> {
+        let meta = checkpoint::read_meta(dir)?;
+        checkpoint::check_config(dir, &meta.config, &cfg)?;
+        let mut t = Self::new(cfg, set, norm)?;
+        let path = dir.join(checkpoint::META_FILE);
+        if meta.normalizer != t.norm {
+            return Err(DiffusionError::Mismatch {
+                path,
+                field: "normalizer".into(),
+                found: "other statistics".into(),
+                expected: "the statistics fitted on this data".into(),
+            });
+        }
+        if meta.data_fingerprint != format!("{:016x}", t.fingerprint) {
+            return Err(DiffusionError::Mismatch {
+                path,
+                field: "data_fingerprint".into(),
+                found: meta.data_fingerprint.clone(),
+                expected: format!("{:016x}", t.fingerprint),
+            });
+        }
+        let blobs = checkpoint::read_blobs(dir, &meta, true)?;
+        t.den.load(&blobs, meta.adam_step)?;
+        t.step = meta.step;
+        t.counted_total = meta.counted_total;
+        t.drawn_total = meta.drawn_total;
+        Ok(t)
+    }
+
+    /// Steps completed.
+    pub fn step_count(&self) -> u64 {
+        self.step
+    }
+
+    /// The resolved config.
+    pub fn config(&self) -> &TrainConfig {
+        &self.cfg
+    }
+
+    /// The network.
+    pub fn denoiser(&self) -> &dyn Denoiser {
+        self.den.as_ref()
+    }
+
+    /// The fitted normalizer.
+    pub fn normalizer(&self) -> &ObsActNormalizer {
+        &self.norm
+    }
+
+    /// Share of windows that can ever be counted.
+    pub fn admitted_share(&self) -> f64 {
+        let n = self
+            .k_min
+            .iter()
+            .filter(|g| matches!(g, Some(m) if (*m as usize) < K))
+            .count();
+        n as f64 / self.k_min.len() as f64
+    }
+
+    fn perm(&mut self, epoch: u64) -> &[usize] {
+        if self.perm_cache.as_ref().map(|(e, _)| *e) != Some(epoch) {
+            let mut p = self.pool.clone();
+            p.shuffle(&mut stream(self.cfg.seed, DOMAIN_PERM, epoch));
+            self.perm_cache = Some((epoch, p));
+        }
+        &self
+            .perm_cache
+            .as_ref()
+            .map(|(_, p)| p.as_slice())
+            .unwrap_or(&[])[..]
+    }
+
+    /// The batch indices, steps and weights of `step`: positions `[step·B, (step+1)·B)` of an
+    /// endless sequence of seeded permutations of the pool.
+    fn draw(&mut self, step: u64, rng: &mut ChaCha8Rng) -> Draw {
+        let b = self.cfg.batch_size as u64;
+        let n = self.pool.len() as u64;
+        let mut idx = Vec::with_capacity(b as usize);
+        for pos in step * b..(step + 1) * b {
+            let (e, j) = (pos / n, (pos % n) as usize);
+            idx.push(self.perm(e)[j]);
+        }
+        let mut k = Vec::with_capacity(idx.len());
+        let mut w = Vec::with_capacity(idx.len());
+        for &i in &idx {
+            let (kk, ww) = match (self.cfg.gate, self.k_min[i]) {
+                (GateSampling::Off, _) => (rng.random_range(0..K as u16), 1.0),
+                (GateSampling::Masked, g) => {
+                    let kk = rng.random_range(0..K as u16);
+                    (
+                        kk,
+                        if matches!(g, Some(m) if kk >= m) {
+                            1.0
+                        } else {
+                            0.0
+                        },
+                    )
+                }
+                (GateSampling::Admissible, g) => {
+                    // Only admissible windows are in the pool.
+                    let m = g.unwrap_or(0);
+                    let kk = rng.random_range(m..K as u16);
+                    (kk, ((K - m as usize) as f64 / K as f64) as f32)
+                }
+            };
+            k.push(kk);
+            w.push(ww);
+        }
+        Draw { idx, k, w }
+    }
+
+    /// One optimizer step. On a non-finite loss the weights are left as they were and the
+    /// error is returned.
+    pub fn step(&mut self) -> Result<StepStats> {
+        let step = self.step;
+        let mut rng = stream(self.cfg.seed, DOMAIN_STEP, step);
+        let d = self.draw(step, &mut rng);
+        let (c, n) = (self.shape.cond_dim, self.shape.chunk_len());
+        let b = d.idx.len();
+        let mut cond = Vec::with_capacity(b * c);
+        let mut eps = Vec::with_capacity(b * n);
+        let mut x = Vec::with_capacity(b * n);
+        for (j, &i) in d.idx.iter().enumerate() {
+            cond.extend_from_slice(&self.obs[i * c..(i + 1) * c]);
+            let e: Vec<f32> = (0..n).map(|_| rng.sample(StandardNormal)).collect();
+            x.extend(
+                self.schedule
+                    .add_noise(&self.act[i * n..(i + 1) * n], &e, d.k[j] as usize),
+            );
+            eps.extend(e);
+        }
+        let hp = StepHyper {
+            lr: self.cfg.lr_at(step),
+            betas: self.cfg.betas,
+            eps: self.cfg.adam_eps,
+            weight_decay: self.cfg.weight_decay,
+            clip_norm: self.cfg.clip_norm,
+            ema_decay: self.cfg.ema_decay_at(self.den.adam_step()),
+        };
+        let batch = TrainBatch {
+            b,
+            x_noisy: &x,
+            eps: &eps,
+            k: &d.k,
+            cond: &cond,
+            weights: &d.w,
+        };
+        let stats = self.den.train_step(&batch, &hp)?;
+        self.step += 1;
+        self.counted_total += stats.counted as u64;
+        self.drawn_total += b as u64;
+        Ok(stats)
+    }
+
+    /// Trains up to `until` steps (capped at `cfg.steps`), checkpointing into `ckpt_dir` every
+    /// `checkpoint_every` steps and at the end. The bar (loss, steps/s) is drawn on stderr only
+    /// when `progress` is set and stderr is a terminal.
+    pub fn train_until(
+        &mut self,
+        until: u64,
+        ckpt_dir: Option<&Path>,
+        progress: bool,
+    ) -> Result<TrainReport> {
+        let until = until.min(self.cfg.steps);
+        let start = self.step;
+        let bar = if progress {
+            indicatif::ProgressBar::new(until.saturating_sub(start))
+        } else {
+            indicatif::ProgressBar::hidden()
+        };
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{prefix} [{elapsed_precise}] {wide_bar} {pos}/{len} {per_sec} loss {msg}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        bar.set_prefix(format!(
+            "train {} ({} params)",
+            self.cfg.net.name(),
+            self.den.num_params()
+        ));
+        let t0 = Instant::now();
+        let mut losses = Vec::new();
+        let mut counted = 0u64;
+        let mut ema_loss: Option<f32> = None;
+        while self.step < until {
+            let st = self.step()?;
+            losses.push(st.loss);
+            counted += st.counted as u64;
+            let e = ema_loss
+                .map(|e| 0.98 * e + 0.02 * st.loss)
+                .unwrap_or(st.loss);
+            ema_loss = Some(e);
+            bar.inc(1);
+            if self.step % 10 == 0 {
+                bar.set_message(format!("{e:.4}"));
+            }
+            if let Some(dir) = ckpt_dir
+                && ((self.cfg.checkpoint_every > 0 && self.step % self.cfg.checkpoint_every == 0)
+                    || self.step == until)
+            {
+                self.save_checkpoint(dir)?;
+            }
+        }
+        bar.finish_and_clear();
+        let train_s = t0.elapsed().as_secs_f64();
+        let ran = losses.len();
+        let tail = &losses[ran - (ran / 10).max(1).min(ran)..];
+        Ok(TrainReport {
+            steps: self.step,
+            final_loss: if tail.is_empty() {
+                f32::NAN
+            } else {
+                tail.iter().sum::<f32>() / tail.len() as f32
+            },
+            losses,
+            params: self.den.num_params(),
+            train_s,
+            steps_per_s: ran as f64 / train_s.max(1e-9),
+            admitted_share: self.admitted_share(),
+            counted_share: counted as f64 / (ran.max(1) * self.cfg.batch_size) as f64,
+        })
+    }
+
+    /// Trains all `cfg.steps`.
+    pub fn train(&mut self, ckpt_dir: Option<&Path>, progress: bool) -> Result<TrainReport> {
+        self.train_until(self.cfg.steps, ckpt_dir, progress)
+    }
+
+    /// Writes weights (EMA, online, AdamW moments) and the JSON metadata atomically.
+    pub fn save_checkpoint(&self, dir: &Path) -> Result<()> {
+        let blobs = self.den.save(true)?;
+        let meta = CheckpointMeta::new(
+            &self.cfg,
+            self.shape,
+            &self.norm,
+            &self.schedule,
+            self.step,
+            self.den.adam_step(),
+            self.den.num_params(),
+            format!("{:016x}", self.fingerprint),
+            self.counted_total,
+            self.drawn_total,
+        );
+        checkpoint::write(dir, meta, &blobs)
+    }
+
+    /// A policy over the current EMA weights, moving the network out of the trainer.
+    pub fn into_policy(self) -> super::policy::Policy {
+        super::policy::Policy::from_parts(
+            self.den,
+            self.norm,
+            self.schedule,
+            self.cfg.horizons,
+            self.cfg.sampler,
+        )
+    }
+}

@@ -1,0 +1,137 @@
+//! Training windows from episodes, with the reference `SequenceSampler` semantics
+//! (notes/diffusion_policy.md §6): `pad_before = T_o − 1`, `pad_after = T_a − 1`,
+//! edge-replicated, so an episode of length L yields `L − T_p + T_o + T_a − 1` windows
+//! (L − 7 at 2/16/8; none when that is ≤ 0).
+//!
+//! A window holds `obs: [T_o, S]` (the first T_o frames, time-major) and
+//! `actions: [T_p, A]`. Window frame `T_o − 1` is the current step; actions
+//! `[T_o − 1, T_o − 1 + T_a)` are the ones executed.
+
+use serde::{Deserialize, Serialize};
+
+use super::{DiffusionError, Result};
+
+/// Observation, prediction and action horizons.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Horizons {
+    /// T_o: observation frames stacked as the condition.
+    pub t_o: usize,
+    /// T_p: actions predicted per chunk. The U-Net needs a multiple of 4.
+    pub t_p: usize,
+    /// T_a: actions executed before re-planning.
+    pub t_a: usize,
+}
+
+impl Default for Horizons {
+    /// Chi et al.'s low-dim setting, 2 / 16 / 8.
+    fn default() -> Self {
+        Self {
+            t_o: 2,
+            t_p: 16,
+            t_a: 8,
+        }
+    }
+}
+
+impl Horizons {
+    /// Checks `1 ≤ T_o`, `1 ≤ T_a` and `T_o − 1 + T_a ≤ T_p` (executed actions lie in the chunk).
+    pub fn validate(&self) -> Result<()> {
+        if self.t_o == 0 || self.t_a == 0 || self.t_o - 1 + self.t_a > self.t_p {
+            return Err(DiffusionError::config(
+                "horizons",
+                format!(
+                    "need T_o ≥ 1, T_a ≥ 1 and T_o − 1 + T_a ≤ T_p, got T_o={} T_p={} T_a={}",
+                    self.t_o, self.t_p, self.t_a
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// One episode as the window builder sees it: states `[L][S]`, actions `[L][A]` (action t is
+/// taken at state t), and an integer tag (the embodiment) every window inherits.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeData {
+    /// State per frame.
+    pub states: Vec<Vec<f32>>,
+    /// Action per frame (absolute next proprio, DESIGN §3).
+    pub actions: Vec<Vec<f32>>,
+    /// Embodiment or any other integer label carried by each window.
+    pub tag: u32,
+}
+
+/// One training sample, in raw (unnormalized) units.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Window {
+    /// `[T_o · S]`, time-major.
+    pub obs: Vec<f32>,
+    /// `[T_p · A]`.
+    pub actions: Vec<f32>,
+    /// Index of the source episode in the input slice.
+    pub episode: usize,
+    /// The episode's tag.
+    pub tag: u32,
+    /// Episode frame of the current step (window frame T_o − 1).
+    pub current: usize,
+}
+
+/// Builds every window of every episode, in episode order. Errors name the episode and field.
+pub fn make_windows(episodes: &[EpisodeData], h: Horizons) -> Result<Vec<Window>> {
+    h.validate()?;
+    let (pad_before, pad_after) = ((h.t_o - 1) as i64, (h.t_a - 1) as i64);
+    let mut dims: Option<(usize, usize)> = None;
+    let mut out = Vec::new();
+    for (ei, ep) in episodes.iter().enumerate() {
+        let l = ep.states.len();
+        if ep.actions.len() != l {
+            return Err(DiffusionError::data(
+                &format!("episodes[{ei}].actions"),
+                format!("{} actions for {l} states", ep.actions.len()),
+            ));
+        }
+        if l == 0 {
+            return Err(DiffusionError::data(
+                &format!("episodes[{ei}]"),
+                "empty episode",
+            ));
+        }
+        let d = (ep.states[0].len(), ep.actions[0].len());
+        let want = *dims.get_or_insert(d);
+        for (t, (s, a)) in ep.states.iter().zip(&ep.actions).enumerate() {
+            if s.len() != want.0 || a.len() != want.1 {
+                return Err(DiffusionError::data(
+                    &format!("episodes[{ei}] frame {t}"),
+                    format!(
+                        "state/action dims {}/{}, expected {}/{}",
+                        s.len(),
+                        a.len(),
+                        want.0,
+                        want.1
+                    ),
+                ));
+            }
+        }
+        let last = l as i64 - h.t_p as i64 + pad_after;
+        for idx in -pad_before..=last {
+            // Window frame j maps to episode frame clamp(idx + j, 0, L − 1): edge replication.
+            let frame = |j: usize| (idx + j as i64).clamp(0, l as i64 - 1) as usize;
+            let mut obs = Vec::with_capacity(h.t_o * want.0);
+            for j in 0..h.t_o {
+                obs.extend_from_slice(&ep.states[frame(j)]);
+            }
+            let mut actions = Vec::with_capacity(h.t_p * want.1);
+            for j in 0..h.t_p {
+                actions.extend_from_slice(&ep.actions[frame(j)]);
+            }
+            out.push(Window {
+                obs,
+                actions,
+                episode: ei,
+                tag: ep.tag,
+                current: frame(h.t_o - 1),
+            });
+        }
+    }
+    Ok(out)
+}
