@@ -104,10 +104,12 @@ impl<'a> Sampler<'a> {
     /// One reverse step without its noise: the mean of x_{prev} given x_t and ε̂, and the
     /// standard deviation of the Gaussian noise the step adds (0 for DDIM eta = 0 and at t = 0).
     pub fn step_mean_std(&self, x_t: &[f32], eps: &[f32], t: u16) -> (Vec<f32>, f32) {
+        // Coefficients in f64 from the f32 ᾱ table: the differences 1 − ᾱ near ᾱ ≈ 1 cancel
+        // badly in f32 (relative error ~1e-3 at k = 0 of the linear schedule).
         let s = self.schedule;
-        let ab_t = s.alpha_bar[t as usize];
-        let ab_prev = s.alpha_bar_at(self.prev(t));
-        let (sq_ab, sq_1m) = (ab_t.sqrt(), (1.0 - ab_t).sqrt());
+        let ab_t = s.alpha_bar[t as usize] as f64;
+        let ab_prev = s.alpha_bar_at(self.prev(t)) as f64;
+        let (sq_ab, sq_1m) = (ab_t.sqrt() as f32, (1.0 - ab_t).sqrt() as f32);
         let clip = self.cfg.clip_sample;
         let x0 = |x: f32, e: f32| {
             let v = (x - sq_1m * e) / sq_ab;
@@ -115,16 +117,19 @@ impl<'a> Sampler<'a> {
         };
         match self.cfg.kind {
             SamplerKind::Ddpm => {
-                let beta = s.betas[t as usize];
-                let c0 = ab_prev.sqrt() * beta / (1.0 - ab_t);
-                let ct = s.alphas[t as usize].sqrt() * (1.0 - ab_prev) / (1.0 - ab_t);
+                // α_t and β_t re-derived from ᾱ (as newer diffusers does): the table values up
+                // to rounding, but consistent with ᾱ, so at t = 0 the x̂_0 coefficient is 1.
+                let alpha = ab_t / ab_prev;
+                let beta = 1.0 - alpha;
+                let c0 = (ab_prev.sqrt() * beta / (1.0 - ab_t)) as f32;
+                let ct = (alpha.sqrt() * (1.0 - ab_prev) / (1.0 - ab_t)) as f32;
                 let mean = x_t
                     .iter()
                     .zip(eps)
                     .map(|(&x, &e)| c0 * x0(x, e) + ct * x)
                     .collect();
                 let std = if t > 0 {
-                    ((1.0 - ab_prev) / (1.0 - ab_t) * beta).max(1e-20).sqrt()
+                    ((1.0 - ab_prev) / (1.0 - ab_t) * beta).max(1e-20).sqrt() as f32
                 } else {
                     0.0
                 };
@@ -132,16 +137,16 @@ impl<'a> Sampler<'a> {
             }
             SamplerKind::Ddim { eta, .. } => {
                 let var = (1.0 - ab_prev) / (1.0 - ab_t) * (1.0 - ab_t / ab_prev);
-                let std = eta * var.max(0.0).sqrt();
-                let c_dir = (1.0 - ab_prev - std * std).max(0.0).sqrt();
-                let sq_prev = ab_prev.sqrt();
+                let std = eta as f64 * var.max(0.0).sqrt();
+                let c_dir = (1.0 - ab_prev - std * std).max(0.0).sqrt() as f32;
+                let sq_prev = ab_prev.sqrt() as f32;
                 // The direction term uses the unclipped ε̂ (use_clipped_model_output = False).
                 let mean = x_t
                     .iter()
                     .zip(eps)
                     .map(|(&x, &e)| sq_prev * x0(x, e) + c_dir * e)
                     .collect();
-                (mean, std)
+                (mean, std as f32)
             }
         }
     }
