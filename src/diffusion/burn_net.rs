@@ -31,11 +31,25 @@ use super::{DiffusionError, Result};
 static INIT_LOCK: Mutex<()> = Mutex::new(());
 
 /// Runs `f` with burn's RNG seeded to `seed`, serialized against every other seeded init.
+/// burn initializes parameters lazily, so `f` must force them (see [`init_now`]), or the draws
+/// happen later, outside the lock, in whatever order other threads leave the RNG.
 pub fn with_seeded_init<T>(seed: u64, f: impl FnOnce(&Device) -> T) -> T {
     let _guard = INIT_LOCK.lock().unwrap_or_else(|p| p.into_inner());
     let dev = train_device();
     dev.seed(seed);
     f(&dev)
+}
+
+/// Forces every lazily initialized parameter of `m` to draw its values now.
+pub fn init_now<M: Module>(m: M) -> M {
+    struct Touch;
+    impl ModuleVisitor for Touch {
+        fn visit_float<const D: usize>(&mut self, p: &Param<Tensor<D>>) {
+            let _ = p.val();
+        }
+    }
+    m.visit(&mut Touch);
+    m
 }
 
 /// The autodiff device training runs on.
@@ -269,14 +283,14 @@ impl MlpBlock {
     }
 }
 
-/// Residual MLP denoiser over the flattened chunk `[B, T_p·A]`.
+/// Residual MLP denoiser over the flattened chunk `[B, T_p·A]` concatenated with the
+/// condition `[B, dsed + C]`.
 #[derive(Module, Debug)]
 pub struct MlpDenoiserNet {
     step1: Linear,
     step2: Linear,
     inp: Linear,
     blocks: Vec<MlpBlock>,
-    out_norm: LayerNorm,
     out: Linear,
     step_dim: usize,
     horizon: usize,
@@ -292,7 +306,7 @@ impl MlpDenoiserNet {
         Self {
             step1: LinearConfig::new(dsed, dsed * 2).init(d),
             step2: LinearConfig::new(dsed * 2, dsed).init(d),
-            inp: LinearConfig::new(n, h).init(d),
+            inp: LinearConfig::new(n + cd, h).init(d),
             blocks: (0..cfg.blocks)
                 .map(|_| MlpBlock {
                     l1: LinearConfig::new(h, h).init(d),
@@ -302,7 +316,6 @@ impl MlpDenoiserNet {
                     hidden: h,
                 })
                 .collect(),
-            out_norm: LayerNormConfig::new(h).init(d),
             out: LinearConfig::new(h, n).init(d),
             step_dim: dsed,
             horizon: shape.horizon,
@@ -318,14 +331,15 @@ impl Net for MlpDenoiserNet {
             .step2
             .forward(mish(self.step1.forward(sinusoidal(k, self.step_dim))));
         let c = Tensor::cat(vec![se, cond], 1);
-        let mut h = self
-            .inp
-            .forward(x.reshape([b, self.horizon * self.action_dim]));
+        // The condition enters both the input (so the first layer can align x_k with the
+        // observation) and every block's FiLM.
+        let x = x.reshape([b, self.horizon * self.action_dim]);
+        let mut h = self.inp.forward(Tensor::cat(vec![x, c.clone()], 1));
         for blk in &self.blocks {
             h = blk.forward(h, c.clone());
         }
         self.out
-            .forward(mish(self.out_norm.forward(h)))
+            .forward(mish(h))
             .reshape([b, self.horizon, self.action_dim])
     }
 }
@@ -362,19 +376,21 @@ impl<F: FnMut(ParamId, Tensor<1>) -> Tensor<1>> ModuleMapper for Replace<F> {
     }
 }
 
-/// Σ‖g‖² over all parameters, accumulated on the device in visit order (deterministic).
+/// Σ‖g‖² over all parameters, summed on the host in f64 in visit order. burn-flex's full
+/// `sum()` splits tensors above 64K elements into rayon chunks whose combination order depends
+/// on work stealing, which would make the clip factor, and so the weights, vary run to run.
 struct SqNorm<'a> {
     grads: &'a Gradients,
-    acc: Option<Tensor<1>>,
+    acc: f64,
+    failed: bool,
 }
 impl ModuleVisitor for SqNorm<'_> {
     fn visit_float<const D: usize>(&mut self, p: &Param<Tensor<D>>) {
         if let Some(g) = p.val().grad(self.grads) {
-            let s = g.square().sum();
-            self.acc = Some(match self.acc.take() {
-                Some(a) => a + s,
-                None => s,
-            });
+            match g.into_data().try_to_vec::<f32>() {
+                Ok(v) => self.acc += v.iter().map(|&x| x as f64 * x as f64).sum::<f64>(),
+                Err(_) => self.failed = true,
+            }
         }
     }
 }
@@ -453,7 +469,7 @@ impl BurnDenoiser<MlpDenoiserNet> {
     /// A residual-MLP denoiser with weights drawn from `seed`.
     pub fn new_mlp(cfg: &MlpConfig, shape: NetShape, seed: u64) -> Self {
         Self::from_model(
-            with_seeded_init(seed, |d| MlpDenoiserNet::new(cfg, &shape, d)),
+            with_seeded_init(seed, |d| init_now(MlpDenoiserNet::new(cfg, &shape, d))),
             shape,
         )
     }
@@ -464,7 +480,11 @@ fn tensor<const D: usize>(data: &[f32], shape: [usize; D], dev: &Device) -> Tens
 }
 
 fn module_bytes<M: Module>(m: &M, name: &str) -> Result<Vec<u8>> {
-    let mut st = SafetensorsStore::from_bytes(None);
+    // burn's default metadata is a HashMap, whose order is random per instance: with it,
+    // identical weights serialize to different bytes. One key keeps files reproducible.
+    let mut st = SafetensorsStore::from_bytes(None)
+        .clear_metadata()
+        .metadata("producer", "xdiffusion");
     m.save_into(&mut st)
         .and_then(|_| st.get_bytes())
         .map_err(|e| DiffusionError::Corrupt {
@@ -475,9 +495,22 @@ fn module_bytes<M: Module>(m: &M, name: &str) -> Result<Vec<u8>> {
 
 fn load_module<M: Module>(m: &mut M, bytes: &[u8], name: &str) -> Result<()> {
     let mut st = SafetensorsStore::from_bytes(Some(bytes.to_vec()));
-    let r = m.load_from(&mut st).map_err(|e| DiffusionError::Corrupt {
-        path: name.into(),
-        reason: format!("not a readable safetensors file: {e}"),
+    let r = m.load_from(&mut st).map_err(|e| {
+        use burn::store::SafetensorsStoreError as E;
+        let reason = match &e {
+            E::ValidationFailed(msg) | E::TensorNotFound(msg) => {
+                let mut short: String = msg.chars().take(300).collect();
+                if short.len() < msg.len() {
+                    short.push('…');
+                }
+                format!("weights do not fit this network: {short}")
+            }
+            other => format!("not a readable safetensors file: {other}"),
+        };
+        DiffusionError::Corrupt {
+            path: name.into(),
+            reason,
+        }
     })?;
     if !r.errors.is_empty() || !r.missing.is_empty() || !r.unused.is_empty() {
         let mut reason = String::new();
@@ -651,10 +684,15 @@ impl<N: Net> Denoiser for BurnDenoiser<N> {
         let mut grads = loss.backward();
         let mut sq = SqNorm {
             grads: &grads,
-            acc: None,
+            acc: 0.0,
+            failed: false,
         };
         model.visit(&mut sq);
-        let grad_norm = sq.acc.map(|a| a.into_scalar::<f32>().sqrt()).unwrap_or(0.0);
+        let grad_norm = if sq.failed {
+            f32::NAN
+        } else {
+            sq.acc.sqrt() as f32
+        };
         if !grad_norm.is_finite() {
             self.model = Some(model);
             return Err(DiffusionError::NonFinite {
