@@ -197,7 +197,7 @@ impl DenoiserConfig {
                     ));
                 }
                 let div = 1usize << (c.down_dims.len() - 1);
-                if shape.horizon % div != 0 {
+                if !shape.horizon.is_multiple_of(div) {
                     return Err(DiffusionError::config(
                         "unet.down_dims",
                         format!(

@@ -107,7 +107,7 @@ impl Policy {
     /// Normalizes raw observation stacks `[B, T_o·S]`.
     pub fn normalize_obs(&self, obs: &[f32]) -> Result<Vec<f32>> {
         let c = self.shape().cond_dim;
-        if obs.is_empty() || obs.len() % c != 0 {
+        if obs.is_empty() || !obs.len().is_multiple_of(c) {
             return Err(DiffusionError::data(
                 "policy.obs",
                 format!(

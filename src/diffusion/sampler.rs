@@ -167,7 +167,7 @@ impl<'a> Sampler<'a> {
         k_to: u16,
         rng: &mut R,
     ) -> Result<Vec<f32>> {
-        if b == 0 || x.len() % b != 0 {
+        if b == 0 || !x.len().is_multiple_of(b) {
             return Err(DiffusionError::data(
                 "sample.x",
                 format!("length {} is not a multiple of batch {b}", x.len()),

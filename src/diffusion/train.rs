@@ -158,18 +158,23 @@ impl TrainConfig {
                 format!("each must be in [0, 1), got {:?}", self.betas),
             );
         }
-        if !(self.adam_eps > 0.0) || self.weight_decay < 0.0 {
+        if self.adam_eps.is_nan()
+            || self.adam_eps <= 0.0
+            || self.weight_decay.is_nan()
+            || self.weight_decay < 0.0
+        {
             return bad(
                 "train.adam_eps/weight_decay",
                 "eps > 0 and weight_decay ≥ 0".into(),
             );
         }
         if let Some(c) = self.clip_norm
-            && !(c > 0.0)
+            && (c.is_nan() || c <= 0.0)
         {
             return bad("train.clip_norm", format!("must be positive, got {c}"));
         }
-        if !(self.ema_power > 0.0) || !(0.0..=1.0).contains(&self.ema_max) {
+        if self.ema_power.is_nan() || self.ema_power <= 0.0 || !(0.0..=1.0).contains(&self.ema_max)
+        {
             return bad(
                 "train.ema_power/ema_max",
                 "power > 0 and max in [0, 1]".into(),
@@ -437,11 +442,10 @@ impl Trainer {
             p.shuffle(&mut stream(self.cfg.seed, DOMAIN_PERM, epoch));
             self.perm_cache = Some((epoch, p));
         }
-        &self
-            .perm_cache
+        self.perm_cache
             .as_ref()
             .map(|(_, p)| p.as_slice())
-            .unwrap_or(&[])[..]
+            .unwrap_or(&[])
     }
 
     /// The batch indices, steps and weights of `step`: positions `[step·B, (step+1)·B)` of an
@@ -566,11 +570,12 @@ impl Trainer {
                 .unwrap_or(st.loss);
             ema_loss = Some(e);
             bar.inc(1);
-            if self.step % 10 == 0 {
+            if self.step.is_multiple_of(10) {
                 bar.set_message(format!("{e:.4}"));
             }
             if let Some(dir) = ckpt_dir
-                && ((self.cfg.checkpoint_every > 0 && self.step % self.cfg.checkpoint_every == 0)
+                && ((self.cfg.checkpoint_every > 0
+                    && self.step.is_multiple_of(self.cfg.checkpoint_every))
                     || self.step == until)
             {
                 self.save_checkpoint(dir)?;
