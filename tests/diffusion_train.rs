@@ -193,9 +193,20 @@ fn weight_hash_after_training() -> String {
     let (eps, norm) = data(2);
     let set = TrainSet::ungated(make_windows(&eps, Horizons::default()).unwrap());
     let mut out = String::new();
-    for net in [small_mlp(), small_unet()] {
-        let mut c = cfg(net, 3);
-        c.batch_size = 64;
+    // XDIFF_DET_FULL=1: the default sizes (tensors above burn-flex's 64K-element parallel
+    // chunk) at batch 128; used by the ignored `identical_weights_default_sizes`.
+    let full = std::env::var("XDIFF_DET_FULL").is_ok();
+    let nets = if full {
+        vec![
+            DenoiserConfig::Mlp(MlpConfig::default()),
+            DenoiserConfig::Unet(UnetConfig::default()),
+        ]
+    } else {
+        vec![small_mlp(), small_unet()]
+    };
+    for net in nets {
+        let mut c = cfg(net, if full { 2 } else { 3 });
+        c.batch_size = if full { 128 } else { 64 };
         let mut t = Trainer::new(c, &set, norm.clone()).unwrap();
         t.train(None, false).unwrap();
         for h in weights_bytes(&t) {
@@ -206,42 +217,57 @@ fn weight_hash_after_training() -> String {
     out
 }
 
-/// Child of [`identical_weights_with_one_and_two_threads`]; prints the weight hashes.
+/// Child of the thread-count tests; prints the weight hashes.
 #[test]
 #[ignore = "run by identical_weights_with_one_and_two_threads in a child process"]
 fn thread_determinism_child() {
     println!("HASH {}", weight_hash_after_training());
 }
 
+/// Runs [`thread_determinism_child`] in a fresh process with `RAYON_NUM_THREADS=threads`.
+fn child_hash(threads: &str, full: bool) -> String {
+    let exe = std::env::current_exe().unwrap();
+    let mut cmd = std::process::Command::new(&exe);
+    cmd.args([
+        "--ignored",
+        "--exact",
+        "thread_determinism_child",
+        "--nocapture",
+        "--test-threads",
+        "1",
+    ])
+    .env("RAYON_NUM_THREADS", threads);
+    if full {
+        cmd.env("XDIFF_DET_FULL", "1");
+    }
+    let out = cmd.output().unwrap();
+    let s = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(
+        out.status.success(),
+        "child failed: {s} {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    s.lines()
+        .find_map(|l| l.split_once("HASH ").map(|(_, h)| h.to_string()))
+        .expect("child printed a hash")
+}
+
 #[test]
 fn identical_weights_with_one_and_two_threads() {
-    let exe = std::env::current_exe().unwrap();
-    let hash = |threads: &str| {
-        let out = std::process::Command::new(&exe)
-            .args([
-                "--ignored",
-                "--exact",
-                "thread_determinism_child",
-                "--nocapture",
-                "--test-threads",
-                "1",
-            ])
-            .env("RAYON_NUM_THREADS", threads)
-            .output()
-            .unwrap();
-        let s = String::from_utf8_lossy(&out.stdout).to_string();
-        assert!(
-            out.status.success(),
-            "child failed: {s} {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        s.lines()
-            .find_map(|l| l.split_once("HASH ").map(|(_, h)| h.to_string()))
-            .expect("child printed a hash")
-    };
-    let (h1, h2) = (hash("1"), hash("2"));
+    let (h1, h2) = (child_hash("1", false), child_hash("2", false));
     assert_eq!(h1, h2, "weights differ between 1 and 2 threads");
     assert_eq!(h1, weight_hash_after_training(), "in-process run differs");
+}
+
+/// The same at the default network sizes and batch 128 (slow: two U-Net steps per child).
+#[test]
+#[ignore = "slow (default-size U-Net); run with --ignored"]
+fn identical_weights_default_sizes() {
+    assert_eq!(
+        child_hash("1", true),
+        child_hash("2", true),
+        "weights differ between 1 and 2 threads"
+    );
 }
 
 /// A sample with weight 0 (k < k_min) contributes exactly zero gradient: replacing its inputs
@@ -655,4 +681,27 @@ fn overfits_one_trajectory() {
         ddim_max < 15e-3 && ddim_mean < 4e-3,
         "DDIM error max {ddim_max} mean {ddim_mean} m"
     );
+}
+
+/// Wall time of one policy at the `quick` profile on 50 synthetic episodes (prints it).
+#[test]
+#[ignore = "timing run (minutes); cargo test --release --test diffusion_train -- --ignored quick_profile --nocapture"]
+fn quick_profile_train_time() {
+    let eps: Vec<EpisodeData> = (0..50)
+        .map(|i| loop_episode(60, 0.002 * i as f32, 0))
+        .collect();
+    let norm = ObsActNormalizer::fit(&eps).unwrap();
+    let set = TrainSet::ungated(make_windows(&eps, Horizons::default()).unwrap());
+    let mut t = Trainer::new(TrainConfig::quick(), &set, norm).unwrap();
+    let r = t.train(None, false).unwrap();
+    eprintln!(
+        "quick profile: {} windows, {} steps, {} params, {:.1} s ({:.1} steps/s), final loss {:.4}",
+        set.windows.len(),
+        r.steps,
+        r.params,
+        r.train_s,
+        r.steps_per_s,
+        r.final_loss
+    );
+    assert!(r.final_loss < r.losses[0]);
 }

@@ -571,7 +571,8 @@ impl Trainer {
             ema_loss = Some(e);
             bar.inc(1);
             if self.step.is_multiple_of(10) {
-                bar.set_message(format!("{e:.4}"));
+                let share = counted as f64 / (losses.len() * self.cfg.batch_size) as f64;
+                bar.set_message(format!("{e:.4} counted {:.0}%", share * 100.0));
             }
             if let Some(dir) = ckpt_dir
                 && ((self.cfg.checkpoint_every > 0
