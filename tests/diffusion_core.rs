@@ -6,8 +6,8 @@ use rand_chacha::ChaCha8Rng;
 use xdiffusion::diffusion::sampler::{EpsModel, Sampler};
 use xdiffusion::diffusion::window::make_windows;
 use xdiffusion::diffusion::{
-    BetaSchedule, EpisodeData, Horizons, K, NoiseSchedule, Normalizer, SamplerConfig, SamplerKind,
-    TrainConfig,
+    BetaSchedule, DenoiserConfig, EpisodeData, Horizons, K, NoiseSchedule, Normalizer,
+    SamplerConfig, SamplerKind, TrainConfig,
 };
 
 fn cos_ab(s: f64) -> f64 {
@@ -397,6 +397,13 @@ fn configs_validate_and_round_trip() {
         let j = serde_json::to_string(&c).unwrap();
         assert_eq!(serde_json::from_str::<TrainConfig>(&j).unwrap(), c);
     }
+    assert_eq!(DenoiserConfig::by_name("unet").unwrap().name(), "unet");
+    assert!(
+        DenoiserConfig::by_name("transformer")
+            .unwrap_err()
+            .to_string()
+            .contains("`mlp` or `unet`")
+    );
     let mut c = TrainConfig::quick();
     c.batch_size = 0;
     assert!(c.validate().unwrap_err().to_string().contains("batch_size"));

@@ -169,6 +169,18 @@ pub enum DenoiserConfig {
 }
 
 impl DenoiserConfig {
+    /// The default-sized network for a `--denoiser mlp|unet` value.
+    pub fn by_name(name: &str) -> Result<Self> {
+        match name {
+            "mlp" => Ok(Self::Mlp(MlpConfig::default())),
+            "unet" => Ok(Self::Unet(UnetConfig::default())),
+            other => Err(DiffusionError::config(
+                "denoiser",
+                format!("unknown denoiser `{other}`, expected `mlp` or `unet`"),
+            )),
+        }
+    }
+
     /// Short name for logs and CLIs.
     pub fn name(&self) -> &'static str {
         match self {

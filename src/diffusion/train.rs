@@ -45,13 +45,15 @@ pub enum GateSampling {
     Off,
 }
 
-/// Named presets (`--quick` vs the full study).
+/// Named presets (`--quick` vs the full study). The denoiser and step counts are provisional:
+/// DESIGN §5 asks to pick them from success-vs-time on real tasks, which needs the task
+/// episodes; on synthetic data only the cost is known (quick ≈ 2.5 min on 2 loaded cores).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Profile {
     /// Minutes on 2 cores: residual MLP, 3000 steps.
     Quick,
-    /// The full profile: the U-Net, 20 000 steps.
+    /// The full profile: the U-Net, 20 000 steps (hours on 2 cores at ~0.8–2.5 s/step).
     Paper,
 }
 
