@@ -7,6 +7,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod data;
+pub mod diffusion;
 pub mod embodiment;
 pub mod expert;
 pub mod fsutil;
