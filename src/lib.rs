@@ -9,9 +9,12 @@
 pub mod data;
 pub mod diffusion;
 pub mod embodiment;
+pub mod eval;
 pub mod expert;
 pub mod fsutil;
+pub mod generate;
 pub mod geometry;
+pub mod policy_data;
 pub mod record;
 pub mod replay;
 pub mod rollout;

@@ -4,7 +4,13 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use std::path::PathBuf;
+use rayon::prelude::*;
+use std::sync::Arc;
+use xdiffusion::data::{DatasetSummary, Embodiment, read_dataset, write_dataset};
 use xdiffusion::embodiment::panda::{IkError, N_JOINTS, PandaModel};
+use xdiffusion::generate::{GenerateConfig, generate};
+use xdiffusion::replay::{ReplayOutcome, replay_episode};
+use xdiffusion::task;
 use xdiffusion::expert::pick::{PickConfig, run_pick};
 
 #[derive(Parser)]
@@ -29,6 +35,37 @@ enum Command {
     /// Check the Panda model: forward and inverse kinematics, limits.
     #[command(subcommand)]
     Robot(RobotCommand),
+    /// Generate expert demonstrations of a task as one MCAP dataset.
+    Generate {
+        #[arg(long)]
+        task: String,
+        #[arg(long, value_enum)]
+        embodiment: Embodiment,
+        /// Embodiment-gap level g in [0, 1] (human demos).
+        #[arg(long, default_value_t = 0.0)]
+        gap: f32,
+        #[arg(long, default_value_t = 100)]
+        episodes: usize,
+        /// Replay human demos on the Panda and store the robot-feasible label.
+        #[arg(long)]
+        replay: bool,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Summarise a dataset: episodes, success, robot-feasible share, k* if stored.
+    Inspect {
+        file: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Replay the human demos of a dataset on the Panda; store feasibility in the file.
+    Replay {
+        file: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
     /// Run the scripted Panda pick-and-place of a 5 cm box and print its figures.
     Pick {
         /// Print one JSON object instead of text.
@@ -101,9 +138,16 @@ fn main() {
 }
 
 fn run(cli: Cli) -> Result<i32> {
-    let _ = cli.seed;
     match cli.command {
         Command::Robot(cmd) => robot(cmd),
+        Command::Generate { task, embodiment, gap, episodes, replay, out, json } => {
+            generate_cmd(&task, embodiment, gap, episodes, cli.seed, replay, &out, json)
+        }
+        Command::Inspect { file, json } => {
+            print_summary(&read_dataset(&file)?, json);
+            Ok(0)
+        }
+        Command::Replay { file, json } => replay_cmd(&file, json),
         Command::Pick { json } => {
             let started = std::time::Instant::now();
             let r = run_pick(&PickConfig::default());
@@ -143,6 +187,87 @@ fn run(cli: Cli) -> Result<i32> {
             Ok(if r.success { 0 } else { 3 })
         }
     }
+}
+
+fn progress(n: usize, what: &str) -> indicatif::ProgressBar {
+    let p = indicatif::ProgressBar::new(n as u64);
+    p.set_style(
+        indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} {per_sec} eta {eta}")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    p.set_message(what.to_string());
+    p
+}
+
+fn generate_cmd(task: &str, embodiment: Embodiment, gap: f32, episodes: usize, seed: u64, replay: bool, out: &std::path::Path, json: bool) -> Result<i32> {
+    let t = task::by_name(task)?;
+    let model = Arc::new(PandaModel::embedded());
+    let cfg = GenerateConfig { embodiment, gap_level: gap, episodes, seed, replay };
+    let bar = (!json).then(|| progress(episodes, &format!("{task} {embodiment} g={gap}")));
+    let ds = generate(t.as_ref(), model, &cfg, bar.clone())?;
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    write_dataset(out, &ds).with_context(|| format!("writing {}", out.display()))?;
+    print_summary(&ds, json);
+    Ok(0)
+}
+
+fn print_summary(ds: &xdiffusion::data::Dataset, json: bool) {
+    let s = DatasetSummary::new(ds);
+    if json {
+        println!("{}", serde_json::to_string(&s).expect("summary serializes"));
+    } else {
+        print!("{}", s.to_text());
+    }
+}
+
+fn replay_cmd(file: &std::path::Path, json: bool) -> Result<i32> {
+    let mut ds = read_dataset(file)?;
+    let model = Arc::new(PandaModel::embedded());
+    let bar = (!json).then(|| progress(ds.episodes.len(), "replay on the Panda"));
+    let outcomes: Vec<Option<ReplayOutcome>> = ds
+        .episodes
+        .par_iter()
+        .enumerate()
+        .map(|(i, ep)| -> Result<Option<ReplayOutcome>> {
+            if let Some(b) = &bar {
+                b.inc(1);
+            }
+            if ep.meta.embodiment != Embodiment::Human {
+                return Ok(None);
+            }
+            let t = task::by_name(&ep.meta.task)?;
+            Ok(Some(replay_episode(t.as_ref(), model.clone(), i, ep)?))
+        })
+        .collect::<Result<_>>()?;
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    for (ep, o) in ds.episodes.iter_mut().zip(&outcomes) {
+        if let Some(o) = o {
+            ep.meta.robot_feasible = Some(o.feasible);
+            ep.meta.replay_failure = o.failure.map(|f| f.to_string());
+        }
+    }
+    write_dataset(file, &ds).with_context(|| format!("writing labels to {}", file.display()))?;
+    let replayed: Vec<_> = outcomes.iter().enumerate().filter_map(|(i, o)| o.as_ref().map(|o| (i, o))).collect();
+    let feasible = replayed.iter().filter(|(_, o)| o.feasible).count();
+    let share = if replayed.is_empty() { None } else { Some(feasible as f64 / replayed.len() as f64) };
+    if json {
+        let per: Vec<_> = replayed
+            .iter()
+            .map(|(i, o)| serde_json::json!({"index": i, "seed": ds.episodes[*i].meta.seed, "feasible": o.feasible, "failure": o.failure, "max_tracking_error_m": o.max_tracking_error_m}))
+            .collect();
+        println!("{}", serde_json::json!({"episodes": replayed.len(), "robot_feasible_share": share, "per_episode": per}));
+    } else {
+        println!("replayed {} human episodes on the Panda: {} feasible ({:.0}%)", replayed.len(), feasible, 100.0 * share.unwrap_or(0.0));
+        for (i, o) in &replayed {
+            println!("  episode {i:3} seed {:6}: {}", ds.episodes[*i].meta.seed, o.failure.map(|f| f.to_string()).unwrap_or_else(|| "feasible".into()));
+        }
+    }
+    Ok(0)
 }
 
 fn robot(cmd: RobotCommand) -> Result<i32> {

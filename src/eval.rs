@@ -1,0 +1,166 @@
+//! `eval`: policies judged by rollouts on the Panda, never by loss (DESIGN §6).
+//!
+//! Rollouts run in lockstep: at every re-plan, one batched network call serves all live
+//! rollouts; physics of the rollouts runs in parallel (rayon). Each rollout draws its initial
+//! noise from its own seed, and DDIM with η = 0 is deterministic after that, so a rollout's
+//! result depends on its seed only, not on the batch or the thread count.
+
+use crate::diffusion::Policy;
+use crate::embodiment::Proprio;
+use crate::embodiment::panda::PandaModel;
+use crate::replay::action_target;
+use crate::rollout::{CONTROL_HZ, Observation, PandaScene, episode_rng};
+use crate::task::Task;
+use rand::SeedableRng;
+use rand_distr::{Distribution, StandardNormal};
+use rayon::prelude::*;
+use serde::Serialize;
+use std::sync::Arc;
+
+/// Test seeds start here; training seeds stay below (DESIGN §6).
+pub const FIRST_TEST_SEED: u64 = 100_000;
+
+/// Wilson score interval for `k` successes in `n` trials at 95%.
+pub fn wilson95(k: usize, n: usize) -> [f64; 2] {
+    if n == 0 {
+        return [0.0, 1.0];
+    }
+    let (z, n, p) = (1.959_963_984_540_054, n as f64, k as f64 / n as f64);
+    let d = 1.0 + z * z / n;
+    let c = (p + z * z / (2.0 * n)) / d;
+    let h = z * ((p * (1.0 - p) + z * z / (4.0 * n)) / n).sqrt() / d;
+    [(c - h).max(0.0), (c + h).min(1.0)]
+}
+
+/// What an evaluation measured. Keys as DESIGN §7.
+#[derive(Clone, Debug, Serialize)]
+pub struct EvalReport {
+    pub task: String,
+    pub success_rate: f64,
+    pub ci95: [f64; 2],
+    pub rollouts: usize,
+    pub seeds: [u64; 2],
+    pub successes: Vec<bool>,
+    /// Control steps until success (or the time limit) per rollout.
+    pub steps: Vec<usize>,
+    /// Rollouts ended because the policy produced a non-finite action.
+    pub non_finite_actions: usize,
+}
+
+struct Live {
+    scene: PandaScene,
+    history: Vec<Vec<f32>>,
+    plan: Vec<Proprio>,
+    done: bool,
+    success: bool,
+    steps: usize,
+    seed: u64,
+    replans: u64,
+    non_finite: bool,
+}
+
+/// Roll `policy` out on the Panda for `rollouts` test starts from `first_seed`.
+pub fn evaluate(
+    task: &dyn Task,
+    model: Arc<PandaModel>,
+    policy: &Policy,
+    rollouts: usize,
+    first_seed: u64,
+    progress: Option<&indicatif::ProgressBar>,
+) -> crate::diffusion::Result<EvalReport> {
+    let h = policy.horizons();
+    let shape = policy.shape();
+    let max_steps = (task.scene().max_seconds * CONTROL_HZ) as usize;
+    let mut live: Vec<Live> = (0..rollouts as u64)
+        .map(|i| {
+            let seed = first_seed + i;
+            let start = task.scene().draw_start(&mut episode_rng(seed, 0));
+            let scene = PandaScene::new(task, model.clone(), &start);
+            let s = scene.observe(task).state();
+            Live { scene, history: vec![s], plan: Vec::new(), done: false, success: false, steps: 0, seed, replans: 0, non_finite: false }
+        })
+        .collect();
+    for _ in 0..max_steps {
+        // Re-plan every rollout whose chunk is used up, in one batched call.
+        let need: Vec<usize> = (0..live.len()).filter(|&i| !live[i].done && live[i].plan.is_empty()).collect();
+        if !need.is_empty() {
+            let mut cond = Vec::with_capacity(need.len() * shape.cond_dim);
+            let mut x = Vec::with_capacity(need.len() * shape.chunk_len());
+            for &i in &need {
+                let l = &live[i];
+                for k in 0..h.t_o {
+                    let idx = (l.history.len() as isize - h.t_o as isize + k as isize).max(0) as usize;
+                    cond.extend_from_slice(&l.history[idx]);
+                }
+                let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(l.seed ^ (l.replans << 40) ^ 0x5eed);
+                x.extend((0..shape.chunk_len()).map(|_| {
+                    let v: f32 = StandardNormal.sample(&mut r);
+                    v
+                }));
+            }
+            let cond = policy.normalize_obs(&cond)?;
+            let k_from = (policy.schedule().len() - 1) as u16;
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+            let mut out = policy.denoise_range(&cond, x, need.len(), k_from, 0, &mut rng)?;
+            policy.normalizer().action.unnormalize(&mut out);
+            for (j, &i) in need.iter().enumerate() {
+                let chunk = &out[j * shape.chunk_len()..(j + 1) * shape.chunk_len()];
+                let exec = policy.executable(chunk);
+                let l = &mut live[i];
+                // A non-finite action ends the rollout as a failure: it is never sent to the arm.
+                match exec.chunks(shape.action_dim).rev().map(Proprio::from_slice).collect::<Option<Vec<_>>>() {
+                    Some(plan) => l.plan = plan,
+                    None => {
+                        l.done = true;
+                        l.non_finite = true;
+                    }
+                }
+                l.replans += 1;
+            }
+        }
+        live.par_iter_mut().filter(|l| !l.done).for_each(|l| {
+            let a = l.plan.pop().expect("planned");
+            l.scene.act(action_target(&a));
+            l.steps += 1;
+            let o: Observation = l.scene.observe(task);
+            l.history.push(o.state());
+            if task.success(&l.scene.sim, &l.scene.inst) {
+                l.done = true;
+                l.success = true;
+            }
+        });
+        if let Some(p) = progress {
+            p.set_position(live.iter().filter(|l| l.done).count() as u64);
+        }
+        if live.iter().all(|l| l.done) {
+            break;
+        }
+    }
+    let successes: Vec<bool> = live.iter().map(|l| l.success).collect();
+    let k = successes.iter().filter(|s| **s).count();
+    Ok(EvalReport {
+        task: task.name().to_string(),
+        success_rate: k as f64 / rollouts.max(1) as f64,
+        ci95: wilson95(k, rollouts),
+        rollouts,
+        seeds: [first_seed, first_seed + rollouts.saturating_sub(1) as u64],
+        steps: live.iter().map(|l| l.steps).collect(),
+        non_finite_actions: live.iter().filter(|l| l.non_finite).count(),
+        successes,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wilson_interval_matches_the_closed_form_reference() {
+        // Reference: statsmodels proportion_confint(8, 10, method="wilson").
+        let [lo, hi] = wilson95(8, 10);
+        assert!((lo - 0.4901624).abs() < 1e-6 && (hi - 0.9433178).abs() < 1e-6, "{lo} {hi}");
+        assert_eq!(wilson95(0, 0), [0.0, 1.0]);
+        let [lo, hi] = wilson95(30, 30);
+        assert!(hi == 1.0 && lo > 0.88);
+    }
+}
