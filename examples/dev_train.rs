@@ -17,13 +17,15 @@ fn main() {
     println!("demos: {} ok {} in {:.1}s", recs.len(), recs.iter().filter(|r| r.success).count(), t0.elapsed().as_secs_f64());
     let mut cfg = TrainConfig::quick();
     cfg.steps = steps;
+    if let Ok(lr) = std::env::var("XD_LR") { cfg.lr = lr.parse().unwrap(); }
     let windows = make_windows(&eps, cfg.horizons).unwrap();
     let norm = ObsActNormalizer::fit(&eps).unwrap();
     let set = TrainSet::ungated(windows);
     let mut tr = Trainer::new(cfg, &set, norm).unwrap();
     let t1 = std::time::Instant::now();
     let rep = tr.train(None, false).unwrap();
-    println!("train {:.1}s: {:?}", t1.elapsed().as_secs_f64(), rep);
+    println!("train {:.1}s: final loss {} steps/s {:.1}", t1.elapsed().as_secs_f64(), rep.final_loss, rep.steps_per_s);
+    tr.save_checkpoint(std::path::Path::new(&format!("/tmp/ckpt_{}_{n}_{steps}", task.name()))).unwrap();
     let policy = tr.into_policy();
     let t2 = std::time::Instant::now();
     let r = evaluate(task.as_ref(), model, &policy, 100, FIRST_TEST_SEED, None).unwrap();
