@@ -4,8 +4,10 @@
 //! a small value implementing [`Task`]: the success test and the expert's plan. Building the
 //! world, randomizing the start, reading keypoints and running episodes are shared.
 
+pub mod bottle_upright;
 pub mod push_plate;
 pub mod scene;
+pub mod support;
 
 use crate::expert::Waypoint;
 use crate::sim::Sim;
@@ -25,12 +27,13 @@ pub trait Task: Send + Sync {
 }
 
 /// Task names, in the paper's order.
-pub const NAMES: [&str; 1] = ["push-plate"];
+pub const NAMES: [&str; 2] = ["push-plate", "bottle-upright"];
 
 /// The scene files shipped with the crate.
 pub fn embedded_scene(name: &str) -> Option<&'static str> {
     match name {
         "push-plate" => Some(include_str!("../../scenes/push-plate.toml")),
+        "bottle-upright" => Some(include_str!("../../scenes/bottle-upright.toml")),
         _ => None,
     }
 }
@@ -63,6 +66,7 @@ pub fn from_scene_text(name: &str, text: &str, file: &str) -> Result<Box<dyn Tas
     }
     Ok(match name {
         "push-plate" => Box::new(push_plate::PushPlate::new(scene, file)?),
+        "bottle-upright" => Box::new(bottle_upright::BottleUpright::new(scene, file)?),
         _ => return Err(TaskError::Unknown(name.to_string())),
     })
 }

@@ -105,15 +105,37 @@ pub struct ShapeSpec {
     pub pose: PoseSpec,
 }
 
-/// Primitive geometry; cylinders and capsules run along the local z axis.
+/// Primitive geometry; cylinders, capsules and prisms run along the local z axis.
 #[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum Geometry {
-    Box { half_extents: [f64; 3] },
-    Sphere { radius: f64 },
-    Cylinder { radius: f64, half_height: f64 },
-    Capsule { radius: f64, half_height: f64 },
+    Box {
+        half_extents: [f64; 3],
+    },
+    Sphere {
+        radius: f64,
+    },
+    Cylinder {
+        radius: f64,
+        half_height: f64,
+    },
+    Capsule {
+        radius: f64,
+        half_height: f64,
+    },
+    /// A regular `sides`-gon prism (a convex hull) with one face normal along local +x.
+    /// A faceted cylinder: flat pads grip its faces with a face contact, which transmits
+    /// torque about the pad normal, where a true cylinder gives rapier a single contact point.
+    Prism {
+        sides: u32,
+        /// Distance from the axis to each face (m).
+        apothem: f64,
+        half_height: f64,
+    },
 }
+
+/// Largest accepted `prism.sides`: beyond it a prism is a cylinder in all but cost.
+pub const MAX_PRISM_SIDES: u32 = 64;
 
 /// A damped prismatic joint between two objects (e.g. a drawer in its cabinet).
 #[derive(Clone, Debug, Deserialize, Serialize)]
@@ -226,6 +248,19 @@ impl Scene {
                         radius,
                         half_height,
                     } => vec![radius, half_height],
+                    Geometry::Prism {
+                        sides,
+                        apothem,
+                        half_height,
+                    } => {
+                        if !(3..=MAX_PRISM_SIDES).contains(&sides) {
+                            return Err(bad(
+                                at(&format!("shapes[{k}].prism.sides")),
+                                &format!("must be 3..={MAX_PRISM_SIDES}"),
+                            ));
+                        }
+                        vec![apothem, half_height]
+                    }
                 };
                 if dims.iter().any(|d| !(d.is_finite() && *d > 0.0)) {
                     return Err(bad(at(&format!("shapes[{k}]")), "sizes must be > 0 m"));
@@ -370,6 +405,24 @@ fn collider(g: &Geometry) -> ColliderBuilder {
             radius,
             half_height,
         } => ColliderBuilder::cylinder(half_height as f32, radius as f32),
+        Geometry::Prism {
+            sides,
+            apothem,
+            half_height,
+        } => {
+            let n = sides as usize;
+            let circum = apothem / (std::f64::consts::PI / n as f64).cos();
+            let points: Vec<Vector> = (0..n)
+                .flat_map(|i| {
+                    // Vertices sit between face normals, so face 0 faces +x.
+                    let a = (2.0 * i as f64 + 1.0) * std::f64::consts::PI / n as f64;
+                    let (x, y) = ((circum * a.cos()) as f32, (circum * a.sin()) as f32);
+                    [-1.0, 1.0].map(|s| Vector::new(x, y, s * half_height as f32))
+                })
+                .collect();
+            ColliderBuilder::convex_hull(&points)
+                .expect("a validated prism (≥ 3 sides, positive sizes) has a hull")
+        }
     }
 }
 
@@ -386,6 +439,11 @@ fn volume(g: &Geometry) -> f64 {
             radius: r,
             half_height: h,
         } => PI * r * r * 2.0 * h + 4.0 / 3.0 * PI * r.powi(3),
+        Geometry::Prism {
+            sides,
+            apothem: a,
+            half_height: h,
+        } => sides as f64 * a * a * (PI / sides as f64).tan() * 2.0 * h,
     }
 }
 

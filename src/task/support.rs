@@ -1,0 +1,48 @@
+//! What an object touches: the "supported by what, and released?" part of success tests.
+//!
+//! Contacts are read from rapier's narrow phase after the last step, so they are exactly the
+//! contacts the solver used, not a separate geometric guess.
+
+use super::SceneInstance;
+use crate::sim::Sim;
+use rapier3d::prelude::*;
+
+/// Whether object `name` has an active contact with a collider accepted by `other`.
+pub fn touches(
+    sim: &Sim,
+    inst: &SceneInstance,
+    name: &str,
+    mut other: impl FnMut(&Collider) -> bool,
+) -> bool {
+    let w = &sim.world;
+    w.bodies[inst.body(name)].colliders().iter().any(|&c| {
+        w.narrow_phase.contact_pairs_with(c).any(|pair| {
+            let o = if pair.collider1 == c {
+                pair.collider2
+            } else {
+                pair.collider1
+            };
+            pair.has_any_active_contact() && w.colliders.get(o).is_some_and(&mut other)
+        })
+    })
+}
+
+/// Whether object `name` touches any collider whose membership includes `group`
+/// (e.g. [`crate::sim::groups::ROBOT`] or [`crate::sim::groups::TABLE`]).
+pub fn touches_group(sim: &Sim, inst: &SceneInstance, name: &str, group: Group) -> bool {
+    touches(sim, inst, name, |c| {
+        c.collision_groups().memberships.intersects(group)
+    })
+}
+
+/// Whether object `name` touches object `other`.
+pub fn touches_object(sim: &Sim, inst: &SceneInstance, name: &str, other: &str) -> bool {
+    let body = inst.body(other);
+    touches(sim, inst, name, |c| c.parent() == Some(body))
+}
+
+/// Whether object `name` is held or touched by either body's hand or arm.
+pub fn touches_embodiment(sim: &Sim, inst: &SceneInstance, name: &str) -> bool {
+    use crate::sim::groups::{HAND, ROBOT, ROBOT_BASE};
+    touches_group(sim, inst, name, ROBOT | ROBOT_BASE | HAND)
+}
