@@ -5,6 +5,7 @@
 //! world, randomizing the start, reading keypoints and running episodes are shared.
 
 pub mod bottle_upright;
+pub mod mug_on_rack;
 pub mod push_plate;
 pub mod scene;
 pub mod support;
@@ -27,12 +28,13 @@ pub trait Task: Send + Sync {
 }
 
 /// Task names, in the paper's order.
-pub const NAMES: [&str; 2] = ["push-plate", "bottle-upright"];
+pub const NAMES: [&str; 3] = ["push-plate", "mug-on-rack", "bottle-upright"];
 
 /// The scene files shipped with the crate.
 pub fn embedded_scene(name: &str) -> Option<&'static str> {
     match name {
         "push-plate" => Some(include_str!("../../scenes/push-plate.toml")),
+        "mug-on-rack" => Some(include_str!("../../scenes/mug-on-rack.toml")),
         "bottle-upright" => Some(include_str!("../../scenes/bottle-upright.toml")),
         _ => None,
     }
@@ -66,6 +68,7 @@ pub fn from_scene_text(name: &str, text: &str, file: &str) -> Result<Box<dyn Tas
     }
     Ok(match name {
         "push-plate" => Box::new(push_plate::PushPlate::new(scene, file)?),
+        "mug-on-rack" => Box::new(mug_on_rack::MugOnRack::new(scene, file)?),
         "bottle-upright" => Box::new(bottle_upright::BottleUpright::new(scene, file)?),
         _ => return Err(TaskError::Unknown(name.to_string())),
     })

@@ -1,0 +1,160 @@
+//! Mug On Rack: hang a mug by its handle on a horizontal rack peg (precise insertion).
+//!
+//! Robot plan, in named phases: grasp the mug top-down across its flat walls and lift
+//! ([`GraspMoves::grasp_and_lift`]); `carry` it, turning the handle to face the peg, to a pose
+//! with the handle hole on the peg axis just before the tip; `insert` by sliding the hole
+//! along the peg; `hang` by lowering the top bar onto the peg; release and rise.
+
+use super::scene::{Scene, SceneError, iso};
+use super::{SceneInstance, Task, object_pose, support};
+use crate::expert::Waypoint;
+use crate::expert::moves::{GraspMoves, jitter, nearest_grasp_yaw, top_down_at_yaw};
+use crate::sim::{Sim, groups};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use serde::Deserialize;
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Params {
+    peg_from: [f64; 3],
+    peg_to: [f64; 3],
+    peg_radius: f64,
+    hole_center: [f64; 3],
+    hole_half: [f64; 2],
+    handle_top: f64,
+    grasp_height: f64,
+    insert_clearance: f64,
+    pre_insert: f64,
+    hang_from_post: f64,
+    hang_gap: f64,
+    carry_speed: f64,
+    insert_speed: f64,
+    carry_time: f64,
+    grasp: GraspMoves,
+}
+
+pub struct MugOnRack {
+    scene: Scene,
+    p: Params,
+}
+
+impl MugOnRack {
+    pub fn new(scene: Scene, file: &str) -> Result<Self, SceneError> {
+        let p: Params = scene.task_params(file)?;
+        for (name, fixed) in [("mug", false), ("rack", true)] {
+            if !scene.objects.iter().any(|o| o.name == name && o.fixed == fixed) {
+                return Err(SceneError::Invalid {
+                    file: file.into(),
+                    field: "objects".into(),
+                    problem: format!(
+                        "mug-on-rack needs a {} object {name:?}",
+                        if fixed { "fixed" } else { "dynamic" }
+                    ),
+                });
+            }
+        }
+        if (Vector3::from(p.peg_to) - Vector3::from(p.peg_from)).norm() < 1e-3 {
+            return Err(SceneError::Invalid {
+                file: file.into(),
+                field: "task.peg_to".into(),
+                problem: "the peg needs a length: peg_to must differ from peg_from".into(),
+            });
+        }
+        Ok(Self { scene, p })
+    }
+
+    /// Whether the peg passes through the handle hole: the point of the peg axis nearest the
+    /// hole centre lies inside the hole's cross-section and on the peg (not beyond its tip).
+    pub fn handle_on_peg(&self, sim: &Sim, inst: &SceneInstance) -> bool {
+        let rack = object_pose(sim, inst, "rack");
+        let mug = object_pose(sim, inst, "mug");
+        let a = rack * Point3::from(self.p.peg_from);
+        let b = rack * Point3::from(self.p.peg_to);
+        let c = mug * Point3::from(self.p.hole_center);
+        let ab = b - a;
+        let s = (c - a).dot(&ab) / ab.norm_squared();
+        if !(0.0..=1.0).contains(&s) {
+            return false;
+        }
+        let local = mug.inverse() * (a + ab * s);
+        let d = local - Point3::from(self.p.hole_center);
+        d.y.abs() <= self.p.hole_half[0] && d.z.abs() <= self.p.hole_half[1]
+    }
+}
+
+impl Task for MugOnRack {
+    fn name(&self) -> &'static str {
+        "mug-on-rack"
+    }
+
+    fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
+    /// Hanging: the handle around the peg, touching the rack, off the table, let go of.
+    fn success(&self, sim: &Sim, inst: &SceneInstance) -> bool {
+        self.handle_on_peg(sim, inst)
+            && support::touches_object(sim, inst, "mug", "rack")
+            && !support::touches_group(sim, inst, "mug", groups::TABLE)
+            && !support::touches_embodiment(sim, inst, "mug")
+    }
+
+    fn robot_plan(&self, inst: &SceneInstance, rng: &mut dyn rand::RngCore) -> Vec<Waypoint> {
+        let p = &self.p;
+        let g = &p.grasp;
+        let mug0 = iso(&inst.start.objects["mug"]);
+        let rack = iso(&inst.start.objects["rack"]);
+
+        // Grasp: fingers across the mug's x walls, i.e. TCP y along mug x.
+        let mug_yaw = (mug0.rotation * Vector3::x()).y.atan2((mug0.rotation * Vector3::x()).x);
+        let at = (mug0 * Point3::new(0.0, 0.0, p.grasp_height)).coords;
+        let mut noise = jitter(rng, g.jitter);
+        noise.z = 0.0;
+        let grasp = top_down_at_yaw(
+            at + noise,
+            nearest_grasp_yaw(mug_yaw + std::f64::consts::FRAC_PI_2),
+        );
+        // The operator sees where the mug sits in the hand: keep that relation for the rest.
+        let in_hand = mug0.inverse() * grasp;
+        let mut plan = g.grasp_and_lift(&grasp);
+
+        // Mug poses with the hole centre on the peg axis, the hole's axis (mug x) along the peg
+        // and the top bar `lift` above the peg top; `s` is the distance from the post face.
+        let (from, to) = (
+            rack * Point3::from(p.peg_from),
+            rack * Point3::from(p.peg_to),
+        );
+        let along = (to - from).normalize();
+        // Mug x runs along the peg towards the post, so mug +y (the handle) faces the peg
+        // from the side where the mug then hangs.
+        let mug_x = -along;
+        let mug_rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), mug_x.y.atan2(mug_x.x));
+        let hole_to_bar = p.handle_top - p.hole_center[2];
+        let mug_at = |s: f64, lift: f64| -> Isometry3<f64> {
+            let on_axis = from + along * s;
+            let z = on_axis.z + p.peg_radius + lift - hole_to_bar;
+            let centre = Point3::new(on_axis.x, on_axis.y, z);
+            let origin = centre - mug_rot * Vector3::from(p.hole_center);
+            Isometry3::from_parts(Translation3::from(origin.coords), mug_rot)
+        };
+        let tcp_for = |mug: Isometry3<f64>| mug * in_hand;
+        let length = (to - from).norm();
+        let pre = tcp_for(mug_at(length + p.pre_insert, p.insert_clearance));
+        let inserted = tcp_for(mug_at(p.hang_from_post, p.insert_clearance));
+        let hung = tcp_for(mug_at(p.hang_from_post, p.hang_gap));
+
+        // Carry: up and over to the tip, turning the handle towards the peg on the way.
+        plan.push(Waypoint::new(pre, 0.0, p.carry_speed).min_duration(p.carry_time).dwell(0.3));
+        // Insert: slide the handle loop over the peg, slowly.
+        plan.push(Waypoint::new(inserted, 0.0, p.insert_speed).dwell(0.2));
+        // Hang: lower the top bar onto the peg.
+        plan.push(Waypoint::new(hung, 0.0, 0.05).dwell(0.2));
+        // Release and rise; the mug swings under the peg and settles.
+        let mut out = g.release_and_retreat(&hung, 0.08, 0.0);
+        if let Some(last) = out.last_mut() {
+            *last = last.dwell(1.5);
+        }
+        plan.extend(out);
+        plan
+    }
+}
