@@ -1,0 +1,91 @@
+//! Bottle Upright: the success test can fail, and the start is physically clean.
+
+use std::sync::Arc;
+use xdiffusion::embodiment::panda::{CartesianTarget, PandaModel};
+use xdiffusion::expert::Script;
+use xdiffusion::rollout::{CONTROL_HZ, PandaScene, episode_rng};
+use xdiffusion::task::scene::{PoseSpec, to_pose};
+use xdiffusion::task::{self, support};
+
+fn scene(seed: u64) -> (Box<dyn task::Task>, PandaScene) {
+    let t = task::by_name("bottle-upright").expect("embedded scene");
+    let start = t.scene().draw_start(&mut episode_rng(seed, 0));
+    let s = PandaScene::new(t.as_ref(), Arc::new(PandaModel::embedded()), &start);
+    (t, s)
+}
+
+/// Hold the arm still for `seconds`, letting objects settle.
+fn settle(s: &mut PandaScene, seconds: f64) {
+    let hold = CartesianTarget {
+        tcp: s.panda.tcp_pose(&s.sim),
+        width: s.panda.width(&s.sim),
+    };
+    for _ in 0..(seconds * CONTROL_HZ) as usize {
+        s.act(hold);
+    }
+}
+
+fn place(s: &mut PandaScene, pose: PoseSpec) {
+    let b = s.inst.body("bottle");
+    s.sim.world.bodies[b].set_position(to_pose(&pose), true);
+}
+
+#[test]
+fn the_lying_start_is_not_a_success_and_touches_nothing_but_the_table() {
+    for seed in 0..5 {
+        let (t, mut s) = scene(seed);
+        settle(&mut s, 0.5);
+        assert!(!support::touches_embodiment(&s.sim, &s.inst, "bottle"), "seed {seed}");
+        assert!(!t.success(&s.sim, &s.inst), "seed {seed}: lying bottle passed");
+    }
+}
+
+#[test]
+fn standing_passes_but_tilted_lifted_or_upside_down_fail() {
+    let (t, mut s) = scene(0);
+    let at = |z: f64, pitch: f64| PoseSpec {
+        pos: [0.5, 0.2, z],
+        rpy: [0.0, pitch, 0.0],
+    };
+    place(&mut s, at(0.0, 0.0));
+    settle(&mut s, 0.5);
+    assert!(t.success(&s.sim, &s.inst), "an upright bottle on the table must pass");
+    // Measured straight after placing: a tilted or floating bottle has not yet moved.
+    for (what, pose) in [
+        ("tilted 30°", at(0.02, 30f64.to_radians())),
+        ("floating 5 cm", at(0.05, 0.0)),
+        ("upside down", at(0.19, std::f64::consts::PI)),
+    ] {
+        place(&mut s, pose);
+        assert!(!t.success(&s.sim, &s.inst), "{what} passed");
+    }
+}
+
+#[test]
+fn a_bottle_set_upright_but_still_held_is_not_a_success() {
+    let (t, mut s) = scene(0);
+    let plan = t.robot_plan(&s.inst, &mut episode_rng(0, 1));
+    // The release-and-retreat phase is the last three waypoints.
+    let held = &plan[..plan.len() - 3];
+    let script = Script::new(s.panda.tcp_pose(&s.sim), s.panda.width(&s.sim), held);
+    for (tcp, width) in script.targets(CONTROL_HZ) {
+        s.act(CartesianTarget { tcp, width });
+    }
+    let up = (task::object_pose(&s.sim, &s.inst, "bottle").rotation
+        * nalgebra::Vector3::z())
+    .z;
+    assert!(up > 0.98, "the bottle should stand in the hand, uprightness {up}");
+    assert!(support::touches_embodiment(&s.sim, &s.inst, "bottle"));
+    assert!(!t.success(&s.sim, &s.inst), "a held bottle passed");
+}
+
+#[test]
+fn bad_task_parameters_name_the_field() {
+    let text = task::embedded_scene("bottle-upright").expect("embedded");
+    let bad = text.replace("tilt_tolerance_deg = 10.0", "tilt_tolerance_deg = 120.0");
+    let err = task::from_scene_text("bottle-upright", &bad, "edited.toml")
+        .err()
+        .expect("rejected");
+    let msg = err.to_string();
+    assert!(msg.contains("edited.toml") && msg.contains("tilt_tolerance_deg"), "{msg}");
+}

@@ -1,0 +1,104 @@
+//! Mug On Rack: the success test can fail, and the start is physically clean.
+
+use std::sync::Arc;
+use xdiffusion::embodiment::panda::{CartesianTarget, PandaModel};
+use xdiffusion::expert::Script;
+use xdiffusion::rollout::{CONTROL_HZ, PandaScene, episode_rng};
+use xdiffusion::sim::groups;
+use xdiffusion::task::mug_on_rack::MugOnRack;
+use xdiffusion::task::scene::{Scene, iso, to_pose};
+use xdiffusion::task::{self, Task, support};
+
+fn task() -> MugOnRack {
+    let text = task::embedded_scene("mug-on-rack").expect("embedded");
+    MugOnRack::new(Scene::from_toml(text, "mug-on-rack.toml").expect("valid"), "t").expect("ok")
+}
+
+fn scene(t: &MugOnRack, seed: u64) -> PandaScene {
+    let start = t.scene().draw_start(&mut episode_rng(seed, 0));
+    PandaScene::new(t, Arc::new(PandaModel::embedded()), &start)
+}
+
+fn settle(s: &mut PandaScene, seconds: f64) {
+    let hold = CartesianTarget {
+        tcp: s.panda.tcp_pose(&s.sim),
+        width: s.panda.width(&s.sim),
+    };
+    for _ in 0..(seconds * CONTROL_HZ) as usize {
+        s.act(hold);
+    }
+}
+
+#[test]
+fn the_start_is_not_a_success_and_the_mug_touches_only_the_table() {
+    let t = task();
+    for seed in 0..5 {
+        let mut s = scene(&t, seed);
+        settle(&mut s, 0.5);
+        assert!(!support::touches_embodiment(&s.sim, &s.inst, "mug"), "seed {seed}");
+        assert!(!support::touches_object(&s.sim, &s.inst, "mug", "rack"), "seed {seed}");
+        assert!(support::touches_group(&s.sim, &s.inst, "mug", groups::TABLE));
+        assert!(!t.handle_on_peg(&s.sim, &s.inst), "seed {seed}");
+        assert!(!t.success(&s.sim, &s.inst), "seed {seed}: the start passed");
+    }
+}
+
+#[test]
+fn the_handle_test_needs_the_peg_inside_the_hole() {
+    let t = task();
+    let mut s = scene(&t, 0);
+    let rack = iso(&s.inst.start.objects["rack"]);
+    // The mug posed with its hole centre on the peg axis, 5 cm from the post face, and
+    // then shifted sideways by 2 cm (beside the peg) and 3 cm beyond the tip.
+    let hole = nalgebra::Vector3::new(0.0, 0.043, 0.048);
+    let on_peg = |dx: f64, dy: f64| {
+        let c = rack * nalgebra::Point3::new(-0.062 + dx, dy, 0.2);
+        let origin = c.coords - hole;
+        xdiffusion::task::scene::PoseSpec {
+            pos: origin.into(),
+            rpy: [0.0, 0.0, 0.0],
+        }
+    };
+    let b = s.inst.body("mug");
+    for (what, dx, dy, want) in [
+        ("centred", 0.0, 0.0, true),
+        ("beside the peg", 0.0, -0.02, false),
+        ("beyond the tip", -0.09, 0.0, false),
+    ] {
+        s.sim.world.bodies[b].set_position(to_pose(&on_peg(dx, dy)), true);
+        assert_eq!(t.handle_on_peg(&s.sim, &s.inst), want, "{what}");
+    }
+}
+
+#[test]
+fn a_mug_hung_but_still_held_is_not_a_success() {
+    let t = task();
+    let mut s = scene(&t, 0);
+    let plan = t.robot_plan(&s.inst, &mut episode_rng(0, 1));
+    // The release-and-retreat phase is the last three waypoints.
+    let held = &plan[..plan.len() - 3];
+    let script = Script::new(s.panda.tcp_pose(&s.sim), s.panda.width(&s.sim), held);
+    for (tcp, width) in script.targets(CONTROL_HZ) {
+        s.act(CartesianTarget { tcp, width });
+    }
+    assert!(t.handle_on_peg(&s.sim, &s.inst), "the handle should be on the peg");
+    assert!(support::touches_embodiment(&s.sim, &s.inst, "mug"));
+    assert!(!t.success(&s.sim, &s.inst), "a held mug passed");
+}
+
+#[test]
+fn a_mug_set_down_beside_the_rack_is_not_a_success() {
+    let t = task();
+    let mut s = scene(&t, 0);
+    let rack = iso(&s.inst.start.objects["rack"]);
+    let below = rack * nalgebra::Point3::new(-0.062, -0.12, 0.0);
+    let b = s.inst.body("mug");
+    let pose = xdiffusion::task::scene::PoseSpec {
+        pos: [below.x, below.y, 0.0],
+        rpy: [0.0, 0.0, 0.0],
+    };
+    s.sim.world.bodies[b].set_position(to_pose(&pose), true);
+    settle(&mut s, 0.5);
+    assert!(support::touches_group(&s.sim, &s.inst, "mug", groups::TABLE));
+    assert!(!t.success(&s.sim, &s.inst), "a mug on the table passed");
+}
