@@ -35,8 +35,14 @@ fn the_lying_start_is_not_a_success_and_touches_nothing_but_the_table() {
     for seed in 0..5 {
         let (t, mut s) = scene(seed);
         settle(&mut s, 0.5);
-        assert!(!support::touches_embodiment(&s.sim, &s.inst, "bottle"), "seed {seed}");
-        assert!(!t.success(&s.sim, &s.inst), "seed {seed}: lying bottle passed");
+        assert!(
+            !support::touches_embodiment(&s.sim, &s.inst, "bottle"),
+            "seed {seed}"
+        );
+        assert!(
+            !t.success(&s.sim, &s.inst),
+            "seed {seed}: lying bottle passed"
+        );
     }
 }
 
@@ -49,7 +55,10 @@ fn standing_passes_but_tilted_lifted_or_upside_down_fail() {
     };
     place(&mut s, at(0.0, 0.0));
     settle(&mut s, 0.5);
-    assert!(t.success(&s.sim, &s.inst), "an upright bottle on the table must pass");
+    assert!(
+        t.success(&s.sim, &s.inst),
+        "an upright bottle on the table must pass"
+    );
     // Measured straight after placing: a tilted or floating bottle has not yet moved.
     for (what, pose) in [
         ("tilted 30°", at(0.02, 30f64.to_radians())),
@@ -71,10 +80,11 @@ fn a_bottle_set_upright_but_still_held_is_not_a_success() {
     for (tcp, width) in script.targets(CONTROL_HZ) {
         s.act(CartesianTarget { tcp, width });
     }
-    let up = (task::object_pose(&s.sim, &s.inst, "bottle").rotation
-        * nalgebra::Vector3::z())
-    .z;
-    assert!(up > 0.98, "the bottle should stand in the hand, uprightness {up}");
+    let up = (task::object_pose(&s.sim, &s.inst, "bottle").rotation * nalgebra::Vector3::z()).z;
+    assert!(
+        up > 0.98,
+        "the bottle should stand in the hand, uprightness {up}"
+    );
     assert!(support::touches_embodiment(&s.sim, &s.inst, "bottle"));
     assert!(!t.success(&s.sim, &s.inst), "a held bottle passed");
 }
@@ -87,5 +97,8 @@ fn bad_task_parameters_name_the_field() {
         .err()
         .expect("rejected");
     let msg = err.to_string();
-    assert!(msg.contains("edited.toml") && msg.contains("tilt_tolerance_deg"), "{msg}");
+    assert!(
+        msg.contains("edited.toml") && msg.contains("tilt_tolerance_deg"),
+        "{msg}"
+    );
 }

@@ -11,7 +11,11 @@ use xdiffusion::task::{self, Task, support};
 
 fn task() -> MugOnRack {
     let text = task::embedded_scene("mug-on-rack").expect("embedded");
-    MugOnRack::new(Scene::from_toml(text, "mug-on-rack.toml").expect("valid"), "t").expect("ok")
+    MugOnRack::new(
+        Scene::from_toml(text, "mug-on-rack.toml").expect("valid"),
+        "t",
+    )
+    .expect("ok")
 }
 
 fn scene(t: &MugOnRack, seed: u64) -> PandaScene {
@@ -35,9 +39,20 @@ fn the_start_is_not_a_success_and_the_mug_touches_only_the_table() {
     for seed in 0..5 {
         let mut s = scene(&t, seed);
         settle(&mut s, 0.5);
-        assert!(!support::touches_embodiment(&s.sim, &s.inst, "mug"), "seed {seed}");
-        assert!(!support::touches_object(&s.sim, &s.inst, "mug", "rack"), "seed {seed}");
-        assert!(support::touches_group(&s.sim, &s.inst, "mug", groups::TABLE));
+        assert!(
+            !support::touches_embodiment(&s.sim, &s.inst, "mug"),
+            "seed {seed}"
+        );
+        assert!(
+            !support::touches_object(&s.sim, &s.inst, "mug", "rack"),
+            "seed {seed}"
+        );
+        assert!(support::touches_group(
+            &s.sim,
+            &s.inst,
+            "mug",
+            groups::TABLE
+        ));
         assert!(!t.handle_on_peg(&s.sim, &s.inst), "seed {seed}");
         assert!(!t.success(&s.sim, &s.inst), "seed {seed}: the start passed");
     }
@@ -81,7 +96,10 @@ fn a_mug_hung_but_still_held_is_not_a_success() {
     for (tcp, width) in script.targets(CONTROL_HZ) {
         s.act(CartesianTarget { tcp, width });
     }
-    assert!(t.handle_on_peg(&s.sim, &s.inst), "the handle should be on the peg");
+    assert!(
+        t.handle_on_peg(&s.sim, &s.inst),
+        "the handle should be on the peg"
+    );
     assert!(support::touches_embodiment(&s.sim, &s.inst, "mug"));
     assert!(!t.success(&s.sim, &s.inst), "a held mug passed");
 }
@@ -99,6 +117,11 @@ fn a_mug_set_down_beside_the_rack_is_not_a_success() {
     };
     s.sim.world.bodies[b].set_position(to_pose(&pose), true);
     settle(&mut s, 0.5);
-    assert!(support::touches_group(&s.sim, &s.inst, "mug", groups::TABLE));
+    assert!(support::touches_group(
+        &s.sim,
+        &s.inst,
+        "mug",
+        groups::TABLE
+    ));
     assert!(!t.success(&s.sim, &s.inst), "a mug on the table passed");
 }

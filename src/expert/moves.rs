@@ -114,34 +114,6 @@ impl GraspMoves {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn grasp_yaw_is_folded_into_plus_minus_half_pi() {
-        use std::f64::consts::PI;
-        for (y, want) in [
-            (0.0, 0.0),
-            (PI, 0.0),
-            (0.75 * PI, -0.25 * PI),
-            (-0.6 * PI, 0.4 * PI),
-        ] {
-            let got = nearest_grasp_yaw(y);
-            assert!((got - want).abs() < 1e-12, "{y}: {got} != {want}");
-        }
-    }
-
-    #[test]
-    fn top_down_at_yaw_points_down_with_x_along_yaw() {
-        let t = top_down_at_yaw(Vector3::new(0.5, 0.0, 0.1), 0.3);
-        let z = t.rotation * Vector3::z();
-        let x = t.rotation * Vector3::x();
-        assert!((z + Vector3::z()).norm() < 1e-12);
-        assert!((x - Vector3::new(0.3f64.cos(), 0.3f64.sin(), 0.0)).norm() < 1e-12);
-    }
-}
-
 /// Whether the Panda can follow the TCP path through `poses` (slerped between them in
 /// `steps_per_move` steps), warm-starting IK from the previous solution as the controller
 /// does, from the IK solution of the first pose from home. Returns the smallest distance to
@@ -176,4 +148,32 @@ pub fn path_margin(
         }
     }
     Some(worst)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grasp_yaw_is_folded_into_plus_minus_half_pi() {
+        use std::f64::consts::PI;
+        for (y, want) in [
+            (0.0, 0.0),
+            (PI, 0.0),
+            (0.75 * PI, -0.25 * PI),
+            (-0.6 * PI, 0.4 * PI),
+        ] {
+            let got = nearest_grasp_yaw(y);
+            assert!((got - want).abs() < 1e-12, "{y}: {got} != {want}");
+        }
+    }
+
+    #[test]
+    fn top_down_at_yaw_points_down_with_x_along_yaw() {
+        let t = top_down_at_yaw(Vector3::new(0.5, 0.0, 0.1), 0.3);
+        let z = t.rotation * Vector3::z();
+        let x = t.rotation * Vector3::x();
+        assert!((z + Vector3::z()).norm() < 1e-12);
+        assert!((x - Vector3::new(0.3f64.cos(), 0.3f64.sin(), 0.0)).norm() < 1e-12);
+    }
 }

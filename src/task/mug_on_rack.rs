@@ -42,7 +42,11 @@ impl MugOnRack {
     pub fn new(scene: Scene, file: &str) -> Result<Self, SceneError> {
         let p: Params = scene.task_params(file)?;
         for (name, fixed) in [("mug", false), ("rack", true)] {
-            if !scene.objects.iter().any(|o| o.name == name && o.fixed == fixed) {
+            if !scene
+                .objects
+                .iter()
+                .any(|o| o.name == name && o.fixed == fixed)
+            {
                 return Err(SceneError::Invalid {
                     file: file.into(),
                     field: "objects".into(),
@@ -106,7 +110,9 @@ impl Task for MugOnRack {
         let rack = iso(&inst.start.objects["rack"]);
 
         // Grasp: fingers across the mug's x walls, i.e. TCP y along mug x.
-        let mug_yaw = (mug0.rotation * Vector3::x()).y.atan2((mug0.rotation * Vector3::x()).x);
+        let mug_yaw = (mug0.rotation * Vector3::x())
+            .y
+            .atan2((mug0.rotation * Vector3::x()).x);
         let at = (mug0 * Point3::new(0.0, 0.0, p.grasp_height)).coords;
         let mut noise = jitter(rng, g.jitter);
         noise.z = 0.0;
@@ -144,7 +150,11 @@ impl Task for MugOnRack {
         let hung = tcp_for(mug_at(p.hang_from_post, p.hang_gap));
 
         // Carry: up and over to the tip, turning the handle towards the peg on the way.
-        plan.push(Waypoint::new(pre, 0.0, p.carry_speed).min_duration(p.carry_time).dwell(0.3));
+        plan.push(
+            Waypoint::new(pre, 0.0, p.carry_speed)
+                .min_duration(p.carry_time)
+                .dwell(0.3),
+        );
         // Insert: slide the handle loop over the peg, slowly.
         plan.push(Waypoint::new(inserted, 0.0, p.insert_speed).dwell(0.2));
         // Hang: lower the top bar onto the peg.
