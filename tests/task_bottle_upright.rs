@@ -102,3 +102,12 @@ fn bad_task_parameters_name_the_field() {
         "{msg}"
     );
 }
+
+#[test]
+fn no_start_of_100_seeds_overlaps_the_robot() {
+    for seed in 0..100 {
+        let (_, mut s) = scene(seed);
+        s.sim.step();
+        assert!(!support::touches_embodiment(&s.sim, &s.inst, "bottle"), "seed {seed}");
+    }
+}

@@ -125,3 +125,15 @@ fn a_mug_set_down_beside_the_rack_is_not_a_success() {
     ));
     assert!(!t.success(&s.sim, &s.inst), "a mug on the table passed");
 }
+
+#[test]
+fn no_start_of_100_seeds_overlaps_the_robot_or_the_rack() {
+    let t = task();
+    for seed in 0..100 {
+        let mut s = scene(&t, seed);
+        s.sim.step();
+        assert!(!support::touches_embodiment(&s.sim, &s.inst, "mug"), "seed {seed}");
+        assert!(!support::touches_embodiment(&s.sim, &s.inst, "rack"), "seed {seed}");
+        assert!(!support::touches_object(&s.sim, &s.inst, "mug", "rack"), "seed {seed}");
+    }
+}
