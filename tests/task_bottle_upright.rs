@@ -108,6 +108,24 @@ fn no_start_of_100_seeds_overlaps_the_robot() {
     for seed in 0..100 {
         let (_, mut s) = scene(seed);
         s.sim.step();
-        assert!(!support::touches_embodiment(&s.sim, &s.inst, "bottle"), "seed {seed}");
+        assert!(
+            !support::touches_embodiment(&s.sim, &s.inst, "bottle"),
+            "seed {seed}"
+        );
     }
+}
+
+#[test]
+fn a_prism_with_too_few_sides_is_rejected_by_field() {
+    let text = task::embedded_scene("bottle-upright").expect("embedded");
+    let bad = text.replace("prism = { sides = 8,", "prism = { sides = 2,");
+    assert_ne!(bad, text, "the scene has an 8-sided prism");
+    let err = task::from_scene_text("bottle-upright", &bad, "edited.toml")
+        .err()
+        .expect("rejected");
+    let msg = err.to_string();
+    assert!(
+        msg.contains("edited.toml") && msg.contains("prism.sides"),
+        "{msg}"
+    );
 }
