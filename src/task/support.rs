@@ -1,11 +1,16 @@
 //! What an object touches: the "supported by what, and released?" part of success tests.
 //!
 //! Contacts are read from rapier's narrow phase after the last step, so they are exactly the
-//! contacts the solver used, not a separate geometric guess.
+//! contacts the solver used, not a separate geometric guess. Manifolds also carry speculative
+//! points up to a centimetre or two apart; only points closer than [`TOUCH_DISTANCE`] count.
 
 use super::SceneInstance;
 use crate::sim::Sim;
 use rapier3d::prelude::*;
+
+/// Largest gap (m) at which two colliders count as touching: the contact softness lets
+/// resting contacts sit a fraction of a millimetre apart, never this far.
+pub const TOUCH_DISTANCE: f32 = 0.002;
 
 /// Whether object `name` has an active contact with a collider accepted by `other`.
 pub fn touches(
@@ -22,7 +27,11 @@ pub fn touches(
             } else {
                 pair.collider1
             };
-            pair.has_any_active_contact() && w.colliders.get(o).is_some_and(&mut other)
+            let close = pair
+                .manifolds()
+                .iter()
+                .any(|m| m.points.iter().any(|p| p.dist < TOUCH_DISTANCE));
+            close && w.colliders.get(o).is_some_and(&mut other)
         })
     })
 }
