@@ -2,6 +2,7 @@
 //! it into 10 Hz targets for its own controller.
 
 pub mod human;
+pub mod moves;
 pub mod pick;
 pub mod script;
 pub mod tabletop;

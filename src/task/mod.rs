@@ -4,11 +4,14 @@
 //! a small value implementing [`Task`]: the success test and the expert's plan. Building the
 //! world, randomizing the start, reading keypoints and running episodes are shared.
 
+pub mod bottle_upright;
 pub mod close_drawer;
 pub mod contact;
+pub mod mug_on_rack;
 pub mod push_plate;
 pub mod scene;
 pub mod serve_egg;
+pub mod support;
 
 use crate::expert::Waypoint;
 use crate::sim::Sim;
@@ -40,7 +43,13 @@ pub trait Task: Send + Sync {
 }
 
 /// Task names, in the paper's order.
-pub const NAMES: [&str; 3] = ["close-drawer", "serve-egg", "push-plate"];
+pub const NAMES: [&str; 5] = [
+    "close-drawer",
+    "serve-egg",
+    "push-plate",
+    "mug-on-rack",
+    "bottle-upright",
+];
 
 /// The scene files shipped with the crate.
 pub fn embedded_scene(name: &str) -> Option<&'static str> {
@@ -48,6 +57,8 @@ pub fn embedded_scene(name: &str) -> Option<&'static str> {
         "close-drawer" => Some(include_str!("../../scenes/close-drawer.toml")),
         "serve-egg" => Some(include_str!("../../scenes/serve-egg.toml")),
         "push-plate" => Some(include_str!("../../scenes/push-plate.toml")),
+        "mug-on-rack" => Some(include_str!("../../scenes/mug-on-rack.toml")),
+        "bottle-upright" => Some(include_str!("../../scenes/bottle-upright.toml")),
         _ => None,
     }
 }
@@ -82,6 +93,8 @@ pub fn from_scene_text(name: &str, text: &str, file: &str) -> Result<Box<dyn Tas
         "close-drawer" => Box::new(close_drawer::CloseDrawer::new(scene, file)?),
         "serve-egg" => Box::new(serve_egg::ServeEgg::new(scene, file)?),
         "push-plate" => Box::new(push_plate::PushPlate::new(scene, file)?),
+        "mug-on-rack" => Box::new(mug_on_rack::MugOnRack::new(scene, file)?),
+        "bottle-upright" => Box::new(bottle_upright::BottleUpright::new(scene, file)?),
         _ => return Err(TaskError::Unknown(name.to_string())),
     })
 }
