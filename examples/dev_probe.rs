@@ -17,9 +17,20 @@ fn main() {
         obs.extend(&ep.states[t]);
         let chunk = policy.predict(&obs, 1).unwrap();
         let exec = policy.executable(&chunk);
-        println!("t={t}: demo action {:.3?}\n      pred  action {:.3?}", &ep.actions[t][..3], &exec[..3]);
-        println!("      demo +7 {:.3?} pred +7 {:.3?}", &ep.actions[(t + 7).min(ep.actions.len() - 1)][..3], &exec[7 * 10..7 * 10 + 3]);
+        println!(
+            "t={t}: demo action {:.3?}\n      pred  action {:.3?}",
+            &ep.actions[t][..3],
+            &exec[..3]
+        );
+        println!(
+            "      demo +7 {:.3?} pred +7 {:.3?}",
+            &ep.actions[(t + 7).min(ep.actions.len() - 1)][..3],
+            &exec[7 * 10..7 * 10 + 3]
+        );
     }
     let r = xdiffusion::eval::evaluate(task.as_ref(), model, &policy, 4, 0, None).unwrap();
-    println!("closed loop on train seeds 0..4: {:?} steps {:?}", r.successes, r.steps);
+    println!(
+        "closed loop on train seeds 0..4: {:?} steps {:?}",
+        r.successes, r.steps
+    );
 }

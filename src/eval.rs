@@ -77,22 +77,36 @@ pub fn evaluate(
             let start = task.scene().draw_start(&mut episode_rng(seed, 0));
             let scene = PandaScene::new(task, model.clone(), &start);
             let s = scene.observe(task).state();
-            Live { scene, history: vec![s], plan: Vec::new(), done: false, success: false, steps: 0, seed, replans: 0, non_finite: false }
+            Live {
+                scene,
+                history: vec![s],
+                plan: Vec::new(),
+                done: false,
+                success: false,
+                steps: 0,
+                seed,
+                replans: 0,
+                non_finite: false,
+            }
         })
         .collect();
     for _ in 0..max_steps {
         // Re-plan every rollout whose chunk is used up, in one batched call.
-        let need: Vec<usize> = (0..live.len()).filter(|&i| !live[i].done && live[i].plan.is_empty()).collect();
+        let need: Vec<usize> = (0..live.len())
+            .filter(|&i| !live[i].done && live[i].plan.is_empty())
+            .collect();
         if !need.is_empty() {
             let mut cond = Vec::with_capacity(need.len() * shape.cond_dim);
             let mut x = Vec::with_capacity(need.len() * shape.chunk_len());
             for &i in &need {
                 let l = &live[i];
                 for k in 0..h.t_o {
-                    let idx = (l.history.len() as isize - h.t_o as isize + k as isize).max(0) as usize;
+                    let idx =
+                        (l.history.len() as isize - h.t_o as isize + k as isize).max(0) as usize;
                     cond.extend_from_slice(&l.history[idx]);
                 }
-                let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(l.seed ^ (l.replans << 40) ^ 0x5eed);
+                let mut r =
+                    rand_chacha::ChaCha8Rng::seed_from_u64(l.seed ^ (l.replans << 40) ^ 0x5eed);
                 x.extend((0..shape.chunk_len()).map(|_| {
                     let v: f32 = StandardNormal.sample(&mut r);
                     v
@@ -108,7 +122,12 @@ pub fn evaluate(
                 let exec = policy.executable(chunk);
                 let l = &mut live[i];
                 // A non-finite action ends the rollout as a failure: it is never sent to the arm.
-                match exec.chunks(shape.action_dim).rev().map(Proprio::from_slice).collect::<Option<Vec<_>>>() {
+                match exec
+                    .chunks(shape.action_dim)
+                    .rev()
+                    .map(Proprio::from_slice)
+                    .collect::<Option<Vec<_>>>()
+                {
                     Some(plan) => l.plan = plan,
                     None => {
                         l.done = true;
@@ -158,7 +177,10 @@ mod tests {
     fn wilson_interval_matches_the_closed_form_reference() {
         // Reference: statsmodels proportion_confint(8, 10, method="wilson").
         let [lo, hi] = wilson95(8, 10);
-        assert!((lo - 0.4901624).abs() < 1e-6 && (hi - 0.9433178).abs() < 1e-6, "{lo} {hi}");
+        assert!(
+            (lo - 0.4901624).abs() < 1e-6 && (hi - 0.9433178).abs() < 1e-6,
+            "{lo} {hi}"
+        );
         assert_eq!(wilson95(0, 0), [0.0, 1.0]);
         let [lo, hi] = wilson95(30, 30);
         assert!(hi == 1.0 && lo > 0.88);

@@ -44,7 +44,11 @@ pub fn generate(
 ) -> Result<Dataset, GenerateError> {
     let last = cfg.seed + cfg.episodes.max(1) as u64 - 1;
     if last >= crate::eval::FIRST_TEST_SEED {
-        return Err(GenerateError::SeedRange { first: cfg.seed, last, max: crate::eval::FIRST_TEST_SEED });
+        return Err(GenerateError::SeedRange {
+            first: cfg.seed,
+            last,
+            max: crate::eval::FIRST_TEST_SEED,
+        });
     }
     let gap = Gap::level(cfg.gap_level)?;
     let gap_json = serde_json::to_value(gap).expect("gap serializes");
@@ -54,7 +58,14 @@ pub fn generate(
             Embodiment::Robot => (run_robot_expert(task, model.clone(), seed), 0.0),
             Embodiment::Human => (run_human_expert(task, &gap, seed)?, cfg.gap_level),
         };
-        let mut ep = rec.to_episode(g, if g > 0.0 || cfg.embodiment == Embodiment::Human { gap_json.clone() } else { serde_json::Value::Null });
+        let mut ep = rec.to_episode(
+            g,
+            if g > 0.0 || cfg.embodiment == Embodiment::Human {
+                gap_json.clone()
+            } else {
+                serde_json::Value::Null
+            },
+        );
         if cfg.replay && cfg.embodiment == Embodiment::Human {
             let out = replay_on_panda(task, model.clone(), &rec);
             ep.meta.robot_feasible = Some(out.feasible);

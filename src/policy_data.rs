@@ -13,7 +13,10 @@ pub fn episode_data(rec: &Recording) -> EpisodeData {
     let n = rec.observations.len().saturating_sub(1);
     EpisodeData {
         states: rec.observations[..n].iter().map(|o| o.state()).collect(),
-        actions: rec.observations[1..].iter().map(|o| o.proprio.to_vec().to_vec()).collect(),
+        actions: rec.observations[1..]
+            .iter()
+            .map(|o| o.proprio.to_vec().to_vec())
+            .collect(),
         tag: match rec.embodiment {
             Embodiment::Robot => ROBOT_TAG,
             Embodiment::Human => HUMAN_TAG,

@@ -152,7 +152,7 @@ pub fn replay_actions(
         closed_on_nothing |= target.width < 0.02 && scene.panda.width(&scene.sim) < 0.003;
     }
     let feasible = task.success(&scene.sim, &scene.inst);
-    let failure = (!feasible).then(|| {
+    let failure = (!feasible).then_some(()).map(|()| {
         if unreachable > 0 {
             ReplayFailure::Unreachable
         } else if collision > 0 {

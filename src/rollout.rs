@@ -208,7 +208,7 @@ pub fn run_human_expert(
         let seen = if sigma > 0.0 {
             truth.with_noise(sigma, &mut noise)
         } else {
-            truth.clone()
+            truth
         };
         // A noisy palm can only fail the fit if its points collapse; then the estimator is
         // taken to have returned the previous-quality estimate, i.e. the truth.

@@ -8,11 +8,21 @@ use xdiffusion::generate::{GenerateConfig, generate};
 use xdiffusion::task;
 
 fn bytes(threads: usize, embodiment: Embodiment) -> Vec<u8> {
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
     pool.install(|| {
         let t = task::by_name("push-plate").unwrap();
-        let cfg = GenerateConfig { embodiment, gap_level: 0.5, episodes: 3, seed: 7, replay: true };
-        encode_dataset(&generate(t.as_ref(), Arc::new(PandaModel::embedded()), &cfg, None).unwrap()).unwrap()
+        let cfg = GenerateConfig {
+            embodiment,
+            gap_level: 0.5,
+            episodes: 3,
+            seed: 7,
+            replay: true,
+        };
+        encode_dataset(&generate(t.as_ref(), Arc::new(PandaModel::embedded()), &cfg, None).unwrap())
+            .unwrap()
     })
 }
 
@@ -24,10 +34,23 @@ fn same_seed_gives_byte_identical_mcap_with_1_and_2_threads() {
         let ds = decode_dataset(&a).unwrap();
         assert_eq!(ds.episodes.len(), 3);
         assert_eq!(ds.episodes[0].meta.seed, 7);
-        assert!(ds.episodes.iter().all(|ep| !ep.steps.is_empty() && !ep.steps[0].frames.is_empty()));
+        assert!(
+            ds.episodes
+                .iter()
+                .all(|ep| !ep.steps.is_empty() && !ep.steps[0].frames.is_empty())
+        );
         if e == Embodiment::Human {
-            assert!(ds.episodes.iter().all(|ep| ep.meta.robot_feasible.is_some()));
-            assert!(ds.episodes[0].steps[0].hand_keypoints.as_ref().is_some_and(|k| k.len() == 21));
+            assert!(
+                ds.episodes
+                    .iter()
+                    .all(|ep| ep.meta.robot_feasible.is_some())
+            );
+            assert!(
+                ds.episodes[0].steps[0]
+                    .hand_keypoints
+                    .as_ref()
+                    .is_some_and(|k| k.len() == 21)
+            );
         }
     }
 }
@@ -35,7 +58,13 @@ fn same_seed_gives_byte_identical_mcap_with_1_and_2_threads() {
 #[test]
 fn seeds_in_the_test_range_are_refused() {
     let t = task::by_name("push-plate").unwrap();
-    let cfg = GenerateConfig { embodiment: Embodiment::Robot, gap_level: 0.0, episodes: 2, seed: 99_999, replay: false };
+    let cfg = GenerateConfig {
+        embodiment: Embodiment::Robot,
+        gap_level: 0.0,
+        episodes: 2,
+        seed: 99_999,
+        replay: false,
+    };
     let e = generate(t.as_ref(), Arc::new(PandaModel::embedded()), &cfg, None).unwrap_err();
     assert!(e.to_string().contains("100000"), "{e}");
 }

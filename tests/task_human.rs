@@ -19,10 +19,16 @@ fn cell(t: &dyn Task, g: f32, seeds: u64) -> (usize, usize) {
         .into_par_iter()
         .map(|s| {
             let rec = run_human_expert(t, &gap, s).unwrap();
-            (rec.success, replay_on_panda(t, model.clone(), &rec).feasible)
+            (
+                rec.success,
+                replay_on_panda(t, model.clone(), &rec).feasible,
+            )
         })
         .collect();
-    (r.iter().filter(|x| x.0).count(), r.iter().filter(|x| x.1).count())
+    (
+        r.iter().filter(|x| x.0).count(),
+        r.iter().filter(|x| x.1).count(),
+    )
 }
 
 fn table(seeds: u64, gaps: &[f32]) -> Vec<(String, f32, usize, usize)> {
@@ -30,7 +36,10 @@ fn table(seeds: u64, gaps: &[f32]) -> Vec<(String, f32, usize, usize)> {
     for t in task::all() {
         for &g in gaps {
             let (h, f) = cell(t.as_ref(), g, seeds);
-            println!("{:15} g={g:.2}: human {h}/{seeds}, robot-feasible {f}/{seeds}", t.name());
+            println!(
+                "{:15} g={g:.2}: human {h}/{seeds}, robot-feasible {f}/{seeds}",
+                t.name()
+            );
             out.push((t.name().to_string(), g, h, f));
         }
     }

@@ -132,8 +132,17 @@ fn no_start_of_100_seeds_overlaps_the_robot_or_the_rack() {
     for seed in 0..100 {
         let mut s = scene(&t, seed);
         s.sim.step();
-        assert!(!support::touches_embodiment(&s.sim, &s.inst, "mug"), "seed {seed}");
-        assert!(!support::touches_embodiment(&s.sim, &s.inst, "rack"), "seed {seed}");
-        assert!(!support::touches_object(&s.sim, &s.inst, "mug", "rack"), "seed {seed}");
+        assert!(
+            !support::touches_embodiment(&s.sim, &s.inst, "mug"),
+            "seed {seed}"
+        );
+        assert!(
+            !support::touches_embodiment(&s.sim, &s.inst, "rack"),
+            "seed {seed}"
+        );
+        assert!(
+            !support::touches_object(&s.sim, &s.inst, "mug", "rack"),
+            "seed {seed}"
+        );
     }
 }

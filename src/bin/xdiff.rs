@@ -3,15 +3,15 @@
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
-use std::path::PathBuf;
 use rayon::prelude::*;
+use std::path::PathBuf;
 use std::sync::Arc;
 use xdiffusion::data::{DatasetSummary, Embodiment, read_dataset, write_dataset};
 use xdiffusion::embodiment::panda::{IkError, N_JOINTS, PandaModel};
+use xdiffusion::expert::pick::{PickConfig, run_pick};
 use xdiffusion::generate::{GenerateConfig, generate};
 use xdiffusion::replay::{ReplayOutcome, replay_episode};
 use xdiffusion::task;
-use xdiffusion::expert::pick::{PickConfig, run_pick};
 
 #[derive(Parser)]
 #[command(
@@ -140,8 +140,23 @@ fn main() {
 fn run(cli: Cli) -> Result<i32> {
     match cli.command {
         Command::Robot(cmd) => robot(cmd),
-        Command::Generate { task, embodiment, gap, episodes, replay, out, json } => {
-            generate_cmd(&task, embodiment, gap, episodes, cli.seed, replay, &out, json)
+        Command::Generate {
+            task,
+            embodiment,
+            gap,
+            episodes,
+            replay,
+            out,
+            json,
+        } => {
+            let cfg = GenerateConfig {
+                embodiment,
+                gap_level: gap,
+                episodes,
+                seed: cli.seed,
+                replay,
+            };
+            generate_cmd(&task, cfg, &out, json)
         }
         Command::Inspect { file, json } => {
             print_summary(&read_dataset(&file)?, json);
@@ -200,11 +215,15 @@ fn progress(n: usize, what: &str) -> indicatif::ProgressBar {
     p
 }
 
-fn generate_cmd(task: &str, embodiment: Embodiment, gap: f32, episodes: usize, seed: u64, replay: bool, out: &std::path::Path, json: bool) -> Result<i32> {
+fn generate_cmd(task: &str, cfg: GenerateConfig, out: &std::path::Path, json: bool) -> Result<i32> {
     let t = task::by_name(task)?;
     let model = Arc::new(PandaModel::embedded());
-    let cfg = GenerateConfig { embodiment, gap_level: gap, episodes, seed, replay };
-    let bar = (!json).then(|| progress(episodes, &format!("{task} {embodiment} g={gap}")));
+    let bar = (!json).then(|| {
+        progress(
+            cfg.episodes,
+            &format!("{task} {} g={}", cfg.embodiment, cfg.gap_level),
+        )
+    });
     let ds = generate(t.as_ref(), model, &cfg, bar.clone())?;
     if let Some(b) = bar {
         b.finish_and_clear();
@@ -252,19 +271,41 @@ fn replay_cmd(file: &std::path::Path, json: bool) -> Result<i32> {
         }
     }
     write_dataset(file, &ds).with_context(|| format!("writing labels to {}", file.display()))?;
-    let replayed: Vec<_> = outcomes.iter().enumerate().filter_map(|(i, o)| o.as_ref().map(|o| (i, o))).collect();
+    let replayed: Vec<_> = outcomes
+        .iter()
+        .enumerate()
+        .filter_map(|(i, o)| o.as_ref().map(|o| (i, o)))
+        .collect();
     let feasible = replayed.iter().filter(|(_, o)| o.feasible).count();
-    let share = if replayed.is_empty() { None } else { Some(feasible as f64 / replayed.len() as f64) };
+    let share = if replayed.is_empty() {
+        None
+    } else {
+        Some(feasible as f64 / replayed.len() as f64)
+    };
     if json {
         let per: Vec<_> = replayed
             .iter()
             .map(|(i, o)| serde_json::json!({"index": i, "seed": ds.episodes[*i].meta.seed, "feasible": o.feasible, "failure": o.failure, "max_tracking_error_m": o.max_tracking_error_m}))
             .collect();
-        println!("{}", serde_json::json!({"episodes": replayed.len(), "robot_feasible_share": share, "per_episode": per}));
+        println!(
+            "{}",
+            serde_json::json!({"episodes": replayed.len(), "robot_feasible_share": share, "per_episode": per})
+        );
     } else {
-        println!("replayed {} human episodes on the Panda: {} feasible ({:.0}%)", replayed.len(), feasible, 100.0 * share.unwrap_or(0.0));
+        println!(
+            "replayed {} human episodes on the Panda: {} feasible ({:.0}%)",
+            replayed.len(),
+            feasible,
+            100.0 * share.unwrap_or(0.0)
+        );
         for (i, o) in &replayed {
-            println!("  episode {i:3} seed {:6}: {}", ds.episodes[*i].meta.seed, o.failure.map(|f| f.to_string()).unwrap_or_else(|| "feasible".into()));
+            println!(
+                "  episode {i:3} seed {:6}: {}",
+                ds.episodes[*i].meta.seed,
+                o.failure
+                    .map(|f| f.to_string())
+                    .unwrap_or_else(|| "feasible".into())
+            );
         }
     }
     Ok(0)
