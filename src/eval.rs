@@ -183,6 +183,9 @@ mod tests {
         );
         assert_eq!(wilson95(0, 0), [0.0, 1.0]);
         let [lo, hi] = wilson95(30, 30);
-        assert!(hi == 1.0 && lo > 0.88);
+        assert!(
+            (hi - 1.0).abs() < 1e-12
+                && (lo - 30.0 / (30.0 + 1.959_963_984_540_054f64.powi(2))).abs() < 1e-12
+        );
     }
 }

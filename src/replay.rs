@@ -55,6 +55,8 @@ pub struct ReplayOutcome {
     pub velocity_limited_steps: usize,
     /// Largest distance between the TCP and its interpolated target (m).
     pub max_tracking_error_m: f64,
+    /// Peak TCP speed the Panda reached (m/s, from 10 Hz samples).
+    pub peak_tcp_speed: f64,
 }
 
 /// The Cartesian target of an action (a proprio vector).
@@ -138,6 +140,8 @@ pub fn replay_actions(
     let mut closed_on_nothing = false;
     let settle = (SETTLE_S * crate::rollout::CONTROL_HZ) as usize;
     let last = actions.last().copied();
+    let mut prev = scene.panda.tcp_pose(&scene.sim).translation.vector;
+    let mut peak = 0.0f64;
     for a in actions
         .iter()
         .copied()
@@ -149,6 +153,9 @@ pub fn replay_actions(
         limited += flags.velocity_limited as usize;
         max_err = max_err.max(flags.max_pos_error);
         collision += robot_collides(&scene) as usize;
+        let p = scene.panda.tcp_pose(&scene.sim).translation.vector;
+        peak = peak.max((p - prev).norm() * crate::rollout::CONTROL_HZ);
+        prev = p;
         closed_on_nothing |= target.width < 0.02 && scene.panda.width(&scene.sim) < 0.003;
     }
     let feasible = task.success(&scene.sim, &scene.inst);
@@ -172,6 +179,7 @@ pub fn replay_actions(
         collision_steps: collision,
         velocity_limited_steps: limited,
         max_tracking_error_m: max_err,
+        peak_tcp_speed: peak,
     }
 }
 
