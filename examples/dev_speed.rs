@@ -1,5 +1,5 @@
 use std::sync::Arc;
-use xdiffusion::embodiment::gap::{Gap, Knob};
+use xdiffusion::embodiment::gap::Gap;
 use xdiffusion::embodiment::panda::PandaModel;
 use xdiffusion::replay::replay_on_panda;
 use xdiffusion::rollout::run_human_expert;

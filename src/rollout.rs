@@ -81,6 +81,35 @@ impl PandaScene {
         }
     }
 
+    /// Run a waypoint script from the current pose at 10 Hz (at most `max_steps` control steps),
+    /// calling `each` after every control step.
+    pub fn run_script(
+        &mut self,
+        plan: &[crate::expert::Waypoint],
+        max_steps: usize,
+        mut each: impl FnMut(&Self),
+    ) {
+        let script = Script::new(
+            self.panda.tcp_pose(&self.sim),
+            self.panda.width(&self.sim),
+            plan,
+        );
+        for (tcp, width) in script.targets(CONTROL_HZ).into_iter().take(max_steps) {
+            self.act(CartesianTarget { tcp, width });
+            each(self);
+        }
+    }
+
+    /// Every Panda link that touches `body` now (2 mm contact distance).
+    pub fn links_touching(&self, body: rapier3d::prelude::RigidBodyHandle) -> Vec<String> {
+        self.panda
+            .links
+            .iter()
+            .filter(|(_, link)| task::contact::touching(&self.sim, *link, body))
+            .map(|(n, _)| n.clone())
+            .collect()
+    }
+
     /// One 10 Hz control step towards `target`.
     pub fn act(&mut self, target: CartesianTarget) -> StepFlags {
         let mut flags = StepFlags::default();
@@ -136,22 +165,16 @@ pub fn run_robot_expert(task: &dyn Task, model: Arc<PandaModel>, seed: u64) -> R
     let start = task.scene().draw_start(&mut episode_rng(seed, 0));
     let mut scene = PandaScene::new(task, model, &start);
     let plan = task.robot_plan(&scene.inst, &mut episode_rng(seed, 1));
-    let script = Script::new(
-        scene.panda.tcp_pose(&scene.sim),
-        scene.panda.width(&scene.sim),
-        &plan,
-    );
     let named = scene.named_bodies();
     let mut observations = vec![scene.observe(task)];
     let mut body_keypoints = vec![scene.gripper_keypoints()];
     let mut frames = vec![record::frames(&scene.sim, &named)];
     let max_steps = (task.scene().max_seconds * CONTROL_HZ) as usize;
-    for (tcp, width) in script.targets(CONTROL_HZ).into_iter().take(max_steps) {
-        scene.act(CartesianTarget { tcp, width });
-        observations.push(scene.observe(task));
-        body_keypoints.push(scene.gripper_keypoints());
-        frames.push(record::frames(&scene.sim, &named));
-    }
+    scene.run_script(&plan, max_steps, |s| {
+        observations.push(s.observe(task));
+        body_keypoints.push(s.gripper_keypoints());
+        frames.push(record::frames(&s.sim, &named));
+    });
     let scene_prims = record::primitives(&scene.sim, &named, |n| color_of(task, n));
     let success = task.success(&scene.sim, &scene.inst);
     Recording {

@@ -3,8 +3,7 @@
 
 use std::collections::BTreeSet;
 use std::sync::Arc;
-use xdiffusion::embodiment::panda::{CartesianTarget, PandaModel};
-use xdiffusion::expert::Script;
+use xdiffusion::embodiment::panda::PandaModel;
 use xdiffusion::expert::tabletop::Push;
 use xdiffusion::rollout::{PandaScene, episode_rng, run_robot_expert};
 use xdiffusion::task::close_drawer::CloseDrawer;
@@ -125,18 +124,11 @@ fn run_push(
     let mut s = scene(t, seed);
     let mut push = t.push(&s.inst, &mut episode_rng(seed, 1));
     edit(&mut push);
-    let start = (s.panda.tcp_pose(&s.sim), s.panda.width(&s.sim));
-    let script = Script::new(start.0, start.1, &push.waypoints());
     let drawer = s.inst.body("drawer");
     let mut touched = BTreeSet::new();
-    for (tcp, width) in script.targets(10.0) {
-        s.act(CartesianTarget { tcp, width });
-        for (name, link) in &s.panda.links {
-            if contact::touching(&s.sim, *link, drawer) {
-                touched.insert(name.clone());
-            }
-        }
-    }
+    s.run_script(&push.waypoints(), usize::MAX, |s| {
+        touched.extend(s.links_touching(drawer))
+    });
     (s, touched)
 }
 

@@ -4,8 +4,7 @@
 use rapier3d::math::Vector;
 use std::collections::BTreeSet;
 use std::sync::Arc;
-use xdiffusion::embodiment::panda::{CartesianTarget, PandaModel};
-use xdiffusion::expert::Script;
+use xdiffusion::embodiment::panda::PandaModel;
 use xdiffusion::expert::tabletop::PickPlace;
 use xdiffusion::rollout::{PandaScene, episode_rng, run_robot_expert};
 use xdiffusion::task::serve_egg::ServeEgg;
@@ -138,18 +137,11 @@ fn run_pick(
     let mut s = scene(t, seed);
     let mut plan = t.pick_place(&s.inst, &mut episode_rng(seed, 1));
     edit(&mut plan);
-    let start = (s.panda.tcp_pose(&s.sim), s.panda.width(&s.sim));
-    let script = Script::new(start.0, start.1, &plan.waypoints());
     let egg = s.inst.body("egg");
     let mut touched = BTreeSet::new();
-    for (tcp, width) in script.targets(10.0) {
-        s.act(CartesianTarget { tcp, width });
-        for (name, link) in &s.panda.links {
-            if contact::touching(&s.sim, *link, egg) {
-                touched.insert(name.clone());
-            }
-        }
-    }
+    s.run_script(&plan.waypoints(), usize::MAX, |s| {
+        touched.extend(s.links_touching(egg))
+    });
     (s, touched)
 }
 
