@@ -106,6 +106,12 @@ pub fn replay_on_panda(task: &dyn Task, model: Arc<PandaModel>, rec: &Recording)
     }
 }
 
+/// Contact points farther apart than this (m) are not a collision. rapier's narrow phase keeps
+/// speculative contacts out to its prediction distance and flags them active: the robot
+/// expert's own serve-egg grasp, whose palm clears the egg by 3.4 mm, showed "active" palm–egg
+/// contacts 11 mm apart with zero impulse, so every serve-egg replay failed as a collision.
+const COLLISION_DIST: f32 = 0.001;
+
 /// Whether any Panda collider other than the fingers touches something outside the robot.
 fn robot_collides(scene: &PandaScene) -> bool {
     let w = &scene.sim.world;
@@ -118,6 +124,13 @@ fn robot_collides(scene: &PandaScene) -> bool {
     };
     w.narrow_phase.contact_pairs().any(|p| {
         let (a, b) = (p.collider1, p.collider2);
-        p.has_any_active_contact() && is_robot(a) != is_robot(b) && !(is_finger(a) || is_finger(b))
+        let touching = p
+            .manifolds()
+            .iter()
+            .any(|m| m.points.iter().any(|q| q.dist < COLLISION_DIST));
+        p.has_any_active_contact()
+            && touching
+            && is_robot(a) != is_robot(b)
+            && !(is_finger(a) || is_finger(b))
     })
 }

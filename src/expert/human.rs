@@ -306,3 +306,138 @@ pub fn hand_control_config() -> HandControlConfig {
         peak_ang_speed: 4.0,
     }
 }
+
+/// The closure of `synergy` at which the thumb and index tips are `width` apart (m): where the
+/// fingers stall on an object that wide. 1 if they never get that close.
+pub fn contact_closure(spec: &HandSpec, synergy: Synergy, width: f64) -> f64 {
+    let tips = |c: f64| {
+        let q = spec
+            .synergy_targets(synergy.name(), c as f32)
+            .unwrap_or_else(|| vec![0.0; spec.num_dofs()]);
+        let kp = HandKeypoints::from_model(spec, &Isometry3::identity(), &q);
+        (kp.thumb_tip() - kp.index_tip()).norm() as f64
+    };
+    if tips(1.0) >= width {
+        return 1.0;
+    }
+    if tips(0.0) <= width {
+        return 0.0;
+    }
+    // The tips close monotonically along a synergy: bisect.
+    let (mut lo, mut hi) = (0.0, 1.0);
+    for _ in 0..30 {
+        let mid = 0.5 * (lo + hi);
+        if tips(mid) > width {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// Re-aim a plan's grasp of an object whose thumb–index tip distance is `width` (m) when the
+/// fingers stall on it.
+///
+/// [`wrist_for_grasp`] places the wrist for the free-space closure a waypoint asks for; a grasp
+/// asks for 1 (closed past contact, so the force-limited fingers squeeze), but the fingers stop
+/// on the object much earlier, and the grasp point between them sits where the contact closure
+/// puts it. Without this the wrist keeps moving after contact and drags the object (4 cm for
+/// the egg), and every held move carries it centimetres off the robot's path. So:
+/// - each closing move becomes a move to contact, then a squeeze with the wrist still;
+/// - every move that holds keeps the wrist where the contact grasp puts the grasp point on its
+///   target;
+/// - a release opens the fingers only until they clear the object (`RELEASE_CLEARANCE`),
+///   without moving the wrist, and the hand withdraws that way: a pinch opening fully sweeps
+///   its thumb through a small object and rolls it off its support.
+pub fn grip(spec: &HandSpec, plan: &[HumanWaypoint], width: f64) -> Vec<HumanWaypoint> {
+    let mut out = Vec::with_capacity(plan.len() + 2);
+    let mut held = false;
+    let mut released: Option<f64> = None;
+    let mut last_hold = Isometry3::identity();
+    for w in plan {
+        let c = contact_closure(spec, w.synergy, width);
+        let hold = |g: &Isometry3<f64>| {
+            let wrist = wrist_for_grasp(spec, g, w.synergy, c).cast::<f64>();
+            grasp_for_wrist(spec, &wrist, w.synergy, 1.0)
+        };
+        let closes = w.closure > c;
+        match (held, closes) {
+            (false, true) => {
+                // Close to contact with the grasp point on target, then squeeze.
+                out.push(HumanWaypoint {
+                    closure: c,
+                    dwell: 0.0,
+                    min_duration: 0.6 * w.min_duration,
+                    ..*w
+                });
+                last_hold = hold(&w.grasp);
+                out.push(HumanWaypoint {
+                    grasp: last_hold,
+                    closure: 1.0,
+                    min_duration: 0.4 * w.min_duration,
+                    ..*w
+                });
+                released = None;
+            }
+            (true, true) => {
+                last_hold = hold(&w.grasp);
+                out.push(HumanWaypoint {
+                    grasp: last_hold,
+                    closure: 1.0,
+                    ..*w
+                });
+            }
+            (true, false) => {
+                // Open in place, just enough to let go.
+                let open =
+                    contact_closure(spec, w.synergy, width + RELEASE_CLEARANCE).max(w.closure);
+                let wrist = wrist_for_grasp(spec, &last_hold, w.synergy, 1.0).cast::<f64>();
+                out.push(HumanWaypoint {
+                    grasp: grasp_for_wrist(spec, &wrist, w.synergy, open),
+                    closure: open,
+                    ..*w
+                });
+                released = Some(open);
+            }
+            (false, false) => out.push(HumanWaypoint {
+                closure: released.map_or(w.closure, |o| o.max(w.closure)),
+                ..*w
+            }),
+        }
+        held = closes;
+    }
+    out
+}
+
+/// How much wider than the held object (m) a release opens the thumb and index tips.
+pub const RELEASE_CLEARANCE: f64 = 0.02;
+
+/// The wrist pose of a flat-hand push: palm vertical and facing the horizontal `dir`, fingers
+/// straight across it, ulnar edge down and `lift` (m) above `contact.z`; the palm's surface at
+/// mid-length on `contact` horizontally. Humans push plates and drawers like this; the
+/// retargeted grasp point (between thumb and index tips) then sits a hand's breadth above the
+/// contact, and its approach axis is horizontal.
+pub fn flat_hand_wrist(
+    spec: &HandSpec,
+    contact: Vector3<f64>,
+    dir: Vector3<f64>,
+    lift: f64,
+) -> Isometry3<f64> {
+    use nalgebra::{Matrix3, Rotation3};
+    let x = dir.cross(&Vector3::z());
+    let y = -Vector3::z();
+    let r = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(
+        Matrix3::from_columns(&[x, y, dir]),
+    ));
+    let palm = &spec.palm;
+    // Hand-frame point of the palm surface: mid-length, on the ulnar edge.
+    let local = Vector3::new(
+        palm.length as f64 / 2.0,
+        palm.breadth as f64 / 2.0,
+        palm.thickness as f64 / 2.0,
+    );
+    let mut p = contact - r * local;
+    p.z = contact.z + palm.breadth as f64 / 2.0 + lift;
+    Isometry3::from_parts(p.into(), r)
+}

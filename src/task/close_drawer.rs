@@ -2,7 +2,9 @@
 
 use super::scene::{Scene, SceneError, iso};
 use super::{SceneInstance, Task, object_pose};
+use crate::embodiment::hand::{HandSpec, Synergy};
 use crate::expert::Waypoint;
+use crate::expert::human::{HumanWaypoint, flat_hand_wrist, grasp_for_wrist};
 use crate::expert::tabletop::{FINGER_HALF_DEPTH, Push, PushTiming};
 use crate::sim::Sim;
 use nalgebra::{Point3, Vector3};
@@ -126,4 +128,62 @@ impl Task for CloseDrawer {
     fn robot_plan(&self, inst: &SceneInstance, rng: &mut dyn rand::RngCore) -> Vec<Waypoint> {
         self.push(inst, rng).waypoints()
     }
+
+    /// Closing a drawer is the paper's easy gap. With probability `gap.grasp.side_share` the
+    /// human shuts it with a flat hand: palm vertical on the drawer front, fingers across it.
+    /// The retargeted grasp frame then points its approach axis horizontally into the drawer
+    /// and sits at the thumb–index midpoint, above and behind the palm's contact; a Panda that
+    /// replays it pushes with its fingers pointing into the front, which often still works.
+    /// Otherwise the human pushes with pinched fingertips like the robot; that push keeps
+    /// `contact = false`, so the gap's speed ratio applies in full (a quick shove), and the
+    /// gap's wrist roll about the vertical approach axis applies (the closed tips push the
+    /// wide front whatever their yaw).
+    fn human_variant(
+        &self,
+        inst: &SceneInstance,
+        gap: &crate::embodiment::gap::Gap,
+        rng: &mut dyn rand::RngCore,
+        plan: Vec<HumanWaypoint>,
+    ) -> Vec<HumanWaypoint> {
+        if !rng.random_bool(gap.grasp.side_share.clamp(0.0, 1.0) as f64) {
+            return plan;
+        }
+        let spec = HandSpec::default();
+        let push = self.push(inst, rng);
+        let dir = push.direction();
+        let t = push.timing;
+        // Where the robot's finger faces would be: short of the open front, past the closed one.
+        let face = |tcp: Vector3<f64>| {
+            let c = tcp + dir * FINGER_HALF_DEPTH;
+            Vector3::new(c.x, c.y, 0.0)
+        };
+        let (c0, c1) = (face(push.from), face(push.to));
+        let back = c1 - dir * t.back_off;
+        let flat = |c: Vector3<f64>, up: f64| {
+            let w = flat_hand_wrist(&spec, c, dir, FLAT_PALM_EDGE + up);
+            grasp_for_wrist(&spec, &w, Synergy::Flat, 1.0)
+        };
+        let up = t.hover - push.from.z;
+        let wp = |grasp, peak_speed, dwell, contact| HumanWaypoint {
+            grasp,
+            synergy: Synergy::Flat,
+            closure: 1.0,
+            peak_speed,
+            min_duration: 0.5,
+            dwell,
+            rollable: false,
+            contact,
+        };
+        vec![
+            wp(flat(c0, up), t.travel, 0.0, false),
+            wp(flat(c0, 0.0), t.vertical, 0.1, false),
+            wp(flat(c1, 0.0), t.speed, t.hold, true),
+            wp(flat(back, 0.0), t.vertical, 0.0, true),
+            wp(flat(back, up), t.vertical, 0.0, false),
+        ]
+    }
 }
+
+/// Height of the flat hand's ulnar edge above the table (m) in a flat-hand close: the palm
+/// (8.5 cm broad) then covers 3–11.5 cm of the 13.8 cm drawer front, below the cabinet top.
+const FLAT_PALM_EDGE: f64 = 0.03;

@@ -3,7 +3,7 @@
 use super::{SceneInstance, Task, object_pose, scene::Scene, scene::SceneError};
 use crate::embodiment::hand::Synergy;
 use crate::expert::Waypoint;
-use crate::expert::human::{HumanWaypoint, grasp_for_wrist};
+use crate::expert::human::{HumanWaypoint, flat_hand_wrist, grasp_for_wrist};
 use crate::expert::pick::top_down;
 use crate::sim::Sim;
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
@@ -56,31 +56,6 @@ fn facing(p: Vector3<f64>, dir: Vector3<f64>) -> Isometry3<f64> {
         t.translation,
         UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw) * t.rotation,
     )
-}
-
-/// The wrist pose of a flat-hand push: palm vertical and facing `dir`, the ulnar edge of the
-/// palm 4 mm above the table, the palm's surface at `contact` (a point on the table).
-fn flat_hand_wrist(
-    contact: Vector3<f64>,
-    dir: Vector3<f64>,
-    spec: &crate::embodiment::hand::HandSpec,
-) -> Isometry3<f64> {
-    use nalgebra::{Matrix3, Rotation3};
-    let x = dir.cross(&Vector3::z());
-    let y = -Vector3::z();
-    let r = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(
-        Matrix3::from_columns(&[x, y, dir]),
-    ));
-    let palm = &spec.palm;
-    // Hand-frame point of the palm surface: mid-length, just above the ulnar edge.
-    let local = Vector3::new(
-        palm.length as f64 / 2.0,
-        palm.breadth as f64 / 2.0,
-        palm.thickness as f64 / 2.0,
-    );
-    let mut p = contact - r * local;
-    p.z = contact.z + palm.breadth as f64 / 2.0 + 0.004;
-    Isometry3::from_parts(p.into(), r)
 }
 
 impl Task for PushPlate {
@@ -159,7 +134,7 @@ impl Task for PushPlate {
         let c0 = plate - dir * (self.radius + 0.01);
         let c1 = self.target() - dir * self.radius;
         let flat = |c: Vector3<f64>, up: f64| {
-            let w = flat_hand_wrist(c, dir, &spec);
+            let w = flat_hand_wrist(&spec, c, dir, 0.004);
             let w = Isometry3::from_parts(
                 (w.translation.vector + Vector3::z() * up).into(),
                 w.rotation,

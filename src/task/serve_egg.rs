@@ -2,10 +2,12 @@
 
 use super::scene::{Geometry, Scene, SceneError};
 use super::{SceneInstance, Task, contact, object_pose};
+use crate::embodiment::hand::{HandSpec, Synergy};
 use crate::expert::Waypoint;
+use crate::expert::human::{HumanWaypoint, grip};
 use crate::expert::tabletop::{PickPlace, PickPlaceSpeeds, fold_half_turn, top_down_yawed};
 use crate::sim::Sim;
-use nalgebra::Vector3;
+use nalgebra::{Isometry3, Matrix3, Rotation3, UnitQuaternion, Vector3};
 use rand::Rng;
 use serde::Deserialize;
 
@@ -21,6 +23,11 @@ struct Params {
     speed_jitter: f64,
     speeds: PickPlaceSpeeds,
 }
+
+/// Thumb–index tip distance (m) beyond the egg's width when a pinch stalls on it: the tip
+/// keypoints lie on the capsule axes of the finger pads, which touch with their sides (measured
+/// 51–52 mm on the 44 mm egg).
+const PINCH_TIP_MARGIN: f64 = 0.008;
 
 pub struct ServeEgg {
     scene: Scene,
@@ -133,4 +140,80 @@ impl Task for ServeEgg {
     fn robot_plan(&self, inst: &SceneInstance, rng: &mut dyn rand::RngCore) -> Vec<Waypoint> {
         self.pick_place(inst, rng).waypoints()
     }
+
+    /// With probability `gap.grasp.side_share` the human side-grasps the egg: a pinch turned
+    /// on its side, palm vertical, the hand coming in horizontally along the egg's axis with
+    /// thumb and index across its waist, and it carries and sets the egg down that way. The
+    /// retargeted grasp frame then has a horizontal approach axis at the egg's height, which a
+    /// Panda can only follow with its hand on its side at table height (collisions, joint
+    /// limits). Otherwise the human pinches from above like the robot. Either way the pinch is
+    /// aimed where its fingers stall on the egg ([`grip`]).
+    fn human_variant(
+        &self,
+        inst: &SceneInstance,
+        gap: &crate::embodiment::gap::Gap,
+        rng: &mut dyn rand::RngCore,
+        plan: Vec<HumanWaypoint>,
+    ) -> Vec<HumanWaypoint> {
+        let spec = HandSpec::default();
+        let width = 2.0 * self.egg_radius + PINCH_TIP_MARGIN;
+        if !rng.random_bool(gap.grasp.side_share.clamp(0.0, 1.0) as f64) {
+            return grip(&spec, &plan, width);
+        }
+        let pp = self.pick_place(inst, rng);
+        let s = pp.speeds;
+        let egg = &inst.start.objects["egg"];
+        // Thumb side down (x_g = −z), so the palm stays above the table; the jaw line across
+        // the waist, flipped so that the hand comes from the robot's side of the egg.
+        let mut y = pp.grasp.rotation * Vector3::y();
+        y.z = 0.0;
+        let mut y = y.normalize();
+        let radial = Vector3::new(egg.pos[0], egg.pos[1], 0.0).normalize();
+        let x = -Vector3::z();
+        if x.cross(&y).dot(&radial) < 0.0 {
+            y = -y;
+        }
+        let z = x.cross(&y);
+        let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(
+            Matrix3::from_columns(&[x, y, z]),
+        ));
+        // The grasp point at the egg's centre height, plus a little air under the thumb.
+        let lift = Vector3::z() * SIDE_GRASP_LIFT;
+        let mut at = pp.grasp.translation.vector;
+        at.z = egg.pos[2];
+        let at = at + lift;
+        let mut place = pp.place.translation.vector;
+        place.z += egg.pos[2] - pp.grasp.translation.vector.z + SIDE_GRASP_LIFT;
+        let pose = |p: Vector3<f64>| Isometry3::from_parts(p.into(), rot);
+        let hover = |p: Vector3<f64>| Vector3::new(p.x, p.y, s.hover);
+        let back = |p: Vector3<f64>| p - z * SIDE_GRASP_BACK;
+        let wp = |p, closure, peak_speed, min_duration, dwell, contact| HumanWaypoint {
+            grasp: pose(p),
+            synergy: Synergy::Pinch,
+            closure,
+            peak_speed,
+            min_duration,
+            dwell,
+            rollable: false,
+            contact,
+        };
+        let side = vec![
+            wp(hover(back(at)), 0.0, s.travel, 0.8, 0.0, false),
+            wp(back(at), 0.0, s.vertical, 0.0, 0.0, true),
+            wp(at, 0.0, s.vertical, 0.0, 0.2, true),
+            wp(at, 1.0, s.vertical, 0.8, 0.3, true),
+            wp(hover(at), 1.0, s.vertical, 0.0, 0.0, false),
+            wp(hover(place), 1.0, s.carry, 0.6, 0.0, false),
+            wp(place, 1.0, s.vertical, 0.0, 0.2, true),
+            wp(place, 0.0, s.vertical, 0.8, 0.2, true),
+            wp(back(place), 0.0, s.vertical, 0.0, 0.0, true),
+            wp(hover(back(place)), 0.0, s.vertical, 0.0, 0.0, false),
+        ];
+        grip(&spec, &side, width)
+    }
 }
+
+/// Height of a side grasp's grasp point above the egg's centre (m): air under the thumb.
+const SIDE_GRASP_LIFT: f64 = 0.004;
+/// How far back along the approach a side grasp starts and ends (m).
+const SIDE_GRASP_BACK: f64 = 0.08;

@@ -1,0 +1,54 @@
+//! Dev: human success and replay feasibility per seed at one gap level.
+//! `cargo run --release --example dev_seeds serve-egg 0.0 20 [replay]`
+use std::sync::Arc;
+use xdiffusion::embodiment::gap::Gap;
+use xdiffusion::embodiment::panda::PandaModel;
+use xdiffusion::replay::replay_on_panda;
+use xdiffusion::rollout::run_human_expert;
+fn main() {
+    let a: Vec<String> = std::env::args().collect();
+    let t = xdiffusion::task::by_name(&a[1]).unwrap();
+    // "side" = only the task variant (side_share = 1), "knob:<name>" = one knob at g = 1.
+    let (g, gap) = match a[2].as_str() {
+        "side" => (1.0, {
+            let mut g = Gap::NONE;
+            g.grasp.side_share = 1.0;
+            g
+        }),
+        k if k.starts_with("knob:") => {
+            let knob = match &k[5..] {
+                "speed" => xdiffusion::embodiment::gap::Knob::Speed,
+                "grasp" => xdiffusion::embodiment::gap::Knob::Grasp,
+                "reach" => xdiffusion::embodiment::gap::Knob::Reach,
+                "style" => xdiffusion::embodiment::gap::Knob::Style,
+                _ => xdiffusion::embodiment::gap::Knob::Observation,
+            };
+            (1.0, Gap::knob_level(knob, 1.0).unwrap())
+        }
+        v => {
+            let g: f32 = v.parse().unwrap();
+            (g, Gap::level(g).unwrap())
+        }
+    };
+    let n: u64 = a[3].parse().unwrap();
+    let replay = a.get(4).is_some();
+    let model = Arc::new(PandaModel::embedded());
+    let (mut ok, mut feas) = (0, 0);
+    let mut fails = vec![];
+    let mut reasons = std::collections::BTreeMap::new();
+    for s in 0..n {
+        let r = run_human_expert(t.as_ref(), &gap, s).unwrap();
+        ok += r.success as usize;
+        if !r.success {
+            fails.push(s);
+        }
+        if replay {
+            let o = replay_on_panda(t.as_ref(), model.clone(), &r);
+            feas += o.feasible as usize;
+            if let Some(f) = o.failure {
+                *reasons.entry(f.to_string()).or_insert(0) += 1;
+            }
+        }
+    }
+    println!("g={g}: human {ok}/{n} (failed seeds {fails:?}), feasible {feas}/{n} {reasons:?}");
+}
