@@ -12,7 +12,28 @@ fn main() {
     let g: f32 = a[3].parse().unwrap();
     let model = Arc::new(PandaModel::embedded());
     let r = run_robot_expert(t.as_ref(), model.clone(), seed);
-    let h = run_human_expert(t.as_ref(), &Gap::level(g).unwrap(), seed).unwrap();
+    let mut gap = Gap::level(g).unwrap();
+    if let Ok(v) = std::env::var("TREMOR") {
+        gap = Gap::NONE;
+        gap.style.tremor_mm = v.parse().unwrap();
+    }
+    if std::env::var("SIDE").is_ok() {
+        gap = Gap::NONE;
+        gap.grasp.side_share = 1.0;
+    }
+    let h = run_human_expert(t.as_ref(), &gap, seed).unwrap();
+    if std::env::var("SIDE").is_ok() {
+        for (i, o) in h.observations.iter().enumerate() {
+            let p = o.proprio.position();
+            let k = nalgebra::Vector3::from(o.keypoints[0]);
+            let d = o.proprio.rotation().inverse() * (k - p);
+            println!(
+                "{i} grasp {:.3} {:.3} {:.3} egg-in-grasp {:.3} {:.3} {:.3} w {:.3}",
+                p.x, p.y, p.z, d.x, d.y, d.z, o.proprio.width
+            );
+        }
+        return;
+    }
     println!("robot success {} human success {}", r.success, h.success);
     let n = r.observations.len().max(h.observations.len());
     for i in 0..n {

@@ -10,9 +10,23 @@ fn main() {
     let t = xdiffusion::task::by_name(&a[1]).unwrap();
     // "side" = only the task variant (side_share = 1), "knob:<name>" = one knob at g = 1.
     let (g, gap) = match a[2].as_str() {
+        "turn" => (1.0, {
+            let mut g = Gap::NONE;
+            g.grasp.wrist_offset_deg = 180.0;
+            g
+        }),
         "side" => (1.0, {
             let mut g = Gap::NONE;
             g.grasp.side_share = 1.0;
+            g
+        }),
+        k if k.starts_with("style:") => (1.0, {
+            let mut g = Gap::NONE;
+            match &k[6..] {
+                "h" => g.style.hesitation_s = Gap::FULL.style.hesitation_s,
+                "o" => g.style.overshoot_m = Gap::FULL.style.overshoot_m,
+                _ => g.style.tremor_mm = Gap::FULL.style.tremor_mm,
+            }
             g
         }),
         k if k.starts_with("knob:") => {
@@ -41,6 +55,19 @@ fn main() {
         ok += r.success as usize;
         if !r.success {
             fails.push(s);
+            if std::env::var("WHY").is_ok() {
+                let o = r.observations.last().unwrap();
+                let p = &r.observations[r.observations.len() - 2];
+                let k = &o.keypoints;
+                println!(
+                    "seed {s}: kp0 {:?} kp2 {:?} d {:.3} moved-last-step {:.4}",
+                    k[0],
+                    k[2],
+                    ((k[0][0] - k[2][0]).powi(2) + (k[0][1] - k[2][1]).powi(2)).sqrt(),
+                    ((k[0][0] - p.keypoints[0][0]).powi(2) + (k[0][2] - p.keypoints[0][2]).powi(2))
+                        .sqrt()
+                );
+            }
         }
         if replay {
             let o = replay_on_panda(t.as_ref(), model.clone(), &r);

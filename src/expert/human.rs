@@ -149,7 +149,17 @@ struct Move {
     synergy: Synergy,
     closure_from: f64,
     closure_to: f64,
+    /// The waypoint works in contact with the scene: the hand is steadied (see
+    /// [`TREMOR_IN_CONTACT`]).
+    contact: bool,
 }
+
+/// Share of the gap's tremor amplitude left while the hand works in contact with the scene
+/// (placing, pushing, grasping near the table). At the full 3 mm a 9 Hz tremor shakes the hand
+/// at ≈ 1 g; kept at that in contact it knocks a just-released egg off the plate in 14 of 20
+/// serves, which no person trying to place an egg would do. People steady a hand that works
+/// close to things, as the speed knob already assumes (√ratio in contact).
+pub const TREMOR_IN_CONTACT: f64 = 0.3;
 
 /// The wrist pose that puts the grasp frame at `grasp` with the fingers at `closure` of
 /// `synergy`: the grasp point moves in the hand as the fingers close.
@@ -193,6 +203,7 @@ impl HumanDriver {
     ) -> Self {
         let mut moves = Vec::new();
         let (mut at, mut syn, mut closure) = start;
+        let mut prev_contact = false;
         for w in plan {
             let d = (w.grasp.translation.vector - at.translation.vector).norm();
             let ang = (at.rotation.inverse() * w.grasp.rotation).angle();
@@ -208,6 +219,8 @@ impl HumanDriver {
                 synergy: w.synergy,
                 closure_from,
                 closure_to: w.closure,
+                // Leaving a contact (the lift-off after a release) is as close work as entering.
+                contact: w.contact || prev_contact,
             });
             let dwell = (w.dwell * 10.0).round() as usize;
             if dwell > 0 {
@@ -217,9 +230,11 @@ impl HumanDriver {
                     synergy: w.synergy,
                     closure_from: w.closure,
                     closure_to: w.closure,
+                    contact: w.contact,
                 });
             }
             at = w.grasp;
+            prev_contact = w.contact;
             syn = w.synergy;
             closure = w.closure;
         }
@@ -254,7 +269,8 @@ impl HumanDriver {
     pub fn physics_step(&mut self, sim: &mut crate::sim::Sim) {
         if self.tremor_mm > 0.0 {
             // Physiological tremor: a few mm at 8–12 Hz, on each axis with its own phase.
-            let a = self.tremor_mm * 1e-3;
+            let steady = self.current().is_some_and(|m| m.contact);
+            let a = self.tremor_mm * 1e-3 * if steady { TREMOR_IN_CONTACT } else { 1.0 };
             let t = sim.time() * 2.0 * std::f64::consts::PI * 9.0;
             let ph = self.tremor_phase;
             let o = Vector3::new(
@@ -266,6 +282,19 @@ impl HumanDriver {
         }
         self.ctrl.apply(sim, &self.hand);
         sim.step();
+    }
+
+    /// The move of the last issued tick.
+    fn current(&self) -> Option<&Move> {
+        let mut k = self.tick.checked_sub(1)?;
+        self.moves.iter().find(|m| {
+            if k < m.ticks {
+                true
+            } else {
+                k -= m.ticks;
+                false
+            }
+        })
     }
 
     /// Issue the command of the current 10 Hz tick. Returns false when the plan is over.

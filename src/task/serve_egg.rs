@@ -158,7 +158,23 @@ impl Task for ServeEgg {
         let spec = HandSpec::default();
         let width = 2.0 * self.egg_radius + PINCH_TIP_MARGIN;
         if !rng.random_bool(gap.grasp.side_share.clamp(0.0, 1.0) as f64) {
-            return grip(&spec, &plan, width);
+            // A pinch across the egg's waist works either way round, so the gap's wrist
+            // rotation shows as a hand turned by a half turn (thumb on the far side) in a
+            // share `wrist_offset_deg / 180°` of the serves, not as a roll that would pinch
+            // the egg along its length. The Panda then needs joint 7 near or past its limits.
+            let turn = rng.random_bool((gap.grasp.wrist_offset_deg as f64 / 180.0).clamp(0.0, 1.0));
+            let half = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI);
+            let plan: Vec<HumanWaypoint> = plan
+                .into_iter()
+                .map(|mut w| {
+                    if turn {
+                        w.grasp.rotation *= half;
+                    }
+                    w.rollable = false;
+                    w
+                })
+                .collect();
+            return settle(grip(&spec, &plan, width));
         }
         let pp = self.pick_place(inst, rng);
         let s = pp.speeds;
@@ -206,14 +222,36 @@ impl Task for ServeEgg {
             wp(hover(place), 1.0, s.carry, 0.6, 0.0, false),
             wp(place, 1.0, s.vertical, 0.0, 0.2, true),
             wp(place, 0.0, s.vertical, 0.8, 0.2, true),
-            wp(back(place), 0.0, s.vertical, 0.0, 0.0, true),
+            // Up off the egg first: backing out along the approach drags it with the fingers.
+            wp(
+                place + Vector3::z() * SIDE_LIFT_OFF,
+                0.0,
+                s.vertical,
+                0.0,
+                0.0,
+                true,
+            ),
             wp(hover(back(place)), 0.0, s.vertical, 0.0, 0.0, false),
         ];
-        grip(&spec, &side, width)
+        settle(grip(&spec, &side, width))
     }
 }
 
+/// End the plan with the hand held still above the plate while the egg settles: a shaky
+/// release (the gap's tremor) can leave it rocking, and a person waits to see it rest.
+fn settle(mut plan: Vec<HumanWaypoint>) -> Vec<HumanWaypoint> {
+    if let Some(last) = plan.last_mut() {
+        last.dwell = last.dwell.max(SETTLE_DWELL);
+    }
+    plan
+}
+
+/// Seconds the hand waits at the end of a serve (see [`settle`]).
+const SETTLE_DWELL: f64 = 0.8;
+
 /// Height of a side grasp's grasp point above the egg's centre (m): air under the thumb.
 const SIDE_GRASP_LIFT: f64 = 0.004;
+/// How far a side grasp rises off the placed egg before it backs away (m).
+const SIDE_LIFT_OFF: f64 = 0.05;
 /// How far back along the approach a side grasp starts and ends (m).
 const SIDE_GRASP_BACK: f64 = 0.08;
