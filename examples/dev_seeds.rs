@@ -46,6 +46,10 @@ fn main() {
     };
     let n: u64 = a[3].parse().unwrap();
     let replay = a.get(4).is_some();
+    let mut gap = gap;
+    if std::env::var("SIDE").is_ok() {
+        gap.grasp.side_share = 1.0;
+    }
     let model = Arc::new(PandaModel::embedded());
     let (mut ok, mut feas) = (0, 0);
     let mut fails = vec![];

@@ -163,7 +163,8 @@ impl Task for CloseDrawer {
             let w = flat_hand_wrist(&spec, c, dir, FLAT_PALM_EDGE + up);
             grasp_for_wrist(&spec, &w, Synergy::Flat, 1.0)
         };
-        let up = t.hover - push.from.z;
+        // High enough that the palm's lower edge clears the cabinet top by 5 cm.
+        let up = FLAT_CLEAR_TOP - FLAT_PALM_EDGE;
         let wp = |grasp, peak_speed, dwell, contact| HumanWaypoint {
             grasp,
             synergy: Synergy::Flat,
@@ -174,11 +175,16 @@ impl Task for CloseDrawer {
             rollable: false,
             contact,
         };
+        // The first and last waypoints repeat their neighbours: the gap's reach knob moves only
+        // those two out and up, and a flat hand must then come down to the drawer front from
+        // straight above it, not slant through the cabinet.
         vec![
+            wp(flat(c0, up), t.travel, 0.0, false),
             wp(flat(c0, up), t.travel, 0.0, false),
             wp(flat(c0, 0.0), t.vertical, 0.1, false),
             wp(flat(c1, 0.0), t.speed, t.hold, true),
             wp(flat(back, 0.0), t.vertical, 0.0, true),
+            wp(flat(back, up), t.vertical, 0.0, false),
             wp(flat(back, up), t.vertical, 0.0, false),
         ]
     }
@@ -187,3 +193,6 @@ impl Task for CloseDrawer {
 /// Height of the flat hand's ulnar edge above the table (m) in a flat-hand close: the palm
 /// (8.5 cm broad) then covers 3–11.5 cm of the 13.8 cm drawer front, below the cabinet top.
 const FLAT_PALM_EDGE: f64 = 0.03;
+/// Height of the flat hand's lower edge in its approach and retreat (m): 5 cm over the
+/// cabinet's 14 cm top.
+const FLAT_CLEAR_TOP: f64 = 0.19;
