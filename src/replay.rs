@@ -54,6 +54,24 @@ pub struct ReplayOutcome {
     pub max_tracking_error_m: f64,
 }
 
+/// Action widths at or below this (m) command a fully shut gripper; see [`grip_command`].
+pub const GRIP_SHUT_BELOW: f64 = 0.03;
+
+/// The gripper command for an action's width (m): the width rescaled so that the stroke's open
+/// end stays open and widths at or below [`GRIP_SHUT_BELOW`] shut it.
+///
+/// An action's width is the *observed* finger separation of the next step, and a held object
+/// keeps the fingers at its own width: commanding that width exactly leaves the force-limited
+/// finger motor with no error to squeeze with, so a replay of the robot expert's own serve-egg
+/// demos (held at 4.1 cm) dropped the egg in 10 of 10 seeds. A human pinch reads wider still
+/// (tip keypoints lie on the finger axes: 5.1 cm on the 4.4 cm egg, 4.3 cm fully closed). The
+/// rescaling maps both below the object's width, so the motor squeezes, as the robot expert's
+/// own width-0 target does.
+pub fn grip_command(width: f64) -> f64 {
+    let open = crate::embodiment::proprio::MAX_WIDTH as f64;
+    (open * (width - GRIP_SHUT_BELOW) / (open - GRIP_SHUT_BELOW)).clamp(0.0, open)
+}
+
 /// The Cartesian target of an action (a proprio vector).
 pub fn action_target(a: &crate::embodiment::Proprio) -> CartesianTarget {
     CartesianTarget {
@@ -61,7 +79,7 @@ pub fn action_target(a: &crate::embodiment::Proprio) -> CartesianTarget {
             a.position().cast::<f64>().into(),
             a.rotation().cast::<f64>(),
         ),
-        width: a.width as f64,
+        width: grip_command(a.width as f64),
     }
 }
 
