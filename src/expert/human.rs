@@ -156,9 +156,10 @@ struct Move {
 
 /// Share of the gap's tremor amplitude left while the hand works in contact with the scene
 /// (placing, pushing, grasping near the table). At the full 3 mm a 9 Hz tremor shakes the hand
-/// at ≈ 1 g; kept at that in contact it knocks a just-released egg off the plate in 14 of 20
-/// serves, which no person trying to place an egg would do. People steady a hand that works
-/// close to things, as the speed knob already assumes (√ratio in contact).
+/// at ≈ 1 g; kept at that in contact it knocked the just-released egg off the plate's centre in
+/// 11 of 20 serve-egg demos (tremor alone; 1 of 20 with this steadying, which also covers the
+/// move that leaves a contact). No person placing an egg shakes like that: people steady a hand
+/// that works close to things, as the speed knob already assumes (√ratio in contact).
 pub const TREMOR_IN_CONTACT: f64 = 0.3;
 
 /// The wrist pose that puts the grasp frame at `grasp` with the fingers at `closure` of

@@ -174,7 +174,7 @@ impl Task for ServeEgg {
                     w
                 })
                 .collect();
-            return settle(grip(&spec, &plan, width));
+            return settle(grip(&spec, &plan, width), gap);
         }
         let pp = self.pick_place(inst, rng);
         let s = pp.speeds;
@@ -233,14 +233,17 @@ impl Task for ServeEgg {
             ),
             wp(hover(back(place)), 0.0, s.vertical, 0.0, 0.0, false),
         ];
-        settle(grip(&spec, &side, width))
+        settle(grip(&spec, &side, width), gap)
     }
 }
 
-/// End the plan with the hand held still above the plate while the egg settles: a shaky
-/// release (the gap's tremor) can leave it rocking, and a person waits to see it rest.
-fn settle(mut plan: Vec<HumanWaypoint>) -> Vec<HumanWaypoint> {
-    if let Some(last) = plan.last_mut() {
+/// With tremor, end the plan with the hand held still above the plate while the egg settles:
+/// a shaky release can leave it rocking, and a person waits to see it rest. Without tremor the
+/// plan ends where the robot's does, so that at g = 0 the demo's length gives nothing away.
+fn settle(mut plan: Vec<HumanWaypoint>, gap: &crate::embodiment::gap::Gap) -> Vec<HumanWaypoint> {
+    if gap.style.tremor_mm > 0.0
+        && let Some(last) = plan.last_mut()
+    {
         last.dwell = last.dwell.max(SETTLE_DWELL);
     }
     plan
