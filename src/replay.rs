@@ -59,6 +59,24 @@ pub struct ReplayOutcome {
     pub peak_tcp_speed: f64,
 }
 
+/// Action widths at or below this (m) command a fully shut gripper; see [`grip_command`].
+pub const GRIP_SHUT_BELOW: f64 = 0.03;
+
+/// The gripper command for an action's width (m): the width rescaled so that the stroke's open
+/// end stays open and widths at or below [`GRIP_SHUT_BELOW`] shut it.
+///
+/// An action's width is the *observed* finger separation of the next step, and a held object
+/// keeps the fingers at its own width: commanding that width exactly leaves the force-limited
+/// finger motor with no error to squeeze with, so a replay of the robot expert's own serve-egg
+/// demos (held at 4.1 cm) dropped the egg in 10 of 10 seeds. A human pinch reads wider still
+/// (tip keypoints lie on the finger axes: 5.1 cm on the 4.4 cm egg, 4.3 cm fully closed). The
+/// rescaling maps both below the object's width, so the motor squeezes, as the robot expert's
+/// own width-0 target does.
+pub fn grip_command(width: f64) -> f64 {
+    let open = crate::embodiment::proprio::MAX_WIDTH as f64;
+    (open * (width - GRIP_SHUT_BELOW) / (open - GRIP_SHUT_BELOW)).clamp(0.0, open)
+}
+
 /// The Cartesian target of an action (a proprio vector).
 pub fn action_target(a: &crate::embodiment::Proprio) -> CartesianTarget {
     CartesianTarget {
@@ -66,7 +84,7 @@ pub fn action_target(a: &crate::embodiment::Proprio) -> CartesianTarget {
             a.position().cast::<f64>().into(),
             a.rotation().cast::<f64>(),
         ),
-        width: a.width as f64,
+        width: grip_command(a.width as f64),
     }
 }
 
@@ -183,6 +201,12 @@ pub fn replay_actions(
     }
 }
 
+/// Contact points farther apart than this (m) are not a collision. rapier's narrow phase keeps
+/// speculative contacts out to its prediction distance and flags them active: the robot
+/// expert's own serve-egg grasp, whose palm clears the egg by 3.4 mm, showed "active" palm–egg
+/// contacts 11 mm apart with zero impulse, so every serve-egg replay failed as a collision.
+const COLLISION_DIST: f32 = 0.001;
+
 /// Whether any Panda collider other than the fingers touches something outside the robot.
 fn robot_collides(scene: &PandaScene) -> bool {
     let w = &scene.sim.world;
@@ -195,6 +219,13 @@ fn robot_collides(scene: &PandaScene) -> bool {
     };
     w.narrow_phase.contact_pairs().any(|p| {
         let (a, b) = (p.collider1, p.collider2);
-        p.has_any_active_contact() && is_robot(a) != is_robot(b) && !(is_finger(a) || is_finger(b))
+        let touching = p
+            .manifolds()
+            .iter()
+            .any(|m| m.points.iter().any(|q| q.dist < COLLISION_DIST));
+        p.has_any_active_contact()
+            && touching
+            && is_robot(a) != is_robot(b)
+            && !(is_finger(a) || is_finger(b))
     })
 }
