@@ -31,6 +31,12 @@ fn main() {
     if let Ok(lr) = std::env::var("XD_LR") {
         cfg.lr = lr.parse().unwrap();
     }
+    if let Ok(h) = std::env::var("XD_HIDDEN") {
+        cfg.net = xdiffusion::diffusion::DenoiserConfig::Mlp(xdiffusion::diffusion::MlpConfig {
+            hidden: h.parse().unwrap(),
+            ..Default::default()
+        });
+    }
     let windows = make_windows(&eps, cfg.horizons).unwrap();
     let norm = ObsActNormalizer::fit(&eps).unwrap();
     let set = TrainSet::ungated(windows);
