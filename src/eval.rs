@@ -2,8 +2,10 @@
 //!
 //! Rollouts run in lockstep: at every re-plan, one batched network call serves all live
 //! rollouts; physics of the rollouts runs in parallel (rayon). Each rollout draws its initial
-//! noise from its own seed, and DDIM with η = 0 is deterministic after that, so a rollout's
-//! result depends on its seed only, not on the batch or the thread count.
+//! noise from its own seed, and DDIM with η = 0 (the default sampler) is deterministic after
+//! that, so a rollout's result depends on its seed only, not on the batch or the thread count.
+//! A stochastic sampler (DDPM, or η > 0) draws its per-step noise from one stream for the
+//! batch: still reproducible for the same rollout count, but no longer per-rollout.
 
 use crate::diffusion::Policy;
 use crate::embodiment::Proprio;

@@ -177,19 +177,19 @@ pub fn replay_actions(
         closed_on_nothing |= target.width < 0.02 && scene.panda.width(&scene.sim) < 0.003;
     }
     let feasible = task.success(&scene.sim, &scene.inst);
-    let failure = (!feasible).then_some(()).map(|()| {
-        if unreachable > 0 {
-            ReplayFailure::Unreachable
-        } else if collision > 0 {
-            ReplayFailure::Collision
-        } else if limited > 0 && max_err > 0.02 {
-            ReplayFailure::VelocityLag
-        } else if closed_on_nothing {
-            ReplayFailure::GraspLost
-        } else {
-            ReplayFailure::TaskFailed
-        }
-    });
+    let failure = if feasible {
+        None
+    } else if unreachable > 0 {
+        Some(ReplayFailure::Unreachable)
+    } else if collision > 0 {
+        Some(ReplayFailure::Collision)
+    } else if limited > 0 && max_err > 0.02 {
+        Some(ReplayFailure::VelocityLag)
+    } else if closed_on_nothing {
+        Some(ReplayFailure::GraspLost)
+    } else {
+        Some(ReplayFailure::TaskFailed)
+    };
     ReplayOutcome {
         feasible,
         failure,

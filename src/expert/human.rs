@@ -448,6 +448,30 @@ pub const RELEASE_CLEARANCE: f64 = 0.02;
 /// mid-length on `contact` horizontally. Humans push plates and drawers like this; the
 /// retargeted grasp point (between thumb and index tips) then sits a hand's breadth above the
 /// contact, and its approach axis is horizontal.
+/// One move of a flat-hand plan: the palm's surface at `contact`, facing `dir`, its lower edge
+/// `lift` above the contact's height; fingers straight, no wrist roll.
+pub fn flat_hand_move(
+    spec: &HandSpec,
+    contact: Vector3<f64>,
+    dir: Vector3<f64>,
+    lift: f64,
+    peak_speed: f64,
+    dwell: f64,
+    in_contact: bool,
+) -> HumanWaypoint {
+    let wrist = flat_hand_wrist(spec, contact, dir, lift);
+    HumanWaypoint {
+        grasp: grasp_for_wrist(spec, &wrist, Synergy::Flat, 1.0),
+        synergy: Synergy::Flat,
+        closure: 1.0,
+        peak_speed,
+        min_duration: 0.5,
+        dwell,
+        rollable: false,
+        contact: in_contact,
+    }
+}
+
 pub fn flat_hand_wrist(
     spec: &HandSpec,
     contact: Vector3<f64>,

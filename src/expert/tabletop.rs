@@ -4,26 +4,8 @@
 //! picks or pushes does it the same way, and a human variant can swap single phases.
 
 use super::Waypoint;
-use super::pick::top_down;
-use nalgebra::{Isometry3, UnitQuaternion, Vector3};
-
-/// A top-down TCP pose at `p`, turned by `yaw` (rad) about world z. At yaw 0 the fingers
-/// open along world y; at yaw ψ they open across the horizontal direction (cos ψ, sin ψ).
-pub fn top_down_yawed(p: Vector3<f64>, yaw: f64) -> Isometry3<f64> {
-    let t = top_down(p);
-    Isometry3::from_parts(
-        t.translation,
-        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw) * t.rotation,
-    )
-}
-
-/// Fold a grasp yaw into [-π/2, π/2]: a parallel jaw is symmetric under a half turn, and the
-/// folded yaw keeps joint 7 near the middle of its range.
-pub fn fold_half_turn(yaw: f64) -> f64 {
-    use std::f64::consts::PI;
-    let y = (yaw + PI / 2.0).rem_euclid(PI) - PI / 2.0;
-    if y >= PI / 2.0 { y - PI } else { y }
-}
+use super::moves::top_down_at_yaw;
+use nalgebra::{Isometry3, Vector3};
 
 /// The phases of a top-down pick-and-place, in order.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -226,7 +208,7 @@ impl Push {
         // TCP x along the push: the closed fingers side by side across it, their 17 mm depth
         // along it, and the palm's long axis across it too.
         let yaw = dir.y.atan2(dir.x);
-        let at = |p: Vector3<f64>| top_down_yawed(p, yaw);
+        let at = |p: Vector3<f64>| top_down_at_yaw(p, yaw);
         let t = &self.timing;
         let up = |p: Vector3<f64>| Vector3::new(p.x, p.y, t.hover);
         let back = self.to - dir * t.back_off;
@@ -254,13 +236,14 @@ impl Push {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::expert::moves::nearest_grasp_yaw;
     use std::f64::consts::PI;
 
     #[test]
-    fn fold_half_turn_maps_into_the_half_open_range_and_keeps_the_jaw_axis() {
+    fn nearest_grasp_yaw_maps_into_the_half_open_range_and_keeps_the_jaw_axis() {
         for k in -20..=20 {
             let y = k as f64 * 0.37;
-            let f = fold_half_turn(y);
+            let f = nearest_grasp_yaw(y);
             assert!((-PI / 2.0..PI / 2.0).contains(&f), "{y} -> {f}");
             // Same jaw line: the folded and original yaw differ by a whole number of half turns.
             let n = (y - f) / PI;
@@ -269,8 +252,8 @@ mod tests {
     }
 
     #[test]
-    fn top_down_yawed_points_down_and_opens_across_the_yaw_direction() {
-        let t = top_down_yawed(Vector3::new(0.5, 0.0, 0.1), 0.6);
+    fn top_down_at_yaw_points_down_and_opens_across_the_yaw_direction() {
+        let t = top_down_at_yaw(Vector3::new(0.5, 0.0, 0.1), 0.6);
         assert!(((t.rotation * Vector3::z()) - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-12);
         let jaw = t.rotation * Vector3::y();
         let dir = Vector3::new(0.6f64.cos(), 0.6f64.sin(), 0.0);

@@ -2,9 +2,9 @@
 
 use super::scene::{Scene, SceneError, iso};
 use super::{SceneInstance, Task, object_pose};
-use crate::embodiment::hand::{HandSpec, Synergy};
+use crate::embodiment::hand::HandSpec;
 use crate::expert::Waypoint;
-use crate::expert::human::{HumanWaypoint, flat_hand_wrist, grasp_for_wrist};
+use crate::expert::human::{HumanWaypoint, flat_hand_move};
 use crate::expert::tabletop::{FINGER_HALF_DEPTH, Push, PushTiming};
 use crate::sim::Sim;
 use nalgebra::{Point3, Vector3};
@@ -159,33 +159,22 @@ impl Task for CloseDrawer {
         };
         let (c0, c1) = (face(push.from), face(push.to));
         let back = c1 - dir * t.back_off;
-        let flat = |c: Vector3<f64>, up: f64| {
-            let w = flat_hand_wrist(&spec, c, dir, FLAT_PALM_EDGE + up);
-            grasp_for_wrist(&spec, &w, Synergy::Flat, 1.0)
-        };
         // High enough that the palm's lower edge clears the cabinet top by 5 cm.
         let up = FLAT_CLEAR_TOP - FLAT_PALM_EDGE;
-        let wp = |grasp, peak_speed, dwell, contact| HumanWaypoint {
-            grasp,
-            synergy: Synergy::Flat,
-            closure: 1.0,
-            peak_speed,
-            min_duration: 0.5,
-            dwell,
-            rollable: false,
-            contact,
+        let wp = |c: Vector3<f64>, up: f64, speed, dwell, contact| {
+            flat_hand_move(&spec, c, dir, FLAT_PALM_EDGE + up, speed, dwell, contact)
         };
         // The first and last waypoints repeat their neighbours: the gap's reach knob moves only
         // those two out and up, and a flat hand must then come down to the drawer front from
         // straight above it, not slant through the cabinet.
         vec![
-            wp(flat(c0, up), t.travel, 0.0, false),
-            wp(flat(c0, up), t.travel, 0.0, false),
-            wp(flat(c0, 0.0), t.vertical, 0.1, false),
-            wp(flat(c1, 0.0), t.speed, t.hold, true),
-            wp(flat(back, 0.0), t.vertical, 0.0, true),
-            wp(flat(back, up), t.vertical, 0.0, false),
-            wp(flat(back, up), t.vertical, 0.0, false),
+            wp(c0, up, t.travel, 0.0, false),
+            wp(c0, up, t.travel, 0.0, false),
+            wp(c0, 0.0, t.vertical, 0.1, false),
+            wp(c1, 0.0, t.speed, t.hold, true),
+            wp(back, 0.0, t.vertical, 0.0, true),
+            wp(back, up, t.vertical, 0.0, false),
+            wp(back, up, t.vertical, 0.0, false),
         ]
     }
 }

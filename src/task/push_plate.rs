@@ -1,12 +1,11 @@
 //! Push Plate: slide a plate into a target zone with the closed gripper.
 
 use super::{SceneInstance, Task, object_pose, scene::Scene, scene::SceneError};
-use crate::embodiment::hand::Synergy;
 use crate::expert::Waypoint;
-use crate::expert::human::{HumanWaypoint, flat_hand_wrist, grasp_for_wrist};
-use crate::expert::pick::top_down;
+use crate::expert::human::{HumanWaypoint, flat_hand_move};
+use crate::expert::moves::top_down_at_yaw;
 use crate::sim::Sim;
-use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Vector3};
 use serde::Deserialize;
 
 #[derive(Deserialize)]
@@ -50,12 +49,7 @@ impl PushPlate {
 
 /// A top-down TCP pose yawed so that TCP x points along `dir` (the fingers line up across it).
 fn facing(p: Vector3<f64>, dir: Vector3<f64>) -> Isometry3<f64> {
-    let yaw = dir.y.atan2(dir.x);
-    let t = top_down(p);
-    Isometry3::from_parts(
-        t.translation,
-        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw) * t.rotation,
-    )
+    top_down_at_yaw(p, dir.y.atan2(dir.x))
 }
 
 impl Task for PushPlate {
@@ -133,30 +127,16 @@ impl Task for PushPlate {
         let dir = dir.normalize();
         let c0 = plate - dir * (self.radius + 0.01);
         let c1 = self.target() - dir * self.radius;
-        let flat = |c: Vector3<f64>, up: f64| {
-            let w = flat_hand_wrist(&spec, c, dir, 0.004);
-            let w = Isometry3::from_parts(
-                (w.translation.vector + Vector3::z() * up).into(),
-                w.rotation,
-            );
-            grasp_for_wrist(&spec, &w, Synergy::Flat, 1.0)
-        };
-        let wp = |grasp, peak_speed, dwell, contact| HumanWaypoint {
-            grasp,
-            synergy: Synergy::Flat,
-            closure: 1.0,
-            peak_speed,
-            min_duration: 0.5,
-            dwell,
-            rollable: false,
-            contact,
+        // The palm's lower edge 4 mm above the table, `up` higher for the free moves.
+        let wp = |c: Vector3<f64>, up: f64, speed, dwell, contact| {
+            flat_hand_move(&spec, c, dir, 0.004 + up, speed, dwell, contact)
         };
         vec![
-            wp(flat(c0, 0.12), 0.5, 0.0, false),
-            wp(flat(c0, 0.0), 0.25, 0.1, true),
-            wp(flat(c1, 0.0), self.p.push_speed, 0.2, true),
-            wp(flat(c1 - dir * 0.04, 0.0), 0.2, 0.0, true),
-            wp(flat(c1 - dir * 0.04, 0.12), 0.3, 0.0, false),
+            wp(c0, 0.12, 0.5, 0.0, false),
+            wp(c0, 0.0, 0.25, 0.1, true),
+            wp(c1, 0.0, self.p.push_speed, 0.2, true),
+            wp(c1 - dir * 0.04, 0.0, 0.2, 0.0, true),
+            wp(c1 - dir * 0.04, 0.12, 0.3, 0.0, false),
         ]
     }
 }

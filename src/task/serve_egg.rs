@@ -5,7 +5,8 @@ use super::{SceneInstance, Task, contact, object_pose};
 use crate::embodiment::hand::{HandSpec, Synergy};
 use crate::expert::Waypoint;
 use crate::expert::human::{HumanWaypoint, grip};
-use crate::expert::tabletop::{PickPlace, PickPlaceSpeeds, fold_half_turn, top_down_yawed};
+use crate::expert::moves::{nearest_grasp_yaw, top_down_at_yaw};
+use crate::expert::tabletop::{PickPlace, PickPlaceSpeeds};
 use crate::sim::Sim;
 use nalgebra::{Isometry3, Matrix3, Rotation3, UnitQuaternion, Vector3};
 use rand::Rng;
@@ -91,7 +92,7 @@ impl ServeEgg {
             .random_range(-p.yaw_jitter_deg..=p.yaw_jitter_deg)
             .to_radians();
         // The jaw closes across the egg's waist: fingers open perpendicular to its heading.
-        let yaw = fold_half_turn(egg.rpy[2] + dyaw);
+        let yaw = nearest_grasp_yaw(egg.rpy[2] + dyaw);
         let grasp_at = Vector3::from(egg.pos) + Vector3::z() * p.grasp_above_centre + jitter(rng);
         let place_at = Vector3::new(plate.pos[0], plate.pos[1], 0.0)
             + Vector3::z()
@@ -107,8 +108,8 @@ impl ServeEgg {
         speeds.vertical *= k;
         speeds.carry *= k;
         PickPlace {
-            grasp: top_down_yawed(grasp_at, yaw),
-            place: top_down_yawed(place_at, yaw),
+            grasp: top_down_at_yaw(grasp_at, yaw),
+            place: top_down_at_yaw(place_at, yaw),
             speeds,
         }
     }

@@ -7,7 +7,7 @@
 //! before it reaches the motors. A target the arm cannot reach is reported, never faked: the
 //! arm moves as far as its limits allow and `status().reachable` says so.
 
-use super::kinematics::{IkOptions, Q, dls_step, pose_error};
+use super::kinematics::{IkOptions, Q, pose_error};
 use super::limits::{
     CARTESIAN_ANGULAR_SPEED, CARTESIAN_SPEED, FINGER_STROKE, GRIPPER_SPEED, N_JOINTS,
 };
@@ -185,16 +185,17 @@ impl CartesianController {
         cap_norm(&mut v, 0, CARTESIAN_SPEED);
         cap_norm(&mut v, 3, CARTESIAN_ANGULAR_SPEED);
 
-        let mut dq = dls_step(&j, &v, cfg.damping);
-        // Null-space posture: (I − J⁺J) k (q_posture − q), with the same damped J⁺.
+        // One damped pseudo-inverse J⁺ = Jᵀ(JJᵀ + λ²I)⁻¹ serves the task step J⁺v and the
+        // null-space posture term (I − J⁺J) k (q_posture − q).
         let jjt = j * j.transpose() + SMatrix::<f64, 6, 6>::identity() * cfg.damping.powi(2);
+        let mut dq = SVector::<f64, N_JOINTS>::zeros();
         if let Some(c) = jjt.cholesky() {
             let jpinv = j.transpose() * c.inverse();
             let n = SMatrix::<f64, N_JOINTS, N_JOINTS>::identity() - jpinv * j;
             let pull = SVector::<f64, N_JOINTS>::from_fn(|i, _| {
                 cfg.null_gain * (self.posture[i] - self.q_ref[i])
             });
-            dq += n * pull;
+            dq = jpinv * v + n * pull;
         }
 
         // Velocity: scale the whole step so the direction of motion is kept.
