@@ -1,7 +1,7 @@
 use rayon::prelude::*;
 use std::sync::Arc;
 use xdiffusion::diffusion::{
-    ObsActNormalizer, TrainConfig, TrainSet, Trainer, window::make_windows,
+    TrainConfig, TrainSet, Trainer,
 };
 use xdiffusion::embodiment::panda::PandaModel;
 use xdiffusion::eval::{FIRST_TEST_SEED, evaluate};
@@ -37,8 +37,17 @@ fn main() {
             ..Default::default()
         });
     }
-    let windows = make_windows(&eps, cfg.horizons).unwrap();
-    let norm = ObsActNormalizer::fit(&eps).unwrap();
+    if std::env::var("XD_SAMPLE").is_ok() {
+        cfg.prediction = xdiffusion::diffusion::Prediction::Sample;
+    }
+    if let Ok(v) = std::env::var("XD_BATCH") {
+        cfg.batch_size = v.parse().unwrap();
+    }
+    if std::env::var("XD_ABS").is_ok() {
+        cfg.action_frame = xdiffusion::diffusion::ActionFrame::Absolute;
+    }
+    let windows = cfg.windows(&eps).unwrap();
+    let norm = cfg.fit_normalizer(&windows).unwrap();
     let set = TrainSet::ungated(windows);
     let mut tr = Trainer::new(cfg, &set, norm).unwrap();
     let t1 = std::time::Instant::now();
@@ -56,7 +65,10 @@ fn main() {
     .unwrap();
     let policy = tr.into_policy();
     let t2 = std::time::Instant::now();
-    let r = evaluate(task.as_ref(), model, &policy, 100, FIRST_TEST_SEED, None).unwrap();
+    let first: u64 = std::env::var("XD_EVAL_SEED").map(|v| v.parse().unwrap()).unwrap_or(FIRST_TEST_SEED);
+    let nr: usize = std::env::var("XD_ROLLOUTS").map(|v| v.parse().unwrap()).unwrap_or(100);
+    let r = evaluate(task.as_ref(), model, &policy, nr, first, None).unwrap();
+    println!("steps {:?}", r.steps);
     println!(
         "eval {:.1}s: success {:.2} ci {:?} nonfinite {}",
         t2.elapsed().as_secs_f64(),

@@ -7,7 +7,7 @@
 //! A stochastic sampler (DDPM, or η > 0) draws its per-step noise from one stream for the
 //! batch: still reproducible for the same rollout count, but no longer per-rollout.
 
-use crate::diffusion::Policy;
+use crate::diffusion::{Horizons, NetShape, Policy};
 use crate::embodiment::Proprio;
 use crate::embodiment::panda::PandaModel;
 use crate::replay::action_target;
@@ -49,6 +49,36 @@ pub struct EvalReport {
     pub non_finite_actions: usize,
 }
 
+/// What a rollout needs of a policy: chunks for observation stacks. One diffusion policy is
+/// one actor; demo-diffusion chains two policies into one.
+pub trait ChunkActor {
+    /// T_o / T_p / T_a.
+    fn horizons(&self) -> Horizons;
+    /// Network shape (cond and chunk sizes).
+    fn shape(&self) -> NetShape;
+    /// Raw observation stacks `[B, T_o·S]` and initial noise `[B, T_p·A]` → absolute raw
+    /// action chunks `[B, T_p, A]`.
+    fn chunks(&self, obs: &[f32], noise: Vec<f32>, b: usize) -> crate::diffusion::Result<Vec<f32>>;
+}
+
+impl ChunkActor for Policy {
+    fn horizons(&self) -> Horizons {
+        Policy::horizons(self)
+    }
+    fn shape(&self) -> NetShape {
+        Policy::shape(self)
+    }
+    fn chunks(&self, obs: &[f32], noise: Vec<f32>, b: usize) -> crate::diffusion::Result<Vec<f32>> {
+        let cond = self.normalize_obs(obs)?;
+        let k_from = (self.schedule().len() - 1) as u16;
+        // Only stochastic samplers draw from this stream; the default DDIM (η = 0) does not.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+        let mut out = self.denoise_range(&cond, noise, b, k_from, 0, &mut rng)?;
+        self.decode(&mut out, obs);
+        Ok(out)
+    }
+}
+
 struct Live {
     scene: PandaScene,
     history: Vec<Vec<f32>>,
@@ -65,7 +95,7 @@ struct Live {
 pub fn evaluate(
     task: &dyn Task,
     model: Arc<PandaModel>,
-    policy: &Policy,
+    policy: &dyn ChunkActor,
     rollouts: usize,
     first_seed: u64,
     progress: Option<&indicatif::ProgressBar>,
@@ -114,14 +144,11 @@ pub fn evaluate(
                     v
                 }));
             }
-            let cond = policy.normalize_obs(&cond)?;
-            let k_from = (policy.schedule().len() - 1) as u16;
-            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
-            let mut out = policy.denoise_range(&cond, x, need.len(), k_from, 0, &mut rng)?;
-            policy.normalizer().action.unnormalize(&mut out);
+            let out = policy.chunks(&cond, x, need.len())?;
             for (j, &i) in need.iter().enumerate() {
                 let chunk = &out[j * shape.chunk_len()..(j + 1) * shape.chunk_len()];
-                let exec = policy.executable(chunk);
+                let a = shape.action_dim;
+                let exec = &chunk[(h.t_o - 1) * a..(h.t_o - 1 + h.t_a) * a];
                 let l = &mut live[i];
                 // A non-finite action ends the rollout as a failure: it is never sent to the arm.
                 match exec

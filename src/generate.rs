@@ -33,6 +33,8 @@ pub enum GenerateError {
     Hand(#[from] crate::embodiment::hand::HandError),
     #[error("seeds must stay below {max} (test seeds start there); got {first}..{last}")]
     SeedRange { first: u64, last: u64, max: u64 },
+    #[error("demo spec: {0}")]
+    DemoSpec(String),
 }
 
 /// Run the experts and return the dataset, in seed order.
@@ -79,4 +81,87 @@ pub fn generate(
         None => iter.map(one).collect(),
     };
     Ok(Dataset::new(episodes?))
+}
+
+/// The demonstrations one training run uses: `robot` Panda demos and `human` demos at gap
+/// `gap_level`, the human ones replayed on the Panda when `replay` is set (the filtered
+/// baseline needs the label).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct DemoSpec {
+    pub task: String,
+    pub gap_level: f32,
+    pub robot: usize,
+    pub human: usize,
+    /// Data seed: robot demos use seeds `1000·seed + i`, human demos `50000 + 1000·seed + i`,
+    /// so human starts are never the robot's and every seed stays below the test range.
+    pub seed: u64,
+    pub replay: bool,
+}
+
+impl DemoSpec {
+    /// First seed of the robot and the human demos.
+    pub fn first_seeds(&self) -> Result<(u64, u64), GenerateError> {
+        if self.seed >= 50 || self.robot > 1000 || self.human > 1000 {
+            return Err(GenerateError::DemoSpec(format!(
+                "need seed < 50 and at most 1000 demos per body, got seed {} with {} robot and {} human",
+                self.seed, self.robot, self.human
+            )));
+        }
+        Ok((1000 * self.seed, 50_000 + 1000 * self.seed))
+    }
+}
+
+/// Generates the robot and the human dataset of `spec`.
+pub fn demos(
+    task: &dyn Task,
+    model: Arc<PandaModel>,
+    spec: &DemoSpec,
+    progress: bool,
+) -> Result<(Dataset, Dataset), GenerateError> {
+    let (r0, h0) = spec.first_seeds()?;
+    let bar = |n: usize, what: String| {
+        progress.then(|| {
+            let p = indicatif::ProgressBar::new(n as u64);
+            p.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{msg} [{bar:30}] {pos}/{len} {per_sec} eta {eta}",
+                )
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            );
+            p.set_message(what);
+            p
+        })
+    };
+    let run = |embodiment, episodes, seed, what: String| {
+        let cfg = GenerateConfig {
+            embodiment,
+            gap_level: spec.gap_level,
+            episodes,
+            seed,
+            replay: spec.replay,
+        };
+        let b = bar(episodes, what);
+        let ds = generate(task, model.clone(), &cfg, b.clone());
+        if let Some(b) = b {
+            b.finish_and_clear();
+        }
+        ds
+    };
+    let robot = run(
+        Embodiment::Robot,
+        spec.robot,
+        r0,
+        format!("{} robot demos", task.name()),
+    )?;
+    let human = if spec.human == 0 {
+        Dataset::new(Vec::new())
+    } else {
+        run(
+            Embodiment::Human,
+            spec.human,
+            h0,
+            format!("{} human demos g={}", task.name(), spec.gap_level),
+        )?
+    };
+    Ok((robot, human))
 }

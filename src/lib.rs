@@ -14,6 +14,7 @@ pub mod expert;
 pub mod fsutil;
 pub mod generate;
 pub mod geometry;
+pub mod method;
 pub mod policy_data;
 pub mod record;
 pub mod replay;

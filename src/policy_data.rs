@@ -23,3 +23,15 @@ pub fn episode_data(rec: &Recording) -> EpisodeData {
         },
     }
 }
+
+/// A dataset episode as trainer input: the state and the recorded action of every step.
+pub fn from_episode(ep: &crate::data::Episode) -> EpisodeData {
+    EpisodeData {
+        states: ep.steps.iter().map(|s| s.state_vec()).collect(),
+        actions: ep.steps.iter().map(|s| s.action.to_vec()).collect(),
+        tag: match ep.meta.embodiment {
+            Embodiment::Robot => ROBOT_TAG,
+            Embodiment::Human => HUMAN_TAG,
+        },
+    }
+}

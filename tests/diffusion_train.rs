@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use xdiffusion::diffusion::denoiser::{StepHyper, TrainBatch};
 use xdiffusion::diffusion::window::make_windows;
 use xdiffusion::diffusion::{
+    ActionFrame,
     DenoiserConfig, DiffusionError, EpisodeData, GateSampling, Horizons, MlpConfig, NetShape,
     ObsActNormalizer, Policy, SamplerConfig, SamplerKind, TrainConfig, TrainSet, Trainer,
     UnetConfig, Weights,
@@ -66,6 +67,8 @@ fn cfg(net: DenoiserConfig, steps: u64) -> TrainConfig {
         lr: 1e-3,
         checkpoint_every: 0,
         seed: 11,
+        // The synthetic episodes are made with `make_windows`, in absolute units.
+        action_frame: ActionFrame::Absolute,
         ..TrainConfig::quick()
     }
 }

@@ -66,12 +66,64 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Train one method on freshly generated demos (or given datasets) and save it to --out.
+    Train(TrainArgs),
+    /// Roll a trained method out on the Panda: success rate with a Wilson 95% interval.
+    Eval {
+        /// A directory written by `xdiff train`.
+        dir: PathBuf,
+        #[arg(long, default_value_t = 100)]
+        rollouts: usize,
+        /// First test seed (test seeds start at 100000; training seeds stay below).
+        #[arg(long, default_value_t = xdiffusion::eval::FIRST_TEST_SEED)]
+        first_seed: u64,
+        #[arg(long)]
+        json: bool,
+    },
     /// Run the scripted Panda pick-and-place of a 5 cm box and print its figures.
     Pick {
         /// Print one JSON object instead of text.
         #[arg(long)]
         json: bool,
     },
+}
+
+#[derive(Args)]
+struct TrainArgs {
+    #[arg(long)]
+    task: String,
+    /// robot-only, naive, filtered, demo-diffusion, point-policy, motion-tracks or x-diffusion.
+    #[arg(long, default_value = "robot-only")]
+    method: String,
+    /// Embodiment-gap level g in [0, 1] of the human demos.
+    #[arg(long, default_value_t = 0.5)]
+    gap: f32,
+    #[arg(long, default_value_t = 5)]
+    robot_demos: usize,
+    #[arg(long, default_value_t = 100)]
+    human_demos: usize,
+    /// Use these robot demos (MCAP from `xdiff generate`) instead of generating them.
+    #[arg(long)]
+    robot_data: Option<PathBuf>,
+    /// Use these human demos instead of generating them (filtered needs them replayed).
+    #[arg(long)]
+    human_data: Option<PathBuf>,
+    /// The quick training profile (tests, quick study) instead of the paper one.
+    #[arg(long)]
+    quick: bool,
+    /// Override the profile's optimizer steps.
+    #[arg(long)]
+    steps: Option<u64>,
+    /// Override the profile's network: mlp or unet.
+    #[arg(long)]
+    denoiser: Option<String>,
+    /// Override the profile's peak learning rate.
+    #[arg(long)]
+    lr: Option<f64>,
+    #[arg(long)]
+    out: PathBuf,
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -121,6 +173,13 @@ fn load_model(arg: &UrdfArg) -> Result<PandaModel> {
 }
 
 fn main() {
+    // Rust ignores SIGPIPE, so `xdiff inspect f.mcap | head` would panic in println!; a
+    // command-line tool should just stop, as every Unix filter does.
+    #[cfg(unix)]
+    // SAFETY: setting a signal disposition to its default before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = Cli::parse();
     if let Some(n) = cli.threads {
         // Only the global pool's size changes: results are independent of it by design.
@@ -163,6 +222,13 @@ fn run(cli: Cli) -> Result<i32> {
             Ok(0)
         }
         Command::Replay { file, json } => replay_cmd(&file, json),
+        Command::Train(args) => train_cmd(args, cli.seed),
+        Command::Eval {
+            dir,
+            rollouts,
+            first_seed,
+            json,
+        } => eval_cmd(&dir, rollouts, first_seed, json),
         Command::Pick { json } => {
             let started = std::time::Instant::now();
             let r = run_pick(&PickConfig::default());
@@ -307,6 +373,128 @@ fn replay_cmd(file: &std::path::Path, json: bool) -> Result<i32> {
                     .unwrap_or_else(|| "feasible".into())
             );
         }
+    }
+    Ok(0)
+}
+
+fn train_cmd(a: TrainArgs, seed: u64) -> Result<i32> {
+    use xdiffusion::diffusion::{DenoiserConfig, Profile, TrainConfig};
+    use xdiffusion::method::{self, Method, MethodConfig};
+    let m: Method = a.method.parse()?;
+    let t = task::by_name(&a.task)?;
+    let model = Arc::new(PandaModel::embedded());
+    let mut tc = TrainConfig::profile(if a.quick {
+        Profile::Quick
+    } else {
+        Profile::Paper
+    });
+    tc.seed = seed;
+    if let Some(s) = a.steps {
+        tc.steps = s;
+    }
+    if let Some(lr) = a.lr {
+        tc.lr = lr;
+    }
+    if let Some(d) = &a.denoiser {
+        tc.net = DenoiserConfig::by_name(d)?;
+    }
+    let spec = xdiffusion::generate::DemoSpec {
+        task: a.task.clone(),
+        gap_level: a.gap,
+        robot: if a.robot_data.is_some() { 0 } else { a.robot_demos },
+        human: if a.human_data.is_some() || !m.uses_human() {
+            0
+        } else {
+            a.human_demos
+        },
+        seed,
+        replay: m == Method::Filtered,
+    };
+    let (mut robot, mut human) = xdiffusion::generate::demos(t.as_ref(), model, &spec, !a.json)?;
+    if let Some(f) = &a.robot_data {
+        robot = read_dataset(f).with_context(|| format!("reading {}", f.display()))?;
+    }
+    if let Some(f) = &a.human_data {
+        human = read_dataset(f).with_context(|| format!("reading {}", f.display()))?;
+    }
+    let (r, _) = method::split(&robot.episodes);
+    let (_, h) = method::split(&human.episodes);
+    let cfg = MethodConfig::new(tc);
+    let (_, report) = method::train(
+        m,
+        &r,
+        &h,
+        &cfg,
+        None,
+        &a.task,
+        a.gap,
+        Some(&a.out),
+        !a.json,
+    )?;
+    if a.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        println!(
+            "{} on {} (g = {}): {} robot + {} of {} human demos, {} steps in {:.1} s, final loss {:.4}; saved to {}",
+            report.method,
+            a.task,
+            a.gap,
+            report.robot_episodes,
+            report.human_episodes_used,
+            report.human_episodes,
+            report.train_steps,
+            report.train_s,
+            report.final_loss,
+            a.out.display()
+        );
+    }
+    Ok(0)
+}
+
+fn eval_cmd(dir: &std::path::Path, rollouts: usize, first_seed: u64, json: bool) -> Result<i32> {
+    use xdiffusion::method::TrainedActor;
+    if first_seed < xdiffusion::eval::FIRST_TEST_SEED {
+        bail!(
+            "--first-seed {first_seed} is in the training range; test seeds start at {}",
+            xdiffusion::eval::FIRST_TEST_SEED
+        );
+    }
+    let (actor, meta) = TrainedActor::load(dir)?;
+    let t = task::by_name(&meta.task)?;
+    let bar = (!json).then(|| progress(rollouts, &format!("{} rollouts", meta.task)));
+    let started = std::time::Instant::now();
+    let r = xdiffusion::eval::evaluate(
+        t.as_ref(),
+        Arc::new(PandaModel::embedded()),
+        &actor,
+        rollouts,
+        first_seed,
+        bar.as_ref(),
+    )?;
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    let eval_s = started.elapsed().as_secs_f64();
+    if json {
+        let mut v = serde_json::to_value(&r)?;
+        v["method"] = meta.method.name().into();
+        v["gap"] = meta.gap.into();
+        v["eval_s"] = eval_s.into();
+        println!("{v}");
+    } else {
+        println!(
+            "{} on {} (g = {}): success {:.0}% [{:.0}%, {:.0}%] over {} rollouts (seeds {}..={}), {:.1} s",
+            meta.method,
+            meta.task,
+            meta.gap,
+            100.0 * r.success_rate,
+            100.0 * r.ci95[0],
+            100.0 * r.ci95[1],
+            r.rollouts,
+            r.seeds[0],
+            r.seeds[1],
+            eval_s
+        );
     }
     Ok(0)
 }

@@ -113,6 +113,45 @@ impl EpsModel for EmaEps<'_> {
     }
 }
 
+/// What the network regresses (the reference's `prediction_type`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Prediction {
+    /// The added noise ε (Chi et al.'s default).
+    #[default]
+    Epsilon,
+    /// The clean chunk x̂₀ (`sample`). The samplers still see ε, through
+    /// `ε̂ = (x_k − √ᾱ_k x̂₀) / √(1 − ᾱ_k)`.
+    Sample,
+}
+
+/// A denoiser's EMA weights as an ε-model, whatever it was trained to predict.
+pub struct EmaModel<'a> {
+    pub den: &'a dyn Denoiser,
+    pub prediction: Prediction,
+    pub schedule: &'a super::schedule::NoiseSchedule,
+}
+
+impl EpsModel for EmaModel<'_> {
+    fn eps(&self, x: &[f32], k: &[u16], cond: &[f32], b: usize) -> Result<Vec<f32>> {
+        let out = self.den.predict_eps(Weights::Ema, x, k, cond)?;
+        Ok(match self.prediction {
+            Prediction::Epsilon => out,
+            Prediction::Sample => {
+                let n = x.len() / b.max(1);
+                out.iter()
+                    .zip(x)
+                    .enumerate()
+                    .map(|(i, (x0, xk))| {
+                        let ab = self.schedule.alpha_bar_at(k[i / n] as i64);
+                        (xk - ab.sqrt() * x0) / (1.0 - ab).sqrt()
+                    })
+                    .collect()
+            }
+        })
+    }
+}
+
 /// Chi et al.'s ConditionalUnet1D, sized for CPU.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct UnetConfig {

@@ -27,13 +27,15 @@ pub mod schedule;
 pub mod train;
 pub mod window;
 
-pub use denoiser::{Denoiser, DenoiserConfig, MlpConfig, NetShape, UnetConfig, Weights};
+pub use denoiser::{
+    Denoiser, DenoiserConfig, MlpConfig, NetShape, Prediction, UnetConfig, Weights,
+};
 pub use normalize::{Normalizer, ObsActNormalizer};
 pub use policy::Policy;
 pub use sampler::{SamplerConfig, SamplerKind};
 pub use schedule::{BetaSchedule, NoiseSchedule};
 pub use train::{GateSampling, Profile, TrainConfig, TrainReport, TrainSet, Trainer};
-pub use window::{EpisodeData, Horizons, Window};
+pub use window::{ActionFrame, EpisodeData, Horizons, Window};
 
 use std::path::PathBuf;
 

@@ -7,7 +7,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::window::EpisodeData;
+use super::window::{EpisodeData, Window};
 use super::{DiffusionError, Result};
 
 /// The reference's threshold below which a dimension counts as constant.
@@ -83,6 +83,19 @@ impl Normalizer {
         })
     }
 
+    /// Leaves `dims` as they are (scale 1, offset 0): for values already bounded in [−1, 1],
+    /// such as the 6D rotation. Min–max on them would blow a few mrad of tracking jitter up to
+    /// the full [−1, 1] range, and the network would spend its capacity fitting that noise
+    /// (notes/diffusion_policy.md §13.7, the robomimic-abs convention).
+    pub fn with_identity(mut self, dims: &[usize]) -> Self {
+        let n = self.dim();
+        for &d in dims.iter().filter(|&&d| d < n) {
+            self.scale[d] = 1.0;
+            self.offset[d] = 0.0;
+        }
+        self
+    }
+
     /// Vector length this normalizer was fitted for.
     pub fn dim(&self) -> usize {
         self.scale.len()
@@ -143,6 +156,29 @@ impl ObsActNormalizer {
             a,
             "episodes.actions",
         )?;
+        Ok(Self { obs, action })
+    }
+    /// Fits on training windows as the network will see them (after an
+    /// [`super::window::ActionFrame`] has been applied): every observation frame and every
+    /// action frame. Edge-padded duplicates do not move a min–max fit.
+    /// `identity` dims (indices into both the state and the action, which share the proprio
+    /// prefix) are left unscaled, see [`Normalizer::with_identity`].
+    pub fn fit_windows(windows: &[Window], s: usize, a: usize, identity: &[usize]) -> Result<Self> {
+        if windows.is_empty() {
+            return Err(DiffusionError::data("windows", "no windows to fit on"));
+        }
+        let obs = Normalizer::fit(
+            windows.iter().flat_map(|w| w.obs.chunks(s)),
+            s,
+            "windows.obs",
+        )?
+        .with_identity(identity);
+        let action = Normalizer::fit(
+            windows.iter().flat_map(|w| w.actions.chunks(a)),
+            a,
+            "windows.actions",
+        )?
+        .with_identity(identity);
         Ok(Self { obs, action })
     }
 }

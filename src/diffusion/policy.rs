@@ -12,11 +12,11 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
 use super::checkpoint;
-use super::denoiser::{Denoiser, EmaEps, NetShape};
+use super::denoiser::{Denoiser, EmaModel, NetShape, Prediction};
 use super::normalize::ObsActNormalizer;
 use super::sampler::{Sampler, SamplerConfig};
 use super::schedule::NoiseSchedule;
-use super::window::Horizons;
+use super::window::{ActionFrame, Horizons};
 use super::{DiffusionError, Result};
 
 /// EMA weights + normalizer + schedule + sampler settings.
@@ -25,6 +25,8 @@ pub struct Policy {
     norm: ObsActNormalizer,
     schedule: NoiseSchedule,
     horizons: Horizons,
+    frame: ActionFrame,
+    prediction: Prediction,
     sampler: SamplerConfig,
 }
 
@@ -34,6 +36,8 @@ impl Policy {
         norm: ObsActNormalizer,
         schedule: NoiseSchedule,
         horizons: Horizons,
+        frame: ActionFrame,
+        prediction: Prediction,
         sampler: SamplerConfig,
     ) -> Self {
         Self {
@@ -41,6 +45,8 @@ impl Policy {
             norm,
             schedule,
             horizons,
+            frame,
+            prediction,
             sampler,
         }
     }
@@ -65,6 +71,8 @@ impl Policy {
             meta.normalizer,
             schedule,
             meta.config.horizons,
+            meta.config.action_frame,
+            meta.config.prediction,
             meta.config.sampler,
         ))
     }
@@ -140,7 +148,32 @@ impl Policy {
         rng: &mut R,
     ) -> Result<Vec<f32>> {
         let s = Sampler::new(&self.schedule, self.sampler)?;
-        s.sample_range(&EmaEps(self.den.as_ref()), cond, x, b, k_from, k_to, rng)
+        let model = EmaModel {
+            den: self.den.as_ref(),
+            prediction: self.prediction,
+            schedule: &self.schedule,
+        };
+        s.sample_range(&model, cond, x, b, k_from, k_to, rng)
+    }
+
+    /// Normalized network output `[B, T_p, A]` → absolute raw actions, given the raw
+    /// observation stacks `[B, T_o·S]` it was conditioned on (their last frames anchor a
+    /// relative action frame).
+    pub fn decode(&self, x: &mut [f32], obs: &[f32]) {
+        self.norm.action.unnormalize(x);
+        let (c, t_o) = (self.shape().cond_dim, self.horizons.t_o);
+        let s = c / t_o;
+        let current: Vec<&[f32]> = obs
+            .chunks(c)
+            .map(|stack| &stack[(t_o - 1) * s..])
+            .collect();
+        self.frame
+            .to_absolute(x, self.shape().action_dim, &current);
+    }
+
+    /// The action frame chunks are predicted in.
+    pub fn action_frame(&self) -> ActionFrame {
+        self.frame
     }
 
     /// B action chunks `[B, T_p, A]` in raw units for B raw observation stacks, noise from `rng`.
@@ -153,7 +186,7 @@ impl Policy {
             .collect();
         let k_from = (self.schedule.len() - 1) as u16;
         let mut out = self.denoise_range(&cond, x, b, k_from, 0, rng)?;
-        self.norm.action.unnormalize(&mut out);
+        self.decode(&mut out, obs);
         Ok(out)
     }
 

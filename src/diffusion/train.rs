@@ -20,12 +20,13 @@ use serde::{Deserialize, Serialize};
 
 use super::checkpoint::{self, CheckpointMeta};
 use super::denoiser::{
-    Denoiser, DenoiserConfig, MlpConfig, NetShape, StepHyper, StepStats, TrainBatch, UnetConfig,
+    Denoiser, DenoiserConfig, MlpConfig, NetShape, Prediction, StepHyper, StepStats, TrainBatch,
+    UnetConfig,
 };
 use super::normalize::ObsActNormalizer;
 use super::sampler::SamplerConfig;
 use super::schedule::{BetaSchedule, NoiseSchedule};
-use super::window::{Horizons, Window};
+use super::window::{ActionFrame, EpisodeData, Horizons, Window, make_windows};
 use super::{DiffusionError, K, Result};
 
 /// How a gated sample's k is drawn and weighted.
@@ -66,6 +67,16 @@ pub struct TrainConfig {
     pub schedule: BetaSchedule,
     /// T_o / T_p / T_a.
     pub horizons: Horizons,
+    /// How chunks are expressed to the network (relative TCP position by default).
+    #[serde(default)]
+    pub action_frame: ActionFrame,
+    /// State and action dims left unnormalized (the proprio's 6D rotation, dims 3–8, already
+    /// in [−1, 1]); see [`super::Normalizer::with_identity`].
+    #[serde(default = "rot6_dims")]
+    pub identity_dims: Vec<usize>,
+    /// The regression target: ε or the clean chunk.
+    #[serde(default)]
+    pub prediction: Prediction,
     /// Optimizer steps in total (the cosine LR decays to 0 at this step).
     pub steps: u64,
     /// Batch size B (128 by default).
@@ -96,6 +107,11 @@ pub struct TrainConfig {
     pub sampler: SamplerConfig,
 }
 
+/// Dims 3–8 of the unified proprio `[x, y, z, r0..r5, width]`.
+fn rot6_dims() -> Vec<usize> {
+    (3..9).collect()
+}
+
 impl TrainConfig {
     /// A preset profile.
     pub fn profile(p: Profile) -> Self {
@@ -103,6 +119,9 @@ impl TrainConfig {
             net: DenoiserConfig::Mlp(MlpConfig::default()),
             schedule: BetaSchedule::SquaredcosCapV2,
             horizons: Horizons::default(),
+            action_frame: ActionFrame::default(),
+            identity_dims: rot6_dims(),
+            prediction: Prediction::default(),
             steps: 3000,
             batch_size: 128,
             lr: 1e-4,
@@ -128,6 +147,22 @@ impl TrainConfig {
                 ..base
             },
         }
+    }
+
+    /// The training windows of `episodes` in this config's horizons and action frame.
+    pub fn windows(&self, episodes: &[EpisodeData]) -> Result<Vec<Window>> {
+        let mut w = make_windows(episodes, self.horizons)?;
+        self.action_frame.apply(&mut w, self.horizons)?;
+        Ok(w)
+    }
+
+    /// The normalizer of `windows` (made by [`Self::windows`]) under this config.
+    pub fn fit_normalizer(&self, windows: &[Window]) -> Result<ObsActNormalizer> {
+        let w = windows
+            .first()
+            .ok_or_else(|| DiffusionError::data("windows", "no windows to fit on"))?;
+        let (s, a) = (w.obs.len() / self.horizons.t_o, w.actions.len() / self.horizons.t_p);
+        ObsActNormalizer::fit_windows(windows, s, a, &self.identity_dims)
     }
 
     /// `quick` profile.
@@ -503,11 +538,12 @@ impl Trainer {
         for (j, &i) in d.idx.iter().enumerate() {
             cond.extend_from_slice(&self.obs[i * c..(i + 1) * c]);
             let e: Vec<f32> = (0..n).map(|_| rng.sample(StandardNormal)).collect();
-            x.extend(
-                self.schedule
-                    .add_noise(&self.act[i * n..(i + 1) * n], &e, d.k[j] as usize),
-            );
-            eps.extend(e);
+            let a0 = &self.act[i * n..(i + 1) * n];
+            x.extend(self.schedule.add_noise(a0, &e, d.k[j] as usize));
+            match self.cfg.prediction {
+                Prediction::Epsilon => eps.extend(e),
+                Prediction::Sample => eps.extend_from_slice(a0),
+            }
         }
         let hp = StepHyper {
             lr: self.cfg.lr_at(step),
@@ -634,6 +670,8 @@ impl Trainer {
             self.norm,
             self.schedule,
             self.cfg.horizons,
+            self.cfg.action_frame,
+            self.cfg.prediction,
             self.cfg.sampler,
         )
     }

@@ -135,3 +135,77 @@ pub fn make_windows(episodes: &[EpisodeData], h: Horizons) -> Result<Vec<Window>
     }
     Ok(out)
 }
+
+/// How a chunk's actions are expressed to the network.
+///
+/// Recorded actions are absolute (the next proprio, DESIGN §3). Expressing the leading
+/// position dimensions relative to the current state makes every chunk start near zero, so
+/// the network learns *how to move from here* instead of re-deriving the absolute pose from
+/// the condition; with few demos and a CPU budget that is the difference between a policy
+/// that lands its push and one that lands it 5 cm off (README, "Action frame").
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum ActionFrame {
+    /// Actions as recorded.
+    Absolute,
+    /// Action dims `[0, dims)` minus state dims `[0, dims)` of the current frame (window
+    /// frame T_o − 1); the other dims absolute. With the unified state this is the TCP
+    /// position relative to the current TCP position; rotation and width stay absolute.
+    Relative { dims: usize },
+    /// `Relative { dims: 3 }`, the TCP position.
+    #[default]
+    RelativePosition,
+}
+
+impl ActionFrame {
+    /// Leading dimensions expressed relative to the state.
+    pub fn relative_dims(self) -> usize {
+        match self {
+            Self::Absolute => 0,
+            Self::Relative { dims } => dims,
+            Self::RelativePosition => 3,
+        }
+    }
+
+    /// Rewrites absolute windows into this frame, in place. Errors if a state or action has
+    /// fewer dims than the frame needs.
+    pub fn apply(self, windows: &mut [Window], h: Horizons) -> Result<()> {
+        let n = self.relative_dims();
+        if n == 0 {
+            return Ok(());
+        }
+        for (i, w) in windows.iter_mut().enumerate() {
+            let (s, a) = (w.obs.len() / h.t_o, w.actions.len() / h.t_p);
+            if n > s.min(a) {
+                return Err(DiffusionError::config(
+                    "action_frame.dims",
+                    format!("{n} relative dims, but window {i} has S = {s}, A = {a}"),
+                ));
+            }
+            let cur = w.obs[(h.t_o - 1) * s..(h.t_o - 1) * s + n].to_vec();
+            for frame in w.actions.chunks_mut(a) {
+                for (v, c) in frame[..n].iter_mut().zip(&cur) {
+                    *v -= c;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Turns chunks `[B, T_p, A]` in this frame back into absolute actions, given the current
+    /// states `[B, S]` (the last frame of each observation stack).
+    pub fn to_absolute(self, chunks: &mut [f32], action_dim: usize, current: &[&[f32]]) {
+        let n = self.relative_dims();
+        if n == 0 || current.is_empty() {
+            return;
+        }
+        let per = chunks.len() / current.len();
+        for (chunk, cur) in chunks.chunks_mut(per).zip(current) {
+            for frame in chunk.chunks_mut(action_dim) {
+                for (v, c) in frame[..n].iter_mut().zip(cur.iter()) {
+                    *v += c;
+                }
+            }
+        }
+    }
+}

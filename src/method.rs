@@ -1,0 +1,397 @@
+//! `method`: every method of the study as a choice of training data and of a per-sample gate
+//! over the one trainer and sampler (DESIGN §5 table). No method has a training loop of its
+//! own: they differ in which windows go into the [`TrainSet`] and in each window's `k_min`.
+//!
+//! | method         | robot windows | human windows                         |
+//! |----------------|---------------|---------------------------------------|
+//! | robot-only     | every k       | —                                     |
+//! | naive          | every k       | every k                               |
+//! | filtered       | every k       | every k, only replay-feasible demos   |
+//! | x-diffusion    | every k       | k ≥ k\* (classifier), never if none   |
+//! | demo-diffusion | robot policy  | a human policy runs the high-noise steps |
+
+use std::path::Path;
+use std::str::FromStr;
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use crate::data::{Embodiment, Episode};
+use crate::diffusion::{
+    self, DiffusionError, Horizons, NetShape, ObsActNormalizer, Policy, TrainConfig, TrainSet,
+    Trainer, Window,
+};
+use crate::eval::ChunkActor;
+use crate::policy_data::from_episode;
+
+/// The methods of the study, in the order tables list them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    RobotOnly,
+    Naive,
+    Filtered,
+    DemoDiffusion,
+    PointPolicy,
+    MotionTracks,
+    XDiffusion,
+}
+
+impl Method {
+    pub const ALL: [Method; 7] = [
+        Method::RobotOnly,
+        Method::Naive,
+        Method::Filtered,
+        Method::DemoDiffusion,
+        Method::PointPolicy,
+        Method::MotionTracks,
+        Method::XDiffusion,
+    ];
+
+    /// CLI name, e.g. `x-diffusion`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::RobotOnly => "robot-only",
+            Method::Naive => "naive",
+            Method::Filtered => "filtered",
+            Method::DemoDiffusion => "demo-diffusion",
+            Method::PointPolicy => "point-policy",
+            Method::MotionTracks => "motion-tracks",
+            Method::XDiffusion => "x-diffusion",
+        }
+    }
+
+    /// Does the method learn from human demonstrations?
+    pub fn uses_human(self) -> bool {
+        self != Method::RobotOnly
+    }
+}
+
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for Method {
+    type Err = MethodError;
+    fn from_str(s: &str) -> std::result::Result<Self, Self::Err> {
+        Method::ALL
+            .into_iter()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| MethodError::UnknownMethod(s.to_string()))
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum MethodError {
+    #[error(
+        "unknown method {0:?}; expected one of robot-only, naive, filtered, demo-diffusion, point-policy, motion-tracks, x-diffusion"
+    )]
+    UnknownMethod(String),
+    #[error("{method} needs {embodiment} demonstrations, but the dataset has none")]
+    NoEpisodes {
+        method: Method,
+        embodiment: &'static str,
+    },
+    #[error(
+        "filtered needs the robot_feasible label of every human episode; episode {seed} was never replayed (generate with replay)"
+    )]
+    NotReplayed { seed: u64 },
+    #[error("{0} is not implemented yet")]
+    NotImplemented(Method),
+    #[error("demo-diffusion switch {0} must be in (0, 1): the share of reverse steps the human policy runs")]
+    BadSwitch(f64),
+    #[error("{path}: {problem}")]
+    Saved { path: String, problem: String },
+    #[error(transparent)]
+    Diffusion(#[from] DiffusionError),
+}
+
+pub type Result<T> = std::result::Result<T, MethodError>;
+
+/// Settings shared by every method.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MethodConfig {
+    /// The policy trainer (network, schedule, steps, seed).
+    pub train: TrainConfig,
+    /// Demo-diffusion: share of the reverse steps run by the human-data policy (0.6: the
+    /// high-noise 60 %).
+    pub demo_switch: f64,
+}
+
+impl MethodConfig {
+    pub fn new(train: TrainConfig) -> Self {
+        Self {
+            train,
+            demo_switch: 0.6,
+        }
+    }
+}
+
+/// What a method's training did, for logs and study results.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct MethodReport {
+    pub method: String,
+    pub robot_episodes: usize,
+    pub human_episodes: usize,
+    /// Human episodes whose windows entered training (all, the feasible ones, or none).
+    pub human_episodes_used: usize,
+    pub robot_windows: usize,
+    pub human_windows: usize,
+    /// Expected share of a human window's (window, k) pairs that count: `(K − k*)/K`
+    /// averaged over human windows (1 for naive, 0 for never-admitted windows).
+    pub human_admitted_share: f64,
+    pub final_loss: f32,
+    pub train_steps: u64,
+    pub train_s: f64,
+}
+
+/// A trained method, ready for rollouts.
+pub enum TrainedActor {
+    One(Policy),
+    /// Demo-diffusion: `high` runs the reverse steps `t ≥ switch_k`, `low` the rest.
+    Chained {
+        high: Policy,
+        low: Policy,
+        switch_k: u16,
+    },
+}
+
+impl ChunkActor for TrainedActor {
+    fn horizons(&self) -> Horizons {
+        match self {
+            Self::One(p) | Self::Chained { low: p, .. } => p.horizons(),
+        }
+    }
+    fn shape(&self) -> NetShape {
+        match self {
+            Self::One(p) | Self::Chained { low: p, .. } => p.shape(),
+        }
+    }
+    fn chunks(&self, obs: &[f32], noise: Vec<f32>, b: usize) -> diffusion::Result<Vec<f32>> {
+        match self {
+            Self::One(p) => p.chunks(obs, noise, b),
+            Self::Chained {
+                high,
+                low,
+                switch_k,
+            } => {
+                // Both policies share one normalizer (fit on robot + human windows), so the
+                // partly denoised chunk means the same to both.
+                let cond = low.normalize_obs(obs)?;
+                let k_top = (low.schedule().len() - 1) as u16;
+                let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
+                let x = high.denoise_range(&cond, noise, b, k_top, *switch_k, &mut rng)?;
+                let mut out = low.denoise_range(&cond, x, b, switch_k - 1, 0, &mut rng)?;
+                low.decode(&mut out, obs);
+                Ok(out)
+            }
+        }
+    }
+}
+
+/// The file that says which method a checkpoint directory holds.
+pub const METHOD_FILE: &str = "method.json";
+
+/// Written next to the weights: enough to rebuild the actor and to evaluate it on its task.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct MethodMeta {
+    pub method: Method,
+    pub task: String,
+    pub gap: f32,
+    /// Demo-diffusion only: weights in `high/` and `low/`.
+    pub switch_k: Option<u16>,
+    pub report: MethodReport,
+}
+
+impl TrainedActor {
+    /// Loads what [`train`] saved into `dir`.
+    pub fn load(dir: &Path) -> Result<(Self, MethodMeta)> {
+        let path = dir.join(METHOD_FILE);
+        let text = std::fs::read_to_string(&path).map_err(|e| MethodError::Saved {
+            path: path.display().to_string(),
+            problem: e.to_string(),
+        })?;
+        let meta: MethodMeta = serde_json::from_str(&text).map_err(|e| MethodError::Saved {
+            path: path.display().to_string(),
+            problem: e.to_string(),
+        })?;
+        let actor = match meta.switch_k {
+            None => Self::One(Policy::load(dir)?),
+            Some(switch_k) => Self::Chained {
+                high: Policy::load(&dir.join("high"))?,
+                low: Policy::load(&dir.join("low"))?,
+                switch_k,
+            },
+        };
+        Ok((actor, meta))
+    }
+}
+
+/// Windows of a set of episodes (all one embodiment).
+fn windows_of(cfg: &TrainConfig, eps: &[&Episode]) -> Result<Vec<Window>> {
+    let data: Vec<_> = eps.iter().map(|e| from_episode(e)).collect();
+    Ok(cfg.windows(&data)?)
+}
+
+/// Robot and human episodes of a dataset, in dataset order.
+pub fn split(episodes: &[Episode]) -> (Vec<&Episode>, Vec<&Episode>) {
+    episodes
+        .iter()
+        .partition(|e| e.meta.embodiment == Embodiment::Robot)
+}
+
+/// The per-human-window gate of a method: `Some(k_min)` or `None` (never counted).
+pub type HumanGate<'a> = &'a dyn Fn(&[Window], &ObsActNormalizer) -> Result<Vec<Option<u16>>>;
+
+/// Trains `method` on `robot` and `human` episodes. `gate` supplies the human gates of
+/// x-diffusion (k\* per human window; see `xdiff`); the other methods ignore it. When `out` is
+/// given, the weights, their configs and [`METHOD_FILE`] are written there atomically.
+#[allow(clippy::too_many_arguments)]
+pub fn train(
+    method: Method,
+    robot: &[&Episode],
+    human: &[&Episode],
+    cfg: &MethodConfig,
+    gate: Option<HumanGate<'_>>,
+    task: &str,
+    gap: f32,
+    out: Option<&Path>,
+    progress: bool,
+) -> Result<(TrainedActor, MethodReport)> {
+    if robot.is_empty() {
+        return Err(MethodError::NoEpisodes {
+            method,
+            embodiment: "robot",
+        });
+    }
+    if method.uses_human() && human.is_empty() {
+        return Err(MethodError::NoEpisodes {
+            method,
+            embodiment: "human",
+        });
+    }
+    let t0 = Instant::now();
+    let tc = &cfg.train;
+    let used: Vec<&Episode> = match method {
+        Method::RobotOnly => Vec::new(),
+        Method::Filtered => {
+            let mut v = Vec::new();
+            for e in human {
+                match e.meta.robot_feasible {
+                    None => return Err(MethodError::NotReplayed { seed: e.meta.seed }),
+                    Some(true) => v.push(*e),
+                    Some(false) => {}
+                }
+            }
+            v
+        }
+        Method::PointPolicy | Method::MotionTracks => {
+            return Err(MethodError::NotImplemented(method));
+        }
+        _ => human.to_vec(),
+    };
+    let rw = windows_of(tc, robot)?;
+    let hw = windows_of(tc, &used)?;
+    // One normalizer over every window the method sees, so that chained policies (and the
+    // classifier) read chunks the same way.
+    let all: Vec<Window> = rw.iter().chain(&hw).cloned().collect();
+    let norm = tc.fit_normalizer(&all)?;
+    let k = diffusion::K as u16;
+    let human_gate: Vec<Option<u16>> = match method {
+        Method::XDiffusion => match gate {
+            Some(g) => g(&hw, &norm)?,
+            None => return Err(MethodError::NotImplemented(method)),
+        },
+        _ => vec![Some(0); hw.len()],
+    };
+    let mut report = MethodReport {
+        method: method.name().into(),
+        robot_episodes: robot.len(),
+        human_episodes: human.len(),
+        human_episodes_used: used.len(),
+        robot_windows: rw.len(),
+        human_windows: hw.len(),
+        human_admitted_share: if hw.is_empty() {
+            0.0
+        } else {
+            human_gate
+                .iter()
+                .map(|g| g.map_or(0.0, |m| (k.saturating_sub(m)) as f64 / k as f64))
+                .sum::<f64>()
+                / hw.len() as f64
+        },
+        ..Default::default()
+    };
+    let fit = |set: TrainSet, dir: Option<&Path>, report: &mut MethodReport| -> Result<Policy> {
+        let mut tr = Trainer::new(tc.clone(), &set, norm.clone())?;
+        let r = tr.train(dir, progress)?;
+        report.final_loss = r.final_loss;
+        report.train_steps += r.steps;
+        Ok(tr.into_policy())
+    };
+    let sub = |name: &str| out.map(|d| d.join(name));
+    let (actor, switch_k) = match method {
+        Method::DemoDiffusion => {
+            if !(cfg.demo_switch > 0.0 && cfg.demo_switch < 1.0) {
+                return Err(MethodError::BadSwitch(cfg.demo_switch));
+            }
+            let switch_k = ((k as f64) * (1.0 - cfg.demo_switch)).round().clamp(1.0, k as f64 - 1.0)
+                as u16;
+            let high = fit(TrainSet::ungated(hw), sub("high").as_deref(), &mut report)?;
+            let low = fit(TrainSet::ungated(rw), sub("low").as_deref(), &mut report)?;
+            (
+                TrainedActor::Chained {
+                    high,
+                    low,
+                    switch_k,
+                },
+                Some(switch_k),
+            )
+        }
+        _ => {
+            let k_min: Vec<Option<u16>> = std::iter::repeat_n(Some(0), rw.len())
+                .chain(human_gate)
+                .collect();
+            let set = TrainSet {
+                windows: all,
+                k_min,
+            };
+            (TrainedActor::One(fit(set, out, &mut report)?), None)
+        }
+    };
+    report.train_s = t0.elapsed().as_secs_f64();
+    if let Some(dir) = out {
+        let meta = MethodMeta {
+            method,
+            task: task.to_string(),
+            gap,
+            switch_k,
+            report: report.clone(),
+        };
+        let json = serde_json::to_vec_pretty(&meta).expect("method meta serializes");
+        diffusion::write_atomic(&dir.join(METHOD_FILE), &json)?;
+    }
+    Ok((actor, report))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn method_names_round_trip() {
+        for m in Method::ALL {
+            assert_eq!(m.name().parse::<Method>().unwrap(), m);
+            assert_eq!(
+                serde_json::to_string(&m).unwrap(),
+                format!("\"{}\"", m.name())
+            );
+        }
+        assert!(matches!(
+            "xdiffusion".parse::<Method>(),
+            Err(MethodError::UnknownMethod(_))
+        ));
+    }
+}
