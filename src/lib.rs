@@ -21,3 +21,4 @@ pub mod rollout;
 pub mod sim;
 pub mod task;
 pub mod trajectory;
+pub mod xdiff;

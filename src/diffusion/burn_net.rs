@@ -70,7 +70,7 @@ pub trait Net: Module + Clone + std::fmt::Debug + Send + 'static {
 
 /// SinusoidalPosEmb: `[B]` → `[B, dim]`, sin first then cos, frequencies
 /// `exp(−i·ln(10000)/(half−1))`, on the raw integer step.
-fn sinusoidal(k: Tensor<1>, dim: usize) -> Tensor<2> {
+pub(crate) fn sinusoidal(k: Tensor<1>, dim: usize) -> Tensor<2> {
     let half = dim / 2;
     let f = -(10000f64.ln()) / (half as f64 - 1.0);
     let fr = Tensor::<1, Int>::arange(0..half as i64, &k.device())
@@ -108,7 +108,7 @@ impl ConvBlock {
 /// ConditionalResidualBlock1D: FiLM (raw scale, then bias) after the first conv block, from
 /// `Linear(Mish(cond))`; 1×1 conv residual when channels change.
 #[derive(Module, Debug)]
-struct ResBlock {
+pub(crate) struct ResBlock {
     b1: ConvBlock,
     b2: ConvBlock,
     cond: Linear,
@@ -117,7 +117,7 @@ struct ResBlock {
 }
 
 impl ResBlock {
-    fn new(i: usize, o: usize, cd: usize, k: usize, d: &Device) -> Self {
+    pub(crate) fn new(i: usize, o: usize, cd: usize, k: usize, d: &Device) -> Self {
         Self {
             b1: ConvBlock::new(i, o, k, d),
             b2: ConvBlock::new(o, o, k, d),
@@ -127,7 +127,7 @@ impl ResBlock {
         }
     }
     /// `x: [B, i, T]`, `c: [B, cd]` → `[B, o, T]`.
-    fn forward(&self, x: Tensor<3>, c: Tensor<2>) -> Tensor<3> {
+    pub(crate) fn forward(&self, x: Tensor<3>, c: Tensor<2>) -> Tensor<3> {
         let h = self.b1.forward(x.clone());
         let b = c.dims()[0];
         let e: Tensor<3> = self.cond.forward(mish(c)).reshape([b, 2 * self.out, 1]);
@@ -443,6 +443,68 @@ impl ModuleMapper for AdamW<'_> {
     }
 }
 
+/// Global L2 norm of the gradients of `model`'s parameters (NaN if one cannot be read), summed
+/// on the host in a fixed order (see [`SqNorm`]).
+pub(crate) fn grad_norm<M: Module>(model: &M, grads: &Gradients) -> f32 {
+    let mut sq = SqNorm {
+        grads,
+        acc: 0.0,
+        failed: false,
+    };
+    model.visit(&mut sq);
+    if sq.failed {
+        f32::NAN
+    } else {
+        sq.acc.sqrt() as f32
+    }
+}
+
+/// One AdamW update (optimizer step `step`, 1-based) of `model` from `grads`, clipped to
+/// `hp.clip_norm` by the global `grad_norm`. The moments are modules shaped like the model
+/// (zeros at the start, see [`zeros_like_module`]), so they serialize with it.
+pub(crate) fn adamw_apply<M: Module>(
+    model: M,
+    grads: &mut Gradients,
+    adam_m: &mut M,
+    adam_v: &mut M,
+    step: u64,
+    grad_norm: f32,
+    hp: &StepHyper,
+) -> M {
+    // torch.nn.utils.clip_grad_norm_: scale by max/(norm + 1e-6) when that is < 1.
+    let clip = hp
+        .clip_norm
+        .map(|c| (c / (grad_norm + 1e-6)).min(1.0))
+        .unwrap_or(1.0);
+    let t = step as i32;
+    let mut opt = AdamW {
+        grads,
+        m: collect(adam_m),
+        v: collect(adam_v),
+        clip,
+        lr: hp.lr,
+        b1: hp.betas.0,
+        b2: hp.betas.1,
+        eps: hp.eps,
+        wd: hp.weight_decay,
+        bc1: 1.0 - hp.betas.0.powi(t),
+        bc2_sqrt: (1.0 - hp.betas.1.powi(t)).sqrt(),
+    };
+    let model = model.map(&mut opt);
+    let (mut new_m, mut new_v) = (opt.m, opt.v);
+    *adam_m = std::mem::replace(adam_m, model.valid())
+        .map(&mut Replace(|id, old| new_m.remove(&id).unwrap_or(old)));
+    *adam_v = std::mem::replace(adam_v, model.valid())
+        .map(&mut Replace(|id, old| new_v.remove(&id).unwrap_or(old)));
+    model
+}
+
+/// A copy of `m` with every parameter zeroed and no autodiff: fresh AdamW moments.
+pub(crate) fn zeros_like_module<M: Module>(m: &M) -> M {
+    m.valid()
+        .map(&mut Replace(|_, t: Tensor<1>| t.zeros_like()))
+}
+
 // ---------------------------------------------------------------- the denoiser
 
 /// A burn network with its EMA copy and AdamW moments (all four share parameter ids).
@@ -475,7 +537,7 @@ impl BurnDenoiser<MlpDenoiserNet> {
     }
 }
 
-fn tensor<const D: usize>(data: &[f32], shape: [usize; D], dev: &Device) -> Tensor<D> {
+pub(crate) fn tensor<const D: usize>(data: &[f32], shape: [usize; D], dev: &Device) -> Tensor<D> {
     Tensor::from_data(TensorData::new(data.to_vec(), shape), dev)
 }
 
@@ -537,12 +599,8 @@ fn load_module<M: Module>(m: &mut M, bytes: &[u8], name: &str) -> Result<()> {
 impl<N: Net> BurnDenoiser<N> {
     fn from_model(model: N, shape: NetShape) -> Self {
         let ema = model.valid();
-        let zeros = |m: &N| {
-            m.valid()
-                .map(&mut Replace(|_, t: Tensor<1>| t.zeros_like()))
-        };
-        let adam_m = zeros(&model);
-        let adam_v = zeros(&model);
+        let adam_m = zeros_like_module(&model);
+        let adam_v = zeros_like_module(&model);
         Self {
             shape,
             model: Some(model),
@@ -682,17 +740,7 @@ impl<N: Net> Denoiser for BurnDenoiser<N> {
             });
         }
         let mut grads = loss.backward();
-        let mut sq = SqNorm {
-            grads: &grads,
-            acc: 0.0,
-            failed: false,
-        };
-        model.visit(&mut sq);
-        let grad_norm = if sq.failed {
-            f32::NAN
-        } else {
-            sq.acc.sqrt() as f32
-        };
+        let grad_norm = grad_norm(&model, &grads);
         if !grad_norm.is_finite() {
             self.model = Some(model);
             return Err(DiffusionError::NonFinite {
@@ -701,31 +749,15 @@ impl<N: Net> Denoiser for BurnDenoiser<N> {
                 value: grad_norm,
             });
         }
-        // torch.nn.utils.clip_grad_norm_: scale by max/(norm + 1e-6) when that is < 1.
-        let clip = hp
-            .clip_norm
-            .map(|c| (c / (grad_norm + 1e-6)).min(1.0))
-            .unwrap_or(1.0);
-        let t = step as i32;
-        let mut opt = AdamW {
-            grads: &mut grads,
-            m: collect(&self.adam_m),
-            v: collect(&self.adam_v),
-            clip,
-            lr: hp.lr,
-            b1: hp.betas.0,
-            b2: hp.betas.1,
-            eps: hp.eps,
-            wd: hp.weight_decay,
-            bc1: 1.0 - hp.betas.0.powi(t),
-            bc2_sqrt: (1.0 - hp.betas.1.powi(t)).sqrt(),
-        };
-        let model = model.map(&mut opt);
-        let (mut new_m, mut new_v) = (opt.m, opt.v);
-        self.adam_m = std::mem::replace(&mut self.adam_m, model.valid())
-            .map(&mut Replace(|id, old| new_m.remove(&id).unwrap_or(old)));
-        self.adam_v = std::mem::replace(&mut self.adam_v, model.valid())
-            .map(&mut Replace(|id, old| new_v.remove(&id).unwrap_or(old)));
+        let model = adamw_apply(
+            model,
+            &mut grads,
+            &mut self.adam_m,
+            &mut self.adam_v,
+            step,
+            grad_norm,
+            hp,
+        );
         let params = collect(&model);
         let d = hp.ema_decay;
         self.ema =

@@ -1,0 +1,926 @@
+//! The noise-level classifier c_φ(k, A^k, s) → P(robot) (DESIGN §5 "Classifier").
+//!
+//! Shapes (host buffers, row-major `f32`, everything in normalized units):
+//! - `k: [B]`, integer noise step in `0..K`;
+//! - `x_k: [B, T_p·A]`, the normalized chunk noised to step k;
+//! - `obs: [B, T_o·S]`, the normalized observation stack (also noised to step k when
+//!   [`ClassifierConfig::noise_state`] is set, see [`Classifier::p_grid`]);
+//! - output `[B]`: P(robot) = σ(logit).
+//!
+//! Robot is label 1, human label 0. Training uses BCE on the logit with every batch half
+//! robot, half human and k uniform, so the classifier is calibrated for equal priors: for a
+//! sample it cannot place, P(robot) → 0.5 (which is why k* uses τ = 0.5 − ε).
+
+use std::collections::BTreeSet;
+use std::time::Instant;
+
+use burn::module::Module;
+use burn::nn::conv::{Conv1d, Conv1dConfig};
+use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig, PaddingConfig1d};
+use burn::prelude::*;
+use burn::tensor::activation::{mish, sigmoid};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::diffusion::burn_net::{
+    ResBlock, adamw_apply, grad_norm, infer_device, init_now, sinusoidal, tensor, train_device,
+    with_seeded_init, zeros_like_module,
+};
+use crate::diffusion::denoiser::StepHyper;
+use crate::diffusion::train::stream;
+use crate::diffusion::{DiffusionError, NoiseSchedule, ObsActNormalizer, Window};
+use crate::policy_data::{HUMAN_TAG, ROBOT_TAG};
+
+/// Everything that can go wrong in the X-Diffusion classifier and k*. Messages name the knob or
+/// field.
+#[derive(Debug, thiserror::Error)]
+pub enum XdiffError {
+    /// A configuration value is out of range.
+    #[error("invalid config `{field}`: {reason}")]
+    Config { field: String, reason: String },
+    /// Input windows have the wrong shape or contents.
+    #[error("invalid data `{field}`: {reason}")]
+    Data { field: String, reason: String },
+    /// One embodiment is missing, so there is nothing to tell apart.
+    #[error(
+        "no {which} windows (tag {tag}) in `{field}`: the classifier needs both robot and human data"
+    )]
+    MissingEmbodiment {
+        which: &'static str,
+        tag: u32,
+        field: String,
+    },
+    /// The loss or gradient stopped being finite.
+    #[error("classifier training diverged at step {step}: {what} = {value} is not finite")]
+    NonFinite { step: u64, what: String, value: f32 },
+    /// An error from the diffusion core (schedules, tensors).
+    #[error(transparent)]
+    Diffusion(#[from] DiffusionError),
+}
+
+impl XdiffError {
+    pub(crate) fn config(field: &str, reason: impl Into<String>) -> Self {
+        Self::Config {
+            field: field.into(),
+            reason: reason.into(),
+        }
+    }
+    pub(crate) fn data(field: &str, reason: impl Into<String>) -> Self {
+        Self::Data {
+            field: field.into(),
+            reason: reason.into(),
+        }
+    }
+}
+
+/// Result alias for this module.
+pub type Result<T, E = XdiffError> = std::result::Result<T, E>;
+
+/// The classifier network.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum ClassifierArch {
+    /// Residual MLP over `[x_k, step emb, obs]` with FiLM from `[step emb, obs]` in every block.
+    Mlp {
+        /// Hidden width of every block.
+        hidden: usize,
+        /// Residual blocks.
+        blocks: usize,
+    },
+    /// The down half of a ConditionalUnet1D (two FiLM residual blocks per level, stride-2 conv
+    /// between levels), global-average-pooled over time, then a linear logit — the layout of
+    /// third-party X-Diffusion code (notes/paper.md §2), sized for CPU.
+    UnetDown {
+        /// Channels per level, each a multiple of 8 (GroupNorm(8)); T_p must be divisible by
+        /// 2^(levels − 1).
+        down_dims: Vec<usize>,
+        /// Conv kernel size (odd).
+        kernel: usize,
+    },
+}
+
+/// Every knob of a classifier run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ClassifierConfig {
+    /// Network and size. Default: MLP 128 wide, 2 blocks (measured against `unet_down` in the
+    /// kstar tests' report: same accuracy curve on shifted chunks at a fraction of the time).
+    pub arch: ClassifierArch,
+    /// Sinusoidal step-embedding width (even, ≥ 4).
+    pub step_embed_dim: usize,
+    /// Optimizer steps. 1500 at batch 256 trains in ≈ 10 s on one core for the default MLP.
+    pub steps: u64,
+    /// Batch size B, even: every batch holds B/2 robot and B/2 human windows (drawn with
+    /// replacement, since robot data is typically 20× smaller).
+    pub batch_size: usize,
+    /// Peak learning rate of Adam (linear warm-up over the first 5 % of steps, then cosine to 0).
+    pub lr: f64,
+    /// Seed of the weights, the batches, k and the noise.
+    pub seed: u64,
+    /// Noise the normalized observation stack with the same k as the chunk. Remedy for the
+    /// DESIGN §5 pitfall (a state that gives the embodiment away makes k* "never" for everyone);
+    /// third-party code of the method does it. On by default.
+    pub noise_state: bool,
+    /// Share of episodes (per embodiment, chosen evenly by episode index) held out of training
+    /// to measure `accuracy_by_k`. 0 disables the curve and trains on everything. In [0, 0.5].
+    pub heldout_share: f64,
+    /// Noise draws M per (window, k) for the held-out accuracy curve.
+    pub eval_draws: usize,
+    /// At most this many held-out windows per embodiment enter the accuracy curve (evenly
+    /// spaced), which bounds its cost at `2 · eval_windows · K · eval_draws` forward rows.
+    pub eval_windows: usize,
+}
+
+impl Default for ClassifierConfig {
+    fn default() -> Self {
+        Self::quick()
+    }
+}
+
+impl ClassifierConfig {
+    /// The quick default: MLP 128 × 2, 1500 steps at batch 256, lr 1e-3.
+    pub fn quick() -> Self {
+        Self {
+            arch: ClassifierArch::Mlp {
+                hidden: 128,
+                blocks: 2,
+            },
+            step_embed_dim: 64,
+            steps: 1500,
+            batch_size: 256,
+            lr: 1e-3,
+            seed: 0,
+            noise_state: true,
+            heldout_share: 0.2,
+            eval_draws: 4,
+            eval_windows: 512,
+        }
+    }
+
+    /// Range checks, naming the field. `horizon` is T_p (the U-Net halves it per level).
+    pub fn validate(&self, horizon: usize) -> Result<()> {
+        let bad = |f: &str, r: String| Err(XdiffError::config(f, r));
+        match &self.arch {
+            ClassifierArch::Mlp { hidden, blocks } => {
+                if *hidden == 0 || *blocks == 0 {
+                    return bad(
+                        "classifier.arch.mlp",
+                        format!("hidden and blocks must be ≥ 1, got {hidden} / {blocks}"),
+                    );
+                }
+            }
+            ClassifierArch::UnetDown { down_dims, kernel } => {
+                if down_dims.is_empty() || down_dims.iter().any(|&d| d == 0 || d % 8 != 0) {
+                    return bad(
+                        "classifier.arch.unet_down.down_dims",
+                        format!("need ≥ 1 level, each a positive multiple of 8, got {down_dims:?}"),
+                    );
+                }
+                let div = 1usize << (down_dims.len() - 1);
+                if !horizon.is_multiple_of(div) {
+                    return bad(
+                        "classifier.arch.unet_down.down_dims",
+                        format!(
+                            "{} levels need T_p divisible by {div}, got T_p = {horizon}",
+                            down_dims.len()
+                        ),
+                    );
+                }
+                if kernel % 2 == 0 {
+                    return bad(
+                        "classifier.arch.unet_down.kernel",
+                        format!("must be odd, got {kernel}"),
+                    );
+                }
+            }
+        }
+        if self.step_embed_dim < 4 || !self.step_embed_dim.is_multiple_of(2) {
+            return bad(
+                "classifier.step_embed_dim",
+                format!("must be even and ≥ 4, got {}", self.step_embed_dim),
+            );
+        }
+        if self.steps == 0 {
+            return bad("classifier.steps", "must be ≥ 1".into());
+        }
+        if self.batch_size < 2 || !self.batch_size.is_multiple_of(2) {
+            return bad(
+                "classifier.batch_size",
+                format!(
+                    "must be even and ≥ 2 (half robot, half human), got {}",
+                    self.batch_size
+                ),
+            );
+        }
+        if !(self.lr > 0.0 && self.lr.is_finite()) {
+            return bad(
+                "classifier.lr",
+                format!("must be positive, got {}", self.lr),
+            );
+        }
+        if !(0.0..=0.5).contains(&self.heldout_share) {
+            return bad(
+                "classifier.heldout_share",
+                format!("must be in [0, 0.5], got {}", self.heldout_share),
+            );
+        }
+        if self.eval_draws == 0 || self.eval_windows == 0 {
+            return bad("classifier.eval_draws/eval_windows", "must be ≥ 1".into());
+        }
+        Ok(())
+    }
+
+    /// LR at `step` (0-based).
+    fn lr_at(&self, step: u64) -> f64 {
+        let warm = (self.steps / 20).max(1);
+        if step < warm {
+            return self.lr * (step + 1) as f64 / warm as f64;
+        }
+        let p = (step - warm) as f64 / (self.steps - warm).max(1) as f64;
+        self.lr * 0.5 * (1.0 + (std::f64::consts::PI * p).cos())
+    }
+}
+
+/// Adam as in the third-party code (β = 0.9/0.999, no weight decay), gradient clip 5.
+const ADAM: StepHyper = StepHyper {
+    lr: 0.0,
+    betas: (0.9, 0.999),
+    eps: 1e-8,
+    weight_decay: 0.0,
+    clip_norm: Some(5.0),
+    ema_decay: 0.0,
+};
+
+/// Summary of one classifier run.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct ClassifierReport {
+    /// Mean BCE over the last 10 % of steps (one batch is too noisy to report alone).
+    pub final_loss: f64,
+    /// BCE per step.
+    pub losses: Vec<f32>,
+    /// Optimizer steps taken.
+    pub steps: u64,
+    /// Training wall time (excludes the accuracy curve).
+    pub train_s: f64,
+    /// `steps / train_s`.
+    pub steps_per_s: f64,
+    /// Wall time of the held-out accuracy curve.
+    pub eval_s: f64,
+    /// `[K]`: balanced accuracy (mean of robot and human recall at P = 0.5) on held-out
+    /// episodes at each k, averaged over `eval_draws` noise draws. Empty if nothing is held out.
+    pub accuracy_by_k: Vec<f64>,
+    /// Trainable parameters.
+    pub params: usize,
+    /// Windows trained on, robot / human.
+    pub train_windows: [usize; 2],
+    /// Held-out windows in the accuracy curve, robot / human.
+    pub heldout_windows: [usize; 2],
+}
+
+// ---------------------------------------------------------------- networks
+
+/// A classifier network: `x: [B, T_p, A]`, `k: [B]`, `cond: [B, C]` → logits `[B]`.
+trait ClsNet: Module + Clone + std::fmt::Debug + Send + Sync + 'static {
+    fn logits(&self, x: Tensor<3>, k: Tensor<1>, cond: Tensor<2>) -> Tensor<1>;
+}
+
+/// `h + W2(FiLM(Mish(LN(W1 h))))`, FiLM as `(1 + scale)·y + bias`.
+#[derive(Module, Debug)]
+struct MlpBlock {
+    l1: Linear,
+    n1: LayerNorm,
+    film: Linear,
+    l2: Linear,
+    hidden: usize,
+}
+
+/// Residual MLP classifier over `[x_k (T_p·A), step emb, obs]`.
+#[derive(Module, Debug)]
+struct MlpCls {
+    step1: Linear,
+    step2: Linear,
+    inp: Linear,
+    blocks: Vec<MlpBlock>,
+    out: Linear,
+    step_dim: usize,
+}
+
+impl MlpCls {
+    fn new(hidden: usize, blocks: usize, dsed: usize, s: &Shape3, d: &Device) -> Self {
+        let cd = dsed + s.cond_dim;
+        let h = hidden;
+        Self {
+            step1: LinearConfig::new(dsed, dsed * 2).init(d),
+            step2: LinearConfig::new(dsed * 2, dsed).init(d),
+            inp: LinearConfig::new(s.chunk_len() + cd, h).init(d),
+            blocks: (0..blocks)
+                .map(|_| MlpBlock {
+                    l1: LinearConfig::new(h, h).init(d),
+                    n1: LayerNormConfig::new(h).init(d),
+                    film: LinearConfig::new(cd, 2 * h).init(d),
+                    l2: LinearConfig::new(h, h).init(d),
+                    hidden: h,
+                })
+                .collect(),
+            out: LinearConfig::new(h, 1).init(d),
+            step_dim: dsed,
+        }
+    }
+}
+
+impl ClsNet for MlpCls {
+    fn logits(&self, x: Tensor<3>, k: Tensor<1>, cond: Tensor<2>) -> Tensor<1> {
+        let [b, t, a] = x.dims();
+        let se = self
+            .step2
+            .forward(mish(self.step1.forward(sinusoidal(k, self.step_dim))));
+        let c = Tensor::cat(vec![se, cond], 1);
+        let mut h = self
+            .inp
+            .forward(Tensor::cat(vec![x.reshape([b, t * a]), c.clone()], 1));
+        for blk in &self.blocks {
+            let y = mish(blk.n1.forward(blk.l1.forward(h.clone())));
+            let e = blk.film.forward(mish(c.clone()));
+            let scale = e.clone().narrow(1, 0, blk.hidden);
+            let bias = e.narrow(1, blk.hidden, blk.hidden);
+            h = h + blk.l2.forward(y.clone() * scale + y + bias);
+        }
+        self.out.forward(mish(h)).reshape([b])
+    }
+}
+
+#[derive(Module, Debug)]
+struct DownLevel {
+    r1: ResBlock,
+    r2: ResBlock,
+    down: Option<Conv1d>,
+}
+
+/// The down half of the ConditionalUnet1D with a pooled linear logit.
+#[derive(Module, Debug)]
+struct UnetDownCls {
+    step1: Linear,
+    step2: Linear,
+    levels: Vec<DownLevel>,
+    head: Linear,
+    step_dim: usize,
+}
+
+impl UnetDownCls {
+    fn new(down_dims: &[usize], kernel: usize, dsed: usize, s: &Shape3, d: &Device) -> Self {
+        let cd = dsed + s.cond_dim;
+        let mut chans = vec![s.action_dim];
+        chans.extend_from_slice(down_dims);
+        let n = down_dims.len();
+        let levels = chans
+            .windows(2)
+            .enumerate()
+            .map(|(i, w)| DownLevel {
+                r1: ResBlock::new(w[0], w[1], cd, kernel, d),
+                r2: ResBlock::new(w[1], w[1], cd, kernel, d),
+                down: (i + 1 < n).then(|| {
+                    Conv1dConfig::new(w[1], w[1], 3)
+                        .with_stride(2)
+                        .with_padding(PaddingConfig1d::Explicit(1, 1))
+                        .init(d)
+                }),
+            })
+            .collect();
+        Self {
+            step1: LinearConfig::new(dsed, dsed * 4).init(d),
+            step2: LinearConfig::new(dsed * 4, dsed).init(d),
+            levels,
+            head: LinearConfig::new(down_dims[n - 1], 1).init(d),
+            step_dim: dsed,
+        }
+    }
+}
+
+impl ClsNet for UnetDownCls {
+    fn logits(&self, x: Tensor<3>, k: Tensor<1>, cond: Tensor<2>) -> Tensor<1> {
+        let b = x.dims()[0];
+        let se = self
+            .step2
+            .forward(mish(self.step1.forward(sinusoidal(k, self.step_dim))));
+        let g = Tensor::cat(vec![se, cond], 1);
+        let mut h = x.swap_dims(1, 2); // [B, A, T]
+        for l in &self.levels {
+            h = l.r1.forward(h, g.clone());
+            h = l.r2.forward(h, g.clone());
+            if let Some(ds) = &l.down {
+                h = ds.forward(h);
+            }
+        }
+        let c = h.dims()[1];
+        let pooled: Tensor<2> = h.mean_dim(2).reshape([b, c]); // [B, C]
+        self.head.forward(pooled).reshape([b])
+    }
+}
+
+/// The trained network, on the inference device.
+#[derive(Clone, Debug)]
+enum Net {
+    Mlp(MlpCls),
+    UnetDown(UnetDownCls),
+}
+
+impl Net {
+    fn logits(&self, x: Tensor<3>, k: Tensor<1>, cond: Tensor<2>) -> Tensor<1> {
+        match self {
+            Self::Mlp(n) => n.logits(x, k, cond),
+            Self::UnetDown(n) => n.logits(x, k, cond),
+        }
+    }
+    fn num_params(&self) -> usize {
+        match self {
+            Self::Mlp(n) => n.num_params(),
+            Self::UnetDown(n) => n.num_params(),
+        }
+    }
+}
+
+// ---------------------------------------------------------------- data
+
+/// The shape contract: T_p, A and C = T_o·S.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Shape3 {
+    /// T_p.
+    pub horizon: usize,
+    /// A.
+    pub action_dim: usize,
+    /// T_o · S.
+    pub cond_dim: usize,
+}
+
+impl Shape3 {
+    /// `T_p · A`.
+    pub fn chunk_len(&self) -> usize {
+        self.horizon * self.action_dim
+    }
+}
+
+/// Windows normalized once: `obs: [N, C]`, `act: [N, T_p·A]`.
+pub(crate) struct Normalized {
+    pub(crate) obs: Vec<f32>,
+    pub(crate) act: Vec<f32>,
+    pub(crate) n: usize,
+}
+
+/// Checks every window against the normalizer and returns the shape. `field` names the input.
+pub(crate) fn window_shape(
+    windows: &[&Window],
+    norm: &ObsActNormalizer,
+    field: &str,
+) -> Result<Shape3> {
+    let (s, a) = (norm.obs.dim(), norm.action.dim());
+    let first = windows
+        .first()
+        .ok_or_else(|| XdiffError::data(field, "no windows"))?;
+    let (c, n) = (first.obs.len(), first.actions.len());
+    if s == 0 || a == 0 || c == 0 || n == 0 || c % s != 0 || n % a != 0 {
+        return Err(XdiffError::data(
+            &format!("{field}[0]"),
+            format!(
+                "obs {c} / actions {n} values are not whole frames of S = {s} / A = {a} (the normalizer's dims)"
+            ),
+        ));
+    }
+    for (i, w) in windows.iter().enumerate() {
+        if w.obs.len() != c || w.actions.len() != n {
+            return Err(XdiffError::data(
+                &format!("{field}[{i}]"),
+                format!(
+                    "obs {} / actions {} values, expected {c} / {n} like window 0",
+                    w.obs.len(),
+                    w.actions.len()
+                ),
+            ));
+        }
+        if let Some(v) = w.obs.iter().chain(&w.actions).find(|v| !v.is_finite()) {
+            return Err(XdiffError::data(
+                &format!("{field}[{i}]"),
+                format!("value {v} is not finite"),
+            ));
+        }
+    }
+    Ok(Shape3 {
+        horizon: n / a,
+        action_dim: a,
+        cond_dim: c,
+    })
+}
+
+pub(crate) fn normalize(windows: &[&Window], norm: &ObsActNormalizer) -> Normalized {
+    let mut obs = Vec::new();
+    let mut act = Vec::new();
+    for w in windows {
+        let (o0, a0) = (obs.len(), act.len());
+        obs.extend_from_slice(&w.obs);
+        act.extend_from_slice(&w.actions);
+        norm.obs.normalize(&mut obs[o0..]);
+        norm.action.normalize(&mut act[a0..]);
+    }
+    Normalized {
+        obs,
+        act,
+        n: windows.len(),
+    }
+}
+
+/// Episodes held out per tag: `n_hold = round(n · share)`, clamped to `[1, n − 1]` when
+/// `share > 0`, spread evenly over the sorted episode indices.
+fn heldout_episodes(windows: &[Window], share: f64) -> Result<BTreeSet<(u32, usize)>> {
+    let mut out = BTreeSet::new();
+    if share == 0.0 {
+        return Ok(out);
+    }
+    for (tag, name) in [(ROBOT_TAG, "robot"), (HUMAN_TAG, "human")] {
+        let eps: Vec<usize> = windows
+            .iter()
+            .filter(|w| w.tag == tag)
+            .map(|w| w.episode)
+            .collect::<BTreeSet<_>>()
+            .into_iter()
+            .collect();
+        let n = eps.len();
+        if n < 2 {
+            return Err(XdiffError::config(
+                "classifier.heldout_share",
+                format!(
+                    "{name} data has {n} episode(s); holding one out for the accuracy curve needs ≥ 2 (or set heldout_share = 0)"
+                ),
+            ));
+        }
+        let hold = ((n as f64 * share).round() as usize).clamp(1, n - 1);
+        for (p, &e) in eps.iter().enumerate() {
+            if (p + 1) * hold / n > p * hold / n {
+                out.insert((tag, e));
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// At most `max` items, evenly spaced, in order.
+fn spread<T: Copy>(v: &[T], max: usize) -> Vec<T> {
+    if v.len() <= max {
+        return v.to_vec();
+    }
+    (0..max).map(|i| v[i * v.len() / max]).collect()
+}
+
+const DOMAIN_STEP: u64 = 0x5844_4946_4301;
+const DOMAIN_EVAL: u64 = 0x5844_4946_4302;
+
+/// A ChaCha8 stream for one (window, k) pair of a P grid: its M draws come from it in order,
+/// so the noise depends only on `(seed, domain, i, k, m)`, never on batching or threads.
+pub(crate) fn pair_stream(seed: u64, domain: u64, i: usize, k: usize) -> ChaCha8Rng {
+    let key = seed
+        ^ domain.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        ^ (i as u64).wrapping_mul(0xD1B5_4A32_D192_ED03);
+    let mut r = ChaCha8Rng::seed_from_u64(key);
+    r.set_stream(k as u64);
+    r
+}
+
+// ---------------------------------------------------------------- the classifier
+
+/// A trained, frozen classifier.
+#[derive(Clone, Debug)]
+pub struct Classifier {
+    cfg: ClassifierConfig,
+    shape: Shape3,
+    schedule: NoiseSchedule,
+    net: Net,
+}
+
+impl Classifier {
+    /// Trains on `windows` (raw units; tag [`ROBOT_TAG`] or [`HUMAN_TAG`]) normalized by `norm`
+    /// and noised by `schedule`, then measures the held-out accuracy curve.
+    pub fn train(
+        cfg: &ClassifierConfig,
+        windows: &[Window],
+        norm: &ObsActNormalizer,
+        schedule: &NoiseSchedule,
+    ) -> Result<(Self, ClassifierReport)> {
+        if let Some((i, w)) = windows
+            .iter()
+            .enumerate()
+            .find(|(_, w)| w.tag != ROBOT_TAG && w.tag != HUMAN_TAG)
+        {
+            return Err(XdiffError::data(
+                &format!("windows[{i}].tag"),
+                format!(
+                    "tag {} is neither robot ({ROBOT_TAG}) nor human ({HUMAN_TAG})",
+                    w.tag
+                ),
+            ));
+        }
+        for (tag, which) in [(ROBOT_TAG, "robot"), (HUMAN_TAG, "human")] {
+            if !windows.iter().any(|w| w.tag == tag) {
+                return Err(XdiffError::MissingEmbodiment {
+                    which,
+                    tag,
+                    field: "windows".into(),
+                });
+            }
+        }
+        let all: Vec<&Window> = windows.iter().collect();
+        let shape = window_shape(&all, norm, "windows")?;
+        cfg.validate(shape.horizon)?;
+        let held = heldout_episodes(windows, cfg.heldout_share)?;
+        let pick = |tag: u32, heldout: bool| -> Vec<&Window> {
+            windows
+                .iter()
+                .filter(|w| w.tag == tag && held.contains(&(w.tag, w.episode)) == heldout)
+                .collect()
+        };
+        let train = [
+            normalize(&pick(ROBOT_TAG, false), norm),
+            normalize(&pick(HUMAN_TAG, false), norm),
+        ];
+        let eval = [
+            spread(&pick(ROBOT_TAG, true), cfg.eval_windows),
+            spread(&pick(HUMAN_TAG, true), cfg.eval_windows),
+        ];
+
+        let dsed = cfg.step_embed_dim;
+        let t0 = Instant::now();
+        let (net, losses) = match &cfg.arch {
+            ClassifierArch::Mlp { hidden, blocks } => {
+                let net = with_seeded_init(cfg.seed, |d| {
+                    init_now(MlpCls::new(*hidden, *blocks, dsed, &shape, d))
+                });
+                let (net, l) = train_net(net, cfg, &train, shape, schedule)?;
+                (Net::Mlp(net), l)
+            }
+            ClassifierArch::UnetDown { down_dims, kernel } => {
+                let net = with_seeded_init(cfg.seed, |d| {
+                    init_now(UnetDownCls::new(down_dims, *kernel, dsed, &shape, d))
+                });
+                let (net, l) = train_net(net, cfg, &train, shape, schedule)?;
+                (Net::UnetDown(net), l)
+            }
+        };
+        let train_s = t0.elapsed().as_secs_f64();
+        let tail = (losses.len() / 10).max(1);
+        let final_loss = losses[losses.len() - tail..]
+            .iter()
+            .map(|&l| l as f64)
+            .sum::<f64>()
+            / tail as f64;
+        let clf = Self {
+            cfg: cfg.clone(),
+            shape,
+            schedule: schedule.clone(),
+            net,
+        };
+        let t1 = Instant::now();
+        let accuracy_by_k = if eval[0].is_empty() || eval[1].is_empty() {
+            Vec::new()
+        } else {
+            clf.balanced_accuracy(&eval, norm)?
+        };
+        let report = ClassifierReport {
+            final_loss,
+            steps: cfg.steps,
+            train_s,
+            steps_per_s: cfg.steps as f64 / train_s.max(1e-9),
+            eval_s: t1.elapsed().as_secs_f64(),
+            accuracy_by_k,
+            params: clf.net.num_params(),
+            train_windows: [train[0].n, train[1].n],
+            heldout_windows: [eval[0].len(), eval[1].len()],
+            losses,
+        };
+        Ok((clf, report))
+    }
+
+    /// The configuration it was trained with.
+    pub fn config(&self) -> &ClassifierConfig {
+        &self.cfg
+    }
+
+    /// T_p, A and C it expects.
+    pub fn shape(&self) -> Shape3 {
+        self.shape
+    }
+
+    /// The schedule it was trained with.
+    pub fn schedule(&self) -> &NoiseSchedule {
+        &self.schedule
+    }
+
+    /// Trainable parameters.
+    pub fn num_params(&self) -> usize {
+        self.net.num_params()
+    }
+
+    /// Batched P(robot): `k: [B]`, `x_k: [B, T_p·A]`, `obs: [B, T_o·S]` (normalized; noised to
+    /// k by the caller if [`ClassifierConfig::noise_state`]) → `[B]`.
+    pub fn p_robot(&self, k: &[u16], x_k: &[f32], obs: &[f32]) -> Result<Vec<f32>> {
+        let b = k.len();
+        let s = self.shape;
+        if x_k.len() != b * s.chunk_len() || obs.len() != b * s.cond_dim {
+            return Err(XdiffError::data(
+                "classifier.p_robot",
+                format!(
+                    "k {b} / x_k {} / obs {} values do not fit B = {b}, T_p·A = {}, C = {}",
+                    x_k.len(),
+                    obs.len(),
+                    s.chunk_len(),
+                    s.cond_dim
+                ),
+            ));
+        }
+        if let Some(&bad) = k.iter().find(|&&v| v as usize >= self.schedule.len()) {
+            return Err(XdiffError::data(
+                "classifier.p_robot.k",
+                format!("step {bad} is outside 0..{}", self.schedule.len()),
+            ));
+        }
+        if b == 0 {
+            return Ok(Vec::new());
+        }
+        let d = infer_device();
+        let kf: Vec<f32> = k.iter().map(|&v| v as f32).collect();
+        let logits = self.net.logits(
+            tensor(x_k, [b, s.horizon, s.action_dim], &d),
+            tensor(&kf, [b], &d),
+            tensor(obs, [b, s.cond_dim], &d),
+        );
+        sigmoid(logits)
+            .into_data()
+            .try_to_vec::<f32>()
+            .map_err(|e| XdiffError::data("classifier.output", format!("{e:?}")))
+    }
+
+    /// P(robot) on a grid: for each window `i` of `data`, each `k` of `ks` and each draw
+    /// `m < draws`, the chunk (and the obs, if `noise_state`) noised to k with noise from
+    /// [`pair_stream`]`(seed, domain, i, k)`. Returns `[N, |ks|, M]`, i-major.
+    ///
+    /// Work is split into fixed groups of `⌈batch / M⌉` (window, k) pairs that rayon runs in
+    /// parallel; the grouping does not depend on the thread count, so neither does the result.
+    pub(crate) fn p_grid(
+        &self,
+        data: &Normalized,
+        ks: &[usize],
+        draws: usize,
+        seed: u64,
+        domain: u64,
+        batch: usize,
+    ) -> Result<Vec<f32>> {
+        let s = self.shape;
+        let (nc, no) = (s.chunk_len(), s.cond_dim);
+        let pairs: Vec<(usize, usize)> = (0..data.n)
+            .flat_map(|i| ks.iter().map(move |&k| (i, k)))
+            .collect();
+        let per = (batch / draws).max(1);
+        let parts: Vec<Result<Vec<f32>>> = pairs
+            .par_chunks(per)
+            .map(|grp| {
+                let rows = grp.len() * draws;
+                let mut kk = Vec::with_capacity(rows);
+                let mut x = Vec::with_capacity(rows * nc);
+                let mut o = Vec::with_capacity(rows * no);
+                for &(i, k) in grp {
+                    let mut rng = pair_stream(seed, domain, i, k);
+                    let ab = self.schedule.alpha_bar[k];
+                    let (s0, s1) = (ab.sqrt(), (1.0 - ab).sqrt());
+                    let a0 = &data.act[i * nc..(i + 1) * nc];
+                    let o0 = &data.obs[i * no..(i + 1) * no];
+                    for _ in 0..draws {
+                        kk.push(k as u16);
+                        x.extend(a0.iter().map(|&v| {
+                            let e: f32 = rng.sample(StandardNormal);
+                            s0 * v + s1 * e
+                        }));
+                        if self.cfg.noise_state {
+                            o.extend(o0.iter().map(|&v| {
+                                let e: f32 = rng.sample(StandardNormal);
+                                s0 * v + s1 * e
+                            }));
+                        } else {
+                            o.extend_from_slice(o0);
+                        }
+                    }
+                }
+                self.p_robot(&kk, &x, &o)
+            })
+            .collect();
+        let mut out = Vec::with_capacity(pairs.len() * draws);
+        for p in parts {
+            out.extend(p?);
+        }
+        Ok(out)
+    }
+
+    /// `[K]` balanced accuracy at threshold 0.5 on `eval = [robot, human]` windows.
+    fn balanced_accuracy(
+        &self,
+        eval: &[Vec<&Window>; 2],
+        norm: &ObsActNormalizer,
+    ) -> Result<Vec<f64>> {
+        let kn = self.schedule.len();
+        let ks: Vec<usize> = (0..kn).collect();
+        let m = self.cfg.eval_draws;
+        let mut recall = [vec![0.0f64; kn], vec![0.0f64; kn]];
+        for (c, ws) in eval.iter().enumerate() {
+            let data = normalize(ws, norm);
+            // Distinct streams per class, so robot window i and human window i get
+            // independent noise.
+            let p = self.p_grid(&data, &ks, m, self.cfg.seed, DOMAIN_EVAL + c as u64, 8192)?;
+            for i in 0..data.n {
+                for k in 0..kn {
+                    let hits = p[(i * kn + k) * m..(i * kn + k + 1) * m]
+                        .iter()
+                        .filter(|&&v| (v >= 0.5) == (c == 0))
+                        .count();
+                    recall[c][k] += hits as f64 / (m * data.n) as f64;
+                }
+            }
+        }
+        Ok((0..kn)
+            .map(|k| 0.5 * (recall[0][k] + recall[1][k]))
+            .collect())
+    }
+}
+
+/// The training loop for one network type. `train = [robot, human]`, normalized.
+fn train_net<N: ClsNet>(
+    mut net: N,
+    cfg: &ClassifierConfig,
+    train: &[Normalized; 2],
+    s: Shape3,
+    schedule: &NoiseSchedule,
+) -> Result<(N, Vec<f32>)> {
+    let b = cfg.batch_size;
+    let half = b / 2;
+    let (nc, no) = (s.chunk_len(), s.cond_dim);
+    let kn = schedule.len();
+    let dev = train_device();
+    let mut adam_m = zeros_like_module(&net);
+    let mut adam_v = zeros_like_module(&net);
+    let mut losses = Vec::with_capacity(cfg.steps as usize);
+    let labels: Vec<f32> = (0..b).map(|j| if j < half { 1.0 } else { 0.0 }).collect();
+    for step in 0..cfg.steps {
+        let mut rng = stream(cfg.seed, DOMAIN_STEP, step);
+        let mut kk = Vec::with_capacity(b);
+        let mut x = Vec::with_capacity(b * nc);
+        let mut o = Vec::with_capacity(b * no);
+        for j in 0..b {
+            let d = &train[usize::from(j >= half)];
+            let i = rng.random_range(0..d.n);
+            let k = rng.random_range(0..kn);
+            let ab = schedule.alpha_bar[k];
+            let (s0, s1) = (ab.sqrt(), (1.0 - ab).sqrt());
+            kk.push(k as f32);
+            for &v in &d.act[i * nc..(i + 1) * nc] {
+                let e: f32 = rng.sample(StandardNormal);
+                x.push(s0 * v + s1 * e);
+            }
+            for &v in &d.obs[i * no..(i + 1) * no] {
+                if cfg.noise_state {
+                    let e: f32 = rng.sample(StandardNormal);
+                    o.push(s0 * v + s1 * e);
+                } else {
+                    o.push(v);
+                }
+            }
+        }
+        let z = net.logits(
+            tensor(&x, [b, s.horizon, s.action_dim], &dev),
+            tensor(&kk, [b], &dev),
+            tensor(&o, [b, no], &dev),
+        );
+        let y = tensor(&labels, [b], &dev);
+        // Stable BCE with logits: max(z, 0) − z·y + log(1 + e^(−|z|)).
+        let loss = (z.clone().clamp_min(0.0) - z.clone() * y + z.abs().neg().exp().log1p()).mean();
+        let loss_val = loss.clone().inner().into_scalar::<f32>();
+        if !loss_val.is_finite() {
+            return Err(XdiffError::NonFinite {
+                step: step + 1,
+                what: "BCE loss".into(),
+                value: loss_val,
+            });
+        }
+        let mut grads = loss.backward();
+        let gn = grad_norm(&net, &grads);
+        if !gn.is_finite() {
+            return Err(XdiffError::NonFinite {
+                step: step + 1,
+                what: "gradient norm".into(),
+                value: gn,
+            });
+        }
+        let hp = StepHyper {
+            lr: cfg.lr_at(step),
+            ..ADAM
+        };
+        net = adamw_apply(net, &mut grads, &mut adam_m, &mut adam_v, step + 1, gn, &hp);
+        losses.push(loss_val);
+    }
+    Ok((net.valid(), losses))
+}

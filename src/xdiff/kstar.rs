@@ -1,0 +1,231 @@
+//! k*: the smallest noise step from which a human chunk passes for a robot one (DESIGN §5 "k*").
+//!
+//! Shapes: [`curves`] returns `[N][K]`, per human window the P(robot) averaged over M noise
+//! draws at every k. [`kstar_from_curve`] turns one curve into `Option<u16>` (None = never
+//! admitted); [`summarize`] turns `[N]` k* values into the DESIGN §7 `kstar` JSON keys.
+//!
+//! τ = 0.5 − ε (ε = 0.05 by default): a calibrated classifier's averaged P(robot) for a truly
+//! human sample approaches 0.5 from below and never crosses it (notes/kstar_threshold.md), so
+//! the paper's literal 0.5 admits only by chance. Curves are kept so that the summaries at
+//! every τ of [`REPORT_TAUS`] cost one pass over them, not another classifier run.
+
+use serde::{Deserialize, Serialize};
+
+use super::classifier::{Classifier, Result, XdiffError, normalize, window_shape};
+use crate::diffusion::{NoiseSchedule, ObsActNormalizer, Window};
+
+/// The thresholds studies report k* at (DESIGN §5).
+pub const REPORT_TAUS: [f32; 3] = [0.5, 0.45, 0.4];
+
+/// Knobs of the k* computation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct KstarConfig {
+    /// ε of τ = 0.5 − ε, in [0, 0.5). 0.05 as in Ambient Diffusion Omni.
+    pub tau_eps: f32,
+    /// Noise draws M averaged per (window, k). 8: the averaged curve's standard error near
+    /// P ≈ 0.5 is then ≲ 0.1 for a classifier whose single-draw outputs spread over [0, 1].
+    pub draws: usize,
+    /// Seed of the noise draws.
+    pub seed: u64,
+    /// Classifier rows per forward call (each a (window, k, draw) triple). 4096 keeps the
+    /// matmuls large enough to be efficient and the buffers a few MB.
+    pub batch: usize,
+}
+
+impl Default for KstarConfig {
+    fn default() -> Self {
+        Self {
+            tau_eps: 0.05,
+            draws: 8,
+            seed: 0,
+            batch: 4096,
+        }
+    }
+}
+
+impl KstarConfig {
+    /// τ = 0.5 − ε.
+    pub fn tau(&self) -> f32 {
+        0.5 - self.tau_eps
+    }
+
+    /// Range checks, naming the field.
+    pub fn validate(&self) -> Result<()> {
+        if !(0.0..0.5).contains(&self.tau_eps) {
+            return Err(XdiffError::config(
+                "kstar.tau_eps",
+                format!("must be in [0, 0.5), got {}", self.tau_eps),
+            ));
+        }
+        if self.draws == 0 || self.batch == 0 {
+            return Err(XdiffError::config(
+                "kstar.draws/batch",
+                format!("must be ≥ 1, got {} / {}", self.draws, self.batch),
+            ));
+        }
+        Ok(())
+    }
+}
+
+const DOMAIN_CURVE: u64 = 0x5844_4946_4b01;
+
+/// `[N][K]`: for each of `human_windows` (raw units) the P(robot) averaged over `cfg.draws`
+/// noise draws at every k. The noise of (window i, k, draw m) depends only on
+/// `(cfg.seed, i, k, m)`, so the result is the same for any batch size or thread count.
+pub fn curves(
+    classifier: &Classifier,
+    human_windows: &[Window],
+    norm: &ObsActNormalizer,
+    schedule: &NoiseSchedule,
+    cfg: &KstarConfig,
+) -> Result<Vec<Vec<f32>>> {
+    let ks: Vec<usize> = (0..schedule.len()).collect();
+    curves_at(classifier, human_windows, norm, schedule, cfg, &ks)
+}
+
+/// Like [`curves`], but only at the steps `ks` (each `< K`): `[N][|ks|]`.
+pub fn curves_at(
+    classifier: &Classifier,
+    human_windows: &[Window],
+    norm: &ObsActNormalizer,
+    schedule: &NoiseSchedule,
+    cfg: &KstarConfig,
+    ks: &[usize],
+) -> Result<Vec<Vec<f32>>> {
+    cfg.validate()?;
+    if schedule != classifier.schedule() {
+        return Err(XdiffError::config(
+            "kstar.schedule",
+            "differs from the schedule the classifier was trained with",
+        ));
+    }
+    if let Some(&k) = ks.iter().find(|&&k| k >= schedule.len()) {
+        return Err(XdiffError::config(
+            "kstar.ks",
+            format!("step {k} is outside 0..{}", schedule.len()),
+        ));
+    }
+    if human_windows.is_empty() {
+        return Ok(Vec::new());
+    }
+    let refs: Vec<&Window> = human_windows.iter().collect();
+    let shape = window_shape(&refs, norm, "human_windows")?;
+    if shape != classifier.shape() {
+        return Err(XdiffError::data(
+            "human_windows",
+            format!(
+                "shape {shape:?} differs from the classifier's {:?}",
+                classifier.shape()
+            ),
+        ));
+    }
+    let data = normalize(&refs, norm);
+    let m = cfg.draws;
+    let p = classifier.p_grid(&data, ks, m, cfg.seed, DOMAIN_CURVE, cfg.batch)?;
+    Ok(p.chunks(ks.len() * m)
+        .map(|row| {
+            row.chunks(m)
+                .map(|d| (d.iter().map(|&v| v as f64).sum::<f64>() / m as f64) as f32)
+                .collect()
+        })
+        .collect())
+}
+
+/// The smallest k from which `curve` stays ≥ `tau` for every larger k; `None` if its last
+/// value is below `tau` (never admitted) or the curve is empty. NaN counts as below.
+pub fn kstar_from_curve(curve: &[f32], tau: f32) -> Option<u16> {
+    match curve.iter().rposition(|&p| !(p >= tau)) {
+        None if curve.is_empty() => None,
+        None => Some(0),
+        Some(last_below) if last_below + 1 < curve.len() => Some((last_below + 1) as u16),
+        Some(_) => None,
+    }
+}
+
+/// k* for every curve at `tau`.
+pub fn kstars(curves: &[Vec<f32>], tau: f32) -> Vec<Option<u16>> {
+    curves.iter().map(|c| kstar_from_curve(c, tau)).collect()
+}
+
+/// Quantiles of k* over the samples that cross; all null if none do.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Quantiles {
+    pub p10: Option<f64>,
+    pub p25: Option<f64>,
+    pub p50: Option<f64>,
+    pub p75: Option<f64>,
+    pub p90: Option<f64>,
+}
+
+/// The k* distribution at one τ (DESIGN §7 keys `kstar`, `never_share`, `admitted_by_k`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct KstarSummary {
+    /// The threshold.
+    pub tau: f32,
+    /// Human samples summarized.
+    pub samples: usize,
+    /// Quantiles (linear interpolation, numpy's default) over samples that cross.
+    pub kstar: Quantiles,
+    /// Share of samples that never cross (never used in training).
+    pub never_share: f64,
+    /// `[K]`: share of all samples admitted at step k, i.e. with k* ≤ k.
+    pub admitted_by_k: Vec<f64>,
+}
+
+/// Linear-interpolated quantile of sorted values (numpy `linear`).
+fn quantile(sorted: &[f64], q: f64) -> Option<f64> {
+    let n = sorted.len();
+    if n == 0 {
+        return None;
+    }
+    let pos = q * (n - 1) as f64;
+    let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
+    Some(sorted[lo] + (sorted[hi] - sorted[lo]) * (pos - lo as f64))
+}
+
+/// Summarizes `kstars` at `tau` over `k_steps` (= K) steps.
+pub fn summarize(kstars: &[Option<u16>], tau: f32, k_steps: usize) -> KstarSummary {
+    let mut crossed: Vec<f64> = kstars.iter().flatten().map(|&k| k as f64).collect();
+    crossed.sort_by(f64::total_cmp);
+    let n = kstars.len();
+    let mut hist = vec![0usize; k_steps];
+    for &k in kstars.iter().flatten() {
+        if (k as usize) < k_steps {
+            hist[k as usize] += 1;
+        }
+    }
+    let mut acc = 0usize;
+    let admitted_by_k = hist
+        .iter()
+        .map(|&h| {
+            acc += h;
+            if n == 0 { 0.0 } else { acc as f64 / n as f64 }
+        })
+        .collect();
+    let q = |p| quantile(&crossed, p);
+    KstarSummary {
+        tau,
+        samples: n,
+        kstar: Quantiles {
+            p10: q(0.10),
+            p25: q(0.25),
+            p50: q(0.50),
+            p75: q(0.75),
+            p90: q(0.90),
+        },
+        never_share: if n == 0 {
+            0.0
+        } else {
+            (n - crossed.len()) as f64 / n as f64
+        },
+        admitted_by_k,
+    }
+}
+
+/// One summary per τ from the same curves (`[N][K]`), e.g. at [`REPORT_TAUS`].
+pub fn summaries(curves: &[Vec<f32>], taus: &[f32]) -> Vec<KstarSummary> {
+    let k_steps = curves.first().map_or(0, Vec::len);
+    taus.iter()
+        .map(|&t| summarize(&kstars(curves, t), t, k_steps))
+        .collect()
+}
