@@ -11,6 +11,9 @@ fn main() {
         kind: SamplerKind::Ddim { steps, eta: 0.0 },
         clip_sample: true,
     });
+    if let Ok(v) = std::env::var("XD_TA") {
+        policy.set_action_steps(v.parse().unwrap()).unwrap();
+    }
     let t = std::time::Instant::now();
     let r = xdiffusion::eval::evaluate(
         task.as_ref(),

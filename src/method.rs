@@ -23,6 +23,8 @@ use crate::diffusion::{
 };
 use crate::eval::ChunkActor;
 use crate::policy_data::from_episode;
+use crate::xdiff::classifier::{Classifier, ClassifierConfig, XdiffError};
+use crate::xdiff::kstar::{self, KstarConfig, KstarSummary};
 
 /// The methods of the study, in the order tables list them.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -106,6 +108,8 @@ pub enum MethodError {
     Saved { path: String, problem: String },
     #[error(transparent)]
     Diffusion(#[from] DiffusionError),
+    #[error(transparent)]
+    Xdiff(#[from] XdiffError),
 }
 
 pub type Result<T> = std::result::Result<T, MethodError>;
@@ -118,15 +122,95 @@ pub struct MethodConfig {
     /// Demo-diffusion: share of the reverse steps run by the human-data policy (0.6: the
     /// high-noise 60 %).
     pub demo_switch: f64,
+    /// X-diffusion: the noise-level classifier.
+    pub classifier: ClassifierConfig,
+    /// X-diffusion: k\* (τ = 0.5 − ε, noise draws per step).
+    pub kstar: KstarConfig,
+    /// X-diffusion: further thresholds at which k\* is summarized (not trained on).
+    pub report_taus: Vec<f32>,
 }
 
 impl MethodConfig {
     pub fn new(train: TrainConfig) -> Self {
+        let seed = train.seed;
         Self {
             train,
             demo_switch: 0.6,
+            classifier: ClassifierConfig {
+                seed,
+                ..ClassifierConfig::quick()
+            },
+            kstar: KstarConfig {
+                seed,
+                ..KstarConfig::default()
+            },
+            report_taus: vec![0.5, 0.45, 0.4],
         }
     }
+}
+
+/// What x-diffusion measured before training its policy.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct KstarReport {
+    /// The k\* distribution at the training threshold.
+    pub summary: KstarSummary,
+    /// The same at each of [`MethodConfig::report_taus`].
+    pub by_tau: Vec<KstarSummary>,
+    /// `[K]`: the classifier's balanced held-out accuracy at each k.
+    pub accuracy_by_k: Vec<f64>,
+    /// k\* per human window, in window order (`None`: never crosses τ).
+    pub kstar: Vec<Option<u16>>,
+    pub classifier_s: f64,
+    pub kstar_s: f64,
+}
+
+/// X-diffusion's k\* for a dataset, exactly as [`train`] computes it (same windows and
+/// normalizer), without training the policy. Also returns the human windows' episode index
+/// and frame, so that k\* can be stored with the episodes.
+pub fn kstar_for(
+    robot: &[&Episode],
+    human: &[&Episode],
+    cfg: &MethodConfig,
+) -> Result<(KstarReport, Vec<(usize, usize)>)> {
+    for (eps, embodiment) in [(robot, "robot"), (human, "human")] {
+        if eps.is_empty() {
+            return Err(MethodError::NoEpisodes {
+                method: Method::XDiffusion,
+                embodiment,
+            });
+        }
+    }
+    let rw = windows_of(&cfg.train, robot)?;
+    let hw = windows_of(&cfg.train, human)?;
+    let all: Vec<Window> = rw.iter().chain(&hw).cloned().collect();
+    let norm = cfg.train.fit_normalizer(&all)?;
+    let r = compute_kstar(cfg, &rw, &hw, &norm)?;
+    Ok((r, hw.iter().map(|w| (w.episode, w.current)).collect()))
+}
+
+/// Trains the classifier on robot + human windows and returns k\* per human window.
+pub fn compute_kstar(
+    cfg: &MethodConfig,
+    robot: &[Window],
+    human: &[Window],
+    norm: &ObsActNormalizer,
+) -> Result<KstarReport> {
+    let schedule = diffusion::NoiseSchedule::new(cfg.train.schedule, diffusion::K)?;
+    let both: Vec<Window> = robot.iter().chain(human).cloned().collect();
+    let t0 = Instant::now();
+    let (clf, crep) = Classifier::train(&cfg.classifier, &both, norm, &schedule)?;
+    let classifier_s = t0.elapsed().as_secs_f64();
+    let t1 = Instant::now();
+    let curves = kstar::curves(&clf, human, norm, &schedule, &cfg.kstar)?;
+    let ks = kstar::kstars(&curves, cfg.kstar.tau());
+    Ok(KstarReport {
+        summary: kstar::summarize(&ks, cfg.kstar.tau(), diffusion::K),
+        by_tau: kstar::summaries(&curves, &cfg.report_taus),
+        accuracy_by_k: crep.accuracy_by_k,
+        kstar: ks,
+        classifier_s,
+        kstar_s: t1.elapsed().as_secs_f64(),
+    })
 }
 
 /// What a method's training did, for logs and study results.
@@ -145,6 +229,8 @@ pub struct MethodReport {
     pub final_loss: f32,
     pub train_steps: u64,
     pub train_s: f64,
+    /// X-diffusion only.
+    pub kstar: Option<KstarReport>,
 }
 
 /// A trained method, ready for rollouts.
@@ -242,19 +328,16 @@ pub fn split(episodes: &[Episode]) -> (Vec<&Episode>, Vec<&Episode>) {
         .partition(|e| e.meta.embodiment == Embodiment::Robot)
 }
 
-/// The per-human-window gate of a method: `Some(k_min)` or `None` (never counted).
-pub type HumanGate<'a> = &'a dyn Fn(&[Window], &ObsActNormalizer) -> Result<Vec<Option<u16>>>;
-
-/// Trains `method` on `robot` and `human` episodes. `gate` supplies the human gates of
-/// x-diffusion (k\* per human window; see `xdiff`); the other methods ignore it. When `out` is
-/// given, the weights, their configs and [`METHOD_FILE`] are written there atomically.
+/// Trains `method` on `robot` and `human` episodes. X-diffusion first trains its classifier
+/// and computes k\* (or takes `kstar`, k\* per human window, precomputed). When `out` is given,
+/// the weights, their configs and [`METHOD_FILE`] are written there atomically.
 #[allow(clippy::too_many_arguments)]
 pub fn train(
     method: Method,
     robot: &[&Episode],
     human: &[&Episode],
     cfg: &MethodConfig,
-    gate: Option<HumanGate<'_>>,
+    kstar: Option<Vec<Option<u16>>>,
     task: &str,
     gap: f32,
     out: Option<&Path>,
@@ -299,10 +382,22 @@ pub fn train(
     let all: Vec<Window> = rw.iter().chain(&hw).cloned().collect();
     let norm = tc.fit_normalizer(&all)?;
     let k = diffusion::K as u16;
+    let mut kreport = None;
     let human_gate: Vec<Option<u16>> = match method {
-        Method::XDiffusion => match gate {
-            Some(g) => g(&hw, &norm)?,
-            None => return Err(MethodError::NotImplemented(method)),
+        Method::XDiffusion => match kstar {
+            Some(g) if g.len() == hw.len() => g,
+            Some(g) => {
+                return Err(MethodError::Diffusion(DiffusionError::data(
+                    "kstar",
+                    format!("{} values for {} human windows", g.len(), hw.len()),
+                )));
+            }
+            None => {
+                let r = compute_kstar(cfg, &rw, &hw, &norm)?;
+                let g = r.kstar.clone();
+                kreport = Some(r);
+                g
+            }
         },
         _ => vec![Some(0); hw.len()],
     };
@@ -322,6 +417,7 @@ pub fn train(
                 .sum::<f64>()
                 / hw.len() as f64
         },
+        kstar: kreport,
         ..Default::default()
     };
     let fit = |set: TrainSet, dir: Option<&Path>, report: &mut MethodReport| -> Result<Policy> {

@@ -637,6 +637,7 @@ fn overfits_one_trajectory() {
         warmup_steps: 100,
         seed: 1,
         checkpoint_every: 0,
+        action_frame: ActionFrame::Absolute,
         ..TrainConfig::quick()
     };
     let mut t = Trainer::new(c, &set, norm).unwrap();

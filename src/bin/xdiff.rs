@@ -68,6 +68,28 @@ enum Command {
     },
     /// Train one method on freshly generated demos (or given datasets) and save it to --out.
     Train(TrainArgs),
+    /// Train the X-Diffusion classifier and print the k* distribution of the human demos.
+    Kstar {
+        #[arg(long)]
+        task: String,
+        #[arg(long, default_value_t = 0.5)]
+        gap: f32,
+        #[arg(long, default_value_t = 5)]
+        robot_demos: usize,
+        #[arg(long, default_value_t = 100)]
+        human_demos: usize,
+        /// ε of the threshold τ = 0.5 − ε.
+        #[arg(long, default_value_t = 0.05)]
+        tau_eps: f32,
+        /// Noise draws averaged per step.
+        #[arg(long, default_value_t = 8)]
+        draws: usize,
+        /// Also write the human demos, with k* per window in their labels, to this MCAP file.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
     /// Roll a trained method out on the Panda: success rate with a Wilson 95% interval.
     Eval {
         /// A directory written by `xdiff train`.
@@ -223,6 +245,24 @@ fn run(cli: Cli) -> Result<i32> {
         }
         Command::Replay { file, json } => replay_cmd(&file, json),
         Command::Train(args) => train_cmd(args, cli.seed),
+        Command::Kstar {
+            task,
+            gap,
+            robot_demos,
+            human_demos,
+            tau_eps,
+            draws,
+            out,
+            json,
+        } => kstar_cmd(
+            &task,
+            gap,
+            (robot_demos, human_demos),
+            (tau_eps, draws),
+            cli.seed,
+            out.as_deref(),
+            json,
+        ),
         Command::Eval {
             dir,
             rollouts,
@@ -446,6 +486,96 @@ fn train_cmd(a: TrainArgs, seed: u64) -> Result<i32> {
             report.train_s,
             report.final_loss,
             a.out.display()
+        );
+    }
+    Ok(0)
+}
+
+fn kstar_cmd(
+    task: &str,
+    gap: f32,
+    (robot_demos, human_demos): (usize, usize),
+    (tau_eps, draws): (f32, usize),
+    seed: u64,
+    out: Option<&std::path::Path>,
+    json: bool,
+) -> Result<i32> {
+    use xdiffusion::diffusion::TrainConfig;
+    use xdiffusion::method::{self, MethodConfig};
+    let t = task::by_name(task)?;
+    let spec = xdiffusion::generate::DemoSpec {
+        task: task.into(),
+        gap_level: gap,
+        robot: robot_demos,
+        human: human_demos,
+        seed,
+        replay: false,
+    };
+    let (robot, mut human) =
+        xdiffusion::generate::demos(t.as_ref(), Arc::new(PandaModel::embedded()), &spec, !json)?;
+    let mut cfg = MethodConfig::new(TrainConfig {
+        seed,
+        ..TrainConfig::quick()
+    });
+    cfg.kstar.tau_eps = tau_eps;
+    cfg.kstar.draws = draws;
+    let (r, at) = method::kstar_for(
+        &robot.episodes.iter().collect::<Vec<_>>(),
+        &human.episodes.iter().collect::<Vec<_>>(),
+        &cfg,
+    )?;
+    if let Some(path) = out {
+        for ep in &mut human.episodes {
+            ep.meta.kstar = Some(Vec::new());
+        }
+        for (&(e, _), k) in at.iter().zip(&r.kstar) {
+            if let Some(v) = human.episodes[e].meta.kstar.as_mut() {
+                v.push(*k);
+            }
+        }
+        write_dataset(path, &human).with_context(|| format!("writing {}", path.display()))?;
+    }
+    let s = &r.summary;
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({
+                "task": task, "gap": gap, "tau": s.tau, "samples": s.samples,
+                "kstar": s.kstar, "never_share": s.never_share,
+                "admitted_by_k": s.admitted_by_k, "accuracy_by_k": r.accuracy_by_k,
+                "by_tau": r.by_tau, "classifier_s": r.classifier_s, "kstar_s": r.kstar_s,
+            })
+        );
+    } else {
+        let q = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.0}"));
+        println!(
+            "{task} g = {gap}: k* over {} human windows at τ = {:.2}: p10 {} p25 {} median {} p75 {} p90 {}; never {:.0}%",
+            s.samples,
+            s.tau,
+            q(s.kstar.p10),
+            q(s.kstar.p25),
+            q(s.kstar.p50),
+            q(s.kstar.p75),
+            q(s.kstar.p90),
+            100.0 * s.never_share
+        );
+        for b in &r.by_tau {
+            println!(
+                "  τ = {:.2}: median {} never {:.0}%",
+                b.tau,
+                q(b.kstar.p50),
+                100.0 * b.never_share
+            );
+        }
+        let acc = |k: usize| r.accuracy_by_k.get(k).copied().unwrap_or(f64::NAN);
+        println!(
+            "  classifier held-out accuracy: k=0 {:.2}, k=25 {:.2}, k=50 {:.2}, k=99 {:.2} ({:.1} s; k* {:.1} s)",
+            acc(0),
+            acc(25),
+            acc(50),
+            acc(99),
+            r.classifier_s,
+            r.kstar_s
         );
     }
     Ok(0)

@@ -107,6 +107,15 @@ impl Policy {
         self.sampler
     }
 
+    /// Executes `t_a` actions per chunk instead of the trained T_a (re-plans more or less often;
+    /// the network is unchanged). Errors if the executed actions would leave the chunk.
+    pub fn set_action_steps(&mut self, t_a: usize) -> Result<()> {
+        let h = Horizons { t_a, ..self.horizons };
+        h.validate()?;
+        self.horizons = h;
+        Ok(())
+    }
+
     /// Switches sampler (e.g. DDPM for comparison); validated on the next call.
     pub fn set_sampler(&mut self, cfg: SamplerConfig) {
         self.sampler = cfg;

@@ -121,10 +121,15 @@ impl TrainConfig {
             horizons: Horizons::default(),
             action_frame: ActionFrame::default(),
             identity_dims: rot6_dims(),
-            prediction: Prediction::default(),
+            // Measured on push-plate, 50 robot demos, MLP 256×3, 3000 steps (README, "What
+            // makes the policy learn"): ε-prediction 1–12 %, x̂₀-prediction 78 %.
+            prediction: Prediction::Sample,
             steps: 3000,
-            batch_size: 128,
-            lr: 1e-4,
+            // 64 learns as much per step as 128 here (78 % both) at half the cost.
+            batch_size: 64,
+            // 1e-4 (Chi et al., for a U-Net trained 100× longer) leaves the quick MLP far
+            // from fitting one episode in 3000 steps; 1e-3 fits it.
+            lr: 1e-3,
             betas: (0.95, 0.999),
             adam_eps: 1e-8,
             weight_decay: 1e-6,
@@ -142,6 +147,8 @@ impl TrainConfig {
             Profile::Paper => Self {
                 net: DenoiserConfig::Unet(UnetConfig::default()),
                 steps: 20_000,
+                batch_size: 128,
+                lr: 1e-4,
                 warmup_steps: 500,
                 checkpoint_every: 2000,
                 ..base
