@@ -1,0 +1,219 @@
+//! The content-hash cache a cell runner stores expensive intermediate bytes in (datasets,
+//! classifiers, k* tables), so that the methods of one (task, gap, seed) share them and a
+//! rerun reuses them.
+//!
+//! An entry is `OUT/cache/<kind>-<hash>.bin`, where the hash is FNV-1a/128 of the crate
+//! version, the kind, and the key's canonical JSON (object keys sorted). Entries are written
+//! atomically. Within a process each key has a lock, so parallel cells compute an entry once;
+//! two processes (shards on a shared disk) may both compute it, and the last rename wins with
+//! the same bytes, because a cell is a pure function of its inputs.
+
+use super::StudyError;
+use crate::fsutil::write_atomic;
+use indicatif::ProgressBar;
+use serde::Serialize;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+
+const FNV128_OFFSET: u128 = 0x6c62272e07bb014262b821756295c58d;
+const FNV128_PRIME: u128 = 0x0000000001000000000000000000013B;
+
+/// FNV-1a, 128 bits: stable across platforms and releases (unlike `std`'s hasher).
+pub fn fnv1a128(bytes: &[u8]) -> u128 {
+    let mut h = FNV128_OFFSET;
+    for &b in bytes {
+        h ^= b as u128;
+        h = h.wrapping_mul(FNV128_PRIME);
+    }
+    h
+}
+
+/// JSON with object keys sorted and no whitespace: the same value always gives the same text,
+/// whatever the map order of the type it came from.
+pub fn canonical_json(v: &serde_json::Value) -> String {
+    let mut out = String::new();
+    write_canonical(v, &mut out);
+    out
+}
+
+fn write_canonical(v: &serde_json::Value, out: &mut String) {
+    use serde_json::Value;
+    match v {
+        Value::Object(m) => {
+            let mut keys: Vec<&String> = m.keys().collect();
+            keys.sort();
+            out.push('{');
+            for (i, k) in keys.iter().enumerate() {
+                if i > 0 {
+                    out.push(',');
+                }
+                out.push_str(&Value::String((*k).clone()).to_string());
+                out.push(':');
+                write_canonical(&m[*k], out);
+            }
+            out.push('}');
+        }
+        Value::Array(a) => {
+            out.push('[');
+            for (i, x) in a.iter().enumerate() {
+                if i > 0 {
+                    out.push(',');
+                }
+                write_canonical(x, out);
+            }
+            out.push(']');
+        }
+        other => out.push_str(&other.to_string()),
+    }
+}
+
+/// The 32-hex-digit content hash of `key` under `kind`, salted with the crate version (a new
+/// release may compute different bytes from the same key).
+pub fn content_hash(key: &impl Serialize, kind: &str) -> Result<String, StudyError> {
+    let v = serde_json::to_value(key).map_err(|e| {
+        StudyError::Runner(format!(
+            "cache key of kind {kind:?} does not serialize to JSON: {e}"
+        ))
+    })?;
+    let text = format!(
+        "xdiffusion {}\0{kind}\0{}",
+        env!("CARGO_PKG_VERSION"),
+        canonical_json(&v)
+    );
+    Ok(format!("{:032x}", fnv1a128(text.as_bytes())))
+}
+
+/// How often the cache computed and reused entries (in this process).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct CacheStats {
+    pub computed: usize,
+    pub reused: usize,
+}
+
+/// The cache of one study output directory.
+#[derive(Debug)]
+pub struct Cache {
+    dir: PathBuf,
+    locks: Mutex<HashMap<String, Arc<Mutex<()>>>>,
+    computed: AtomicUsize,
+    reused: AtomicUsize,
+}
+
+impl Cache {
+    /// A cache in `dir` (created on first store).
+    pub fn new(dir: impl Into<PathBuf>) -> Self {
+        Self {
+            dir: dir.into(),
+            locks: Mutex::new(HashMap::new()),
+            computed: AtomicUsize::new(0),
+            reused: AtomicUsize::new(0),
+        }
+    }
+
+    /// The directory entries live in.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// Counters since this cache was opened.
+    pub fn stats(&self) -> CacheStats {
+        CacheStats {
+            computed: self.computed.load(Ordering::Relaxed),
+            reused: self.reused.load(Ordering::Relaxed),
+        }
+    }
+
+    /// The bytes stored for `(kind, key)`, computing them with `make` if absent.
+    pub fn get_or_make(
+        &self,
+        key: &impl Serialize,
+        kind: &str,
+        make: impl FnOnce() -> Result<Vec<u8>, StudyError>,
+    ) -> Result<Vec<u8>, StudyError> {
+        if kind.is_empty()
+            || !kind
+                .bytes()
+                .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'-' || b == b'_')
+        {
+            return Err(StudyError::Runner(format!(
+                "cache kind {kind:?} must be non-empty and use only a-z, 0-9, '-' and '_'"
+            )));
+        }
+        let name = format!("{kind}-{}.bin", content_hash(key, kind)?);
+        let path = self.dir.join(&name);
+        let lock = {
+            let mut locks = self.locks.lock().unwrap_or_else(|p| p.into_inner());
+            locks.entry(name).or_default().clone()
+        };
+        let _held = lock.lock().unwrap_or_else(|p| p.into_inner());
+        match std::fs::read(&path) {
+            Ok(bytes) => {
+                self.reused.fetch_add(1, Ordering::Relaxed);
+                return Ok(bytes);
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => {
+                return Err(StudyError::Io {
+                    path,
+                    op: "read",
+                    message: e.to_string(),
+                });
+            }
+        }
+        let bytes = make()?;
+        std::fs::create_dir_all(&self.dir).map_err(|e| StudyError::Io {
+            path: self.dir.clone(),
+            op: "create directory",
+            message: e.to_string(),
+        })?;
+        write_atomic(&path, &bytes)?;
+        self.computed.fetch_add(1, Ordering::Relaxed);
+        Ok(bytes)
+    }
+}
+
+/// What a runner gets besides the cell and the config: the cache and its progress bar.
+pub struct CellContext<'a> {
+    cache: &'a Cache,
+    progress: ProgressBar,
+    id: String,
+}
+
+impl<'a> CellContext<'a> {
+    /// A context over `cache`; `progress` is the cell's bar (hidden in tests).
+    pub fn new(cache: &'a Cache, progress: ProgressBar, id: impl Into<String>) -> Self {
+        Self {
+            cache,
+            progress,
+            id: id.into(),
+        }
+    }
+
+    /// Bytes for `key` of `kind` (e.g. `"robot-demos"`), computed once by `make` and stored
+    /// under `OUT/cache/<kind>-<hash>.bin`. The key must hold everything the bytes depend on.
+    pub fn cached(
+        &self,
+        key: &impl Serialize,
+        kind: &str,
+        make: impl FnOnce() -> Result<Vec<u8>, StudyError>,
+    ) -> Result<Vec<u8>, StudyError> {
+        self.cache.get_or_make(key, kind, make)
+    }
+
+    /// The cell's progress bar: set a message per stage, or a length and position.
+    pub fn progress(&self) -> &ProgressBar {
+        &self.progress
+    }
+
+    /// Shows `stage` ("generating human demos", "training naive", ...) on the cell's bar.
+    pub fn stage(&self, stage: impl Into<String>) {
+        self.progress.set_message(stage.into());
+    }
+
+    /// The cell id (`push-plate_g0.5_naive_s0`).
+    pub fn cell_id(&self) -> &str {
+        &self.id
+    }
+}

@@ -1,0 +1,399 @@
+//! The study configuration: the grid (tasks × gaps × methods × seeds) and every knob a cell
+//! uses. Profiles are TOML files embedded in the binary (`studies/quick.toml`,
+//! `studies/paper.toml`); a user copies one, edits it and passes it with `--config FILE`.
+//!
+//! Validation names the file and the dotted field (`train.lr`), so a typo in a 40-line file
+//! is found at once.
+
+use super::StudyError;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Method names, in the order of DESIGN §5's table (the order of report columns).
+pub const METHODS: [&str; 7] = [
+    "robot-only",
+    "naive",
+    "filtered",
+    "demo-diffusion",
+    "point-policy",
+    "motion-tracks",
+    "x-diffusion",
+];
+
+/// Training seeds stay below this (test seeds start here, DESIGN §6).
+pub const SEED_LIMIT: u64 = crate::eval::FIRST_TEST_SEED;
+
+const QUICK: &str = include_str!("../../studies/quick.toml");
+const PAPER: &str = include_str!("../../studies/paper.toml");
+
+/// A whole study. Field docs give units and ranges; the embedded profiles say why.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StudyConfig {
+    /// Profile name, recorded in the outputs.
+    pub name: String,
+    /// Task names (`task::NAMES`), in table order.
+    pub tasks: Vec<String>,
+    /// Gap levels g ∈ [0, 1].
+    pub gaps: Vec<f32>,
+    /// Method names (`METHODS`), in table order.
+    pub methods: Vec<String>,
+    /// Training seeds per (task, gap, method): `base_seed .. base_seed + seeds`.
+    pub seeds: u64,
+    /// First training seed.
+    #[serde(default)]
+    pub base_seed: u64,
+    pub data: DataConfig,
+    pub train: TrainKnobs,
+    pub classifier: ClassifierConfig,
+    pub kstar: KstarConfig,
+    pub eval: EvalConfig,
+    pub run: RunConfig,
+    #[serde(default)]
+    pub report: ReportConfig,
+}
+
+/// Demonstrations per cell.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DataConfig {
+    /// Robot demos (≥ 1; the paper uses 5).
+    pub robot_demos: usize,
+    /// Human demos (≥ 0; the paper uses 100).
+    pub human_demos: usize,
+}
+
+/// The denoiser network of the policy.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DenoiserKind {
+    /// Residual MLP with FiLM: a few ms per step.
+    Mlp,
+    /// ConditionalUnet1D: hundreds of ms per step on CPU.
+    Unet,
+}
+
+/// Policy training knobs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainKnobs {
+    /// Trainer profile (`quick` | `paper`) the other knobs refine.
+    pub profile: String,
+    /// Optimizer steps (≥ 1).
+    pub steps: u64,
+    /// Network kind.
+    pub denoiser: DenoiserKind,
+    /// MLP width, or the U-Net's first-level channels (≥ 1).
+    pub hidden: usize,
+    /// Peak learning rate (> 0).
+    pub lr: f64,
+    /// Batch size (≥ 1).
+    pub batch_size: usize,
+}
+
+/// The embodiment classifier.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClassifierConfig {
+    /// Optimizer steps (≥ 1).
+    pub steps: u64,
+    /// Noise draws averaged per k (≥ 1).
+    pub draws: usize,
+}
+
+/// The k* threshold.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct KstarConfig {
+    /// ε in τ = 0.5 − ε, in [0, 0.5).
+    pub tau_eps: f64,
+    /// Thresholds of the sensitivity table, each in (0, 1).
+    pub taus: Vec<f64>,
+}
+
+impl KstarConfig {
+    /// The threshold the method trains with.
+    pub fn tau(&self) -> f64 {
+        0.5 - self.tau_eps
+    }
+}
+
+/// Evaluation on the Panda.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EvalConfig {
+    /// Test rollouts per cell (≥ 1).
+    pub rollouts: usize,
+    /// DDIM steps (1..=100).
+    pub ddim_steps: usize,
+}
+
+/// How the harness runs; never changes results.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// Cells in flight at once (≥ 1).
+    pub parallel_cells: usize,
+}
+
+/// What the report shows; never changes cell results.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReportConfig {
+    /// Gap of the paper-style table (the nearest grid gap is used).
+    pub table_gap: f32,
+}
+
+impl Default for ReportConfig {
+    fn default() -> Self {
+        Self { table_gap: 0.5 }
+    }
+}
+
+/// Command-line overrides of the grid (`--tasks`, `--gaps`, `--methods`, `--seeds`, `--seed`).
+#[derive(Clone, Debug, Default)]
+pub struct GridOverrides {
+    pub tasks: Option<Vec<String>>,
+    pub gaps: Option<Vec<f32>>,
+    pub methods: Option<Vec<String>>,
+    pub seeds: Option<u64>,
+    pub base_seed: Option<u64>,
+}
+
+fn invalid(file: &str, field: &str, problem: impl Into<String>) -> StudyError {
+    StudyError::Invalid {
+        file: file.to_string(),
+        field: field.to_string(),
+        problem: problem.into(),
+    }
+}
+
+impl StudyConfig {
+    /// The quick profile (`studies/quick.toml`).
+    pub fn quick() -> Self {
+        Self::from_toml(QUICK, "studies/quick.toml (embedded)").expect("embedded profile is valid")
+    }
+
+    /// The paper profile (`studies/paper.toml`).
+    pub fn paper() -> Self {
+        Self::from_toml(PAPER, "studies/paper.toml (embedded)").expect("embedded profile is valid")
+    }
+
+    /// The TOML text of an embedded profile, for users to copy.
+    pub fn embedded_text(profile: &str) -> Option<&'static str> {
+        match profile {
+            "quick" => Some(QUICK),
+            "paper" => Some(PAPER),
+            _ => None,
+        }
+    }
+
+    /// Parses and validates TOML; `file` names the source in errors.
+    pub fn from_toml(text: &str, file: &str) -> Result<Self, StudyError> {
+        let cfg: Self = toml::from_str(text).map_err(|e| StudyError::Parse {
+            file: file.to_string(),
+            message: e.to_string(),
+        })?;
+        cfg.validate(file)?;
+        Ok(cfg)
+    }
+
+    /// Loads a user's config file.
+    pub fn load(path: &Path) -> Result<Self, StudyError> {
+        let text = std::fs::read_to_string(path).map_err(|e| StudyError::Io {
+            path: path.to_path_buf(),
+            op: "read",
+            message: e.to_string(),
+        })?;
+        Self::from_toml(&text, &path.display().to_string())
+    }
+
+    /// The resolved configuration as TOML (what `config.toml` holds, loadable again).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a study config always serializes")
+    }
+
+    /// Applies command-line overrides and validates the result; errors name the flag.
+    pub fn with_overrides(mut self, o: &GridOverrides) -> Result<Self, StudyError> {
+        if let Some(t) = &o.tasks {
+            self.tasks = t.clone();
+        }
+        if let Some(g) = &o.gaps {
+            self.gaps = g.clone();
+        }
+        if let Some(m) = &o.methods {
+            self.methods = m.clone();
+        }
+        if let Some(s) = o.seeds {
+            self.seeds = s;
+        }
+        if let Some(s) = o.base_seed {
+            self.base_seed = s;
+        }
+        self.validate("command line (--tasks/--gaps/--methods/--seeds/--seed)")?;
+        Ok(self)
+    }
+
+    /// Range and name checks; `file` names the source in errors.
+    pub fn validate(&self, file: &str) -> Result<(), StudyError> {
+        let bad = |field: &str, problem: String| Err(invalid(file, field, problem));
+        if self.name.trim().is_empty() {
+            return bad("name", "must not be empty".into());
+        }
+        check_names(file, "tasks", &self.tasks, &crate::task::NAMES)?;
+        check_names(file, "methods", &self.methods, &METHODS)?;
+        if self.gaps.is_empty() {
+            return bad("gaps", "must list at least one gap level".into());
+        }
+        for (i, g) in self.gaps.iter().enumerate() {
+            if !(0.0..=1.0).contains(g) {
+                return bad(&format!("gaps[{i}]"), format!("must be in [0, 1], got {g}"));
+            }
+            if self.gaps[..i].contains(g) {
+                return bad(&format!("gaps[{i}]"), format!("{g} is listed twice"));
+            }
+        }
+        if self.seeds == 0 {
+            return bad("seeds", "must be ≥ 1".into());
+        }
+        if self
+            .base_seed
+            .checked_add(self.seeds)
+            .is_none_or(|e| e > SEED_LIMIT)
+        {
+            return bad(
+                "base_seed",
+                format!(
+                    "training seeds {}..{} must stay below {SEED_LIMIT} (the test seeds)",
+                    self.base_seed,
+                    self.base_seed.saturating_add(self.seeds)
+                ),
+            );
+        }
+        if self.data.robot_demos == 0 {
+            return bad("data.robot_demos", "must be ≥ 1".into());
+        }
+        if !["quick", "paper"].contains(&self.train.profile.as_str()) {
+            return bad(
+                "train.profile",
+                format!("must be quick or paper, got {:?}", self.train.profile),
+            );
+        }
+        if self.train.steps == 0 {
+            return bad("train.steps", "must be ≥ 1".into());
+        }
+        if self.train.hidden == 0 {
+            return bad("train.hidden", "must be ≥ 1".into());
+        }
+        if !(self.train.lr > 0.0 && self.train.lr.is_finite()) {
+            return bad(
+                "train.lr",
+                format!("must be a positive number, got {}", self.train.lr),
+            );
+        }
+        if self.train.batch_size == 0 {
+            return bad("train.batch_size", "must be ≥ 1".into());
+        }
+        if self.classifier.steps == 0 {
+            return bad("classifier.steps", "must be ≥ 1".into());
+        }
+        if self.classifier.draws == 0 {
+            return bad("classifier.draws", "must be ≥ 1".into());
+        }
+        if !(0.0..0.5).contains(&self.kstar.tau_eps) {
+            return bad(
+                "kstar.tau_eps",
+                format!("must be in [0, 0.5), got {}", self.kstar.tau_eps),
+            );
+        }
+        if self.kstar.taus.is_empty() {
+            return bad("kstar.taus", "must list at least one threshold".into());
+        }
+        for (i, t) in self.kstar.taus.iter().enumerate() {
+            if !(*t > 0.0 && *t < 1.0) {
+                return bad(
+                    &format!("kstar.taus[{i}]"),
+                    format!("must be in (0, 1), got {t}"),
+                );
+            }
+        }
+        if self.eval.rollouts == 0 {
+            return bad("eval.rollouts", "must be ≥ 1".into());
+        }
+        if !(1..=100).contains(&self.eval.ddim_steps) {
+            return bad(
+                "eval.ddim_steps",
+                format!("must be in 1..=100 (K), got {}", self.eval.ddim_steps),
+            );
+        }
+        if self.run.parallel_cells == 0 {
+            return bad("run.parallel_cells", "must be ≥ 1".into());
+        }
+        if !(0.0..=1.0).contains(&self.report.table_gap) {
+            return bad(
+                "report.table_gap",
+                format!("must be in [0, 1], got {}", self.report.table_gap),
+            );
+        }
+        Ok(())
+    }
+
+    /// The gap the paper-style table uses: `report.table_gap`, or the nearest grid gap.
+    pub fn table_gap(&self) -> f32 {
+        let want = self.report.table_gap;
+        self.gaps
+            .iter()
+            .copied()
+            .min_by(|a, b| (a - want).abs().total_cmp(&(b - want).abs()))
+            .unwrap_or(want)
+    }
+
+    /// The part of the configuration a cell's result depends on: everything except the grid
+    /// lists, the run knobs and the report. Two runs whose cell configs agree share cell files.
+    pub fn cell_config(&self) -> serde_json::Value {
+        let mut v = serde_json::to_value(self).expect("a study config always serializes");
+        if let Some(m) = v.as_object_mut() {
+            for k in [
+                "name",
+                "tasks",
+                "gaps",
+                "methods",
+                "seeds",
+                "base_seed",
+                "run",
+                "report",
+            ] {
+                m.remove(k);
+            }
+        }
+        v
+    }
+}
+
+fn check_names(
+    file: &str,
+    field: &str,
+    names: &[String],
+    known: &[&str],
+) -> Result<(), StudyError> {
+    if names.is_empty() {
+        return Err(invalid(file, field, "must list at least one name"));
+    }
+    for (i, n) in names.iter().enumerate() {
+        if !known.contains(&n.as_str()) {
+            return Err(invalid(
+                file,
+                &format!("{field}[{i}]"),
+                format!("unknown name {n:?}; known: {}", known.join(", ")),
+            ));
+        }
+        if names[..i].contains(n) {
+            return Err(invalid(
+                file,
+                &format!("{field}[{i}]"),
+                format!("{n:?} is listed twice"),
+            ));
+        }
+    }
+    Ok(())
+}

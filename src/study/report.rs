@@ -1,0 +1,832 @@
+//! `report.md` and the plots of a study: the paper-style table, the five claims of DESIGN §6
+//! with verdicts decided by stated rules on Wilson intervals, the τ sensitivity of k*, and
+//! the figures.
+//!
+//! The rules are deliberately plain, so a reader can check a verdict by hand from the tables:
+//! two success rates differ only when their 95% Wilson intervals are disjoint.
+
+use super::StudyError;
+use super::results::{KstarSummary, Pooled, Summary};
+use crate::fsutil::write_atomic;
+use crate::plot::{Figure, Palette, Panel, Series};
+use std::fmt::Write;
+use std::path::Path;
+
+/// A verdict of one claim.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Verdict {
+    Holds,
+    DoesNotHold,
+    Inconclusive,
+}
+
+impl std::fmt::Display for Verdict {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Verdict::Holds => "holds",
+            Verdict::DoesNotHold => "does not hold",
+            Verdict::Inconclusive => "inconclusive",
+        })
+    }
+}
+
+/// One claim: its statement, the verdict and the evidence lines behind it.
+#[derive(Clone, Debug)]
+pub struct Claim {
+    pub statement: &'static str,
+    pub verdict: Verdict,
+    pub evidence: Vec<String>,
+}
+
+/// How A compares with B by their Wilson intervals.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Comparison {
+    /// A's interval lies wholly above B's.
+    Above,
+    /// A's interval lies wholly below B's.
+    Below,
+    /// The intervals overlap: no difference shown.
+    Overlap,
+}
+
+pub fn compare(a: &Pooled, b: &Pooled) -> Comparison {
+    let (ca, cb) = (a.ci(), b.ci());
+    if ca[0] > cb[1] {
+        Comparison::Above
+    } else if ca[1] < cb[0] {
+        Comparison::Below
+    } else {
+        Comparison::Overlap
+    }
+}
+
+/// "0.53 [0.40, 0.66]".
+pub fn fmt_rate(p: &Pooled) -> String {
+    let c = p.ci();
+    format!("{:.2} [{:.2}, {:.2}]", p.rate(), c[0], c[1])
+}
+
+fn fmt_k(k: f64) -> String {
+    if k.is_finite() {
+        format!("{k:.1}")
+    } else {
+        "never".into()
+    }
+}
+
+fn fmt_kstar(k: &KstarSummary) -> String {
+    format!("{} [{}, {}]", fmt_k(k.p50), fmt_k(k.p25), fmt_k(k.p75))
+}
+
+fn gap_label(g: f32) -> String {
+    format!("g = {g}")
+}
+
+/// The decision rules, printed in the report verbatim.
+pub const RULES: &str = "\
+Decision rules. Success rates are pooled over training seeds; an interval is the 95% Wilson \
+interval of the pooled count. A is *above* B when A's interval lies wholly above B's, *below* \
+when wholly below; otherwise they *overlap* (no difference shown). k* statistics are the means \
+over seeds of each cell's quantiles (a quantile that never crosses counts as \"never\", above \
+every k); a k* *rises* from g_min to g_max when the k* IQR at g_max lies wholly above the one at \
+g_min.
+
+1. k* rises with the gap and depends on the task: **holds** when the k* IQR rises in every task \
+and, at some gap, the IQRs of two tasks are disjoint; **does not hold** when it falls (IQRs \
+disjoint, the other way) in some task; otherwise **inconclusive**.
+2. Naive can fall below robot-only as the gap grows: **holds** when naive is below robot-only \
+in some task at some gap above the smallest; **does not hold** when at the largest gap naive \
+is above robot-only in every task; otherwise **inconclusive**.
+3. X-Diffusion ≥ robot-only at every gap, and ≥ naive; 4. X-Diffusion ≥ filtered: per \
+comparison over all (task, gap), **does not hold** when X-Diffusion is below in any cell; \
+**holds** when it is never below and above in at least one (the study had the power to show a \
+gain); **inconclusive** when every cell overlaps. Claim 3 holds when both of its comparisons \
+hold, and does not hold when either does not.
+5. At g = 0, X-Diffusion ≈ naive (k* ≈ 0): **does not hold** when the two are apart in some \
+task at g = 0, or the median k* at g = 0 exceeds K/10 in some task; **holds** otherwise \
+(an overlap of wide intervals is weak evidence: read the intervals); **inconclusive** when \
+g = 0 or a method is not in the study.";
+
+fn need_methods(s: &Summary, names: &[&str]) -> Option<String> {
+    let missing: Vec<&str> = names
+        .iter()
+        .copied()
+        .filter(|m| !s.config.methods.iter().any(|x| x == m))
+        .collect();
+    (!missing.is_empty()).then(|| {
+        format!(
+            "not measured: method(s) {} not in the study",
+            missing.join(", ")
+        )
+    })
+}
+
+fn claim1(s: &Summary) -> Claim {
+    let statement = "k* rises with the gap, and it depends on the task.";
+    let mut ev = Vec::new();
+    let gaps = &s.config.gaps;
+    let (imin, imax) = {
+        let mut idx: Vec<usize> = (0..gaps.len()).collect();
+        idx.sort_by(|&a, &b| gaps[a].total_cmp(&gaps[b]));
+        (idx[0], idx[idx.len() - 1])
+    };
+    if imin == imax {
+        ev.push("not measured: the study has a single gap level".into());
+        return Claim {
+            statement,
+            verdict: Verdict::Inconclusive,
+            evidence: ev,
+        };
+    }
+    let mut rises = 0;
+    let mut falls = 0;
+    let mut with_data = 0;
+    for (t, task) in s.config.tasks.iter().enumerate() {
+        let (a, b) = (&s.per_gap[t][imin].kstar, &s.per_gap[t][imax].kstar);
+        match (a, b) {
+            (Some(a), Some(b)) => {
+                with_data += 1;
+                let how = if b.p25 > a.p75 {
+                    rises += 1;
+                    "rises"
+                } else if b.p75 < a.p25 {
+                    falls += 1;
+                    "falls"
+                } else {
+                    "IQRs overlap"
+                };
+                ev.push(format!(
+                    "{task}: median k* [IQR] {} at g = {} → {} at g = {}: {how}",
+                    fmt_kstar(a),
+                    gaps[imin],
+                    fmt_kstar(b),
+                    gaps[imax]
+                ));
+            }
+            _ => ev.push(format!(
+                "{task}: no k* reported at g = {} or g = {}",
+                gaps[imin], gaps[imax]
+            )),
+        }
+    }
+    let mut depends = None;
+    'outer: for (g, &gap) in gaps.iter().enumerate() {
+        for a in 0..s.config.tasks.len() {
+            for b in a + 1..s.config.tasks.len() {
+                if let (Some(x), Some(y)) = (&s.per_gap[a][g].kstar, &s.per_gap[b][g].kstar) {
+                    if x.p25 > y.p75 || y.p25 > x.p75 {
+                        depends = Some(format!(
+                            "task dependence: at g = {gap}, {} has k* {} and {} has {} (IQRs disjoint)",
+                            s.config.tasks[a],
+                            fmt_kstar(x),
+                            s.config.tasks[b],
+                            fmt_kstar(y)
+                        ));
+                        break 'outer;
+                    }
+                }
+            }
+        }
+    }
+    ev.push(depends.clone().unwrap_or_else(|| {
+        "task dependence not shown: no two tasks have disjoint k* IQRs at any gap".into()
+    }));
+    let verdict = if falls > 0 {
+        Verdict::DoesNotHold
+    } else if with_data > 0 && rises == s.config.tasks.len() && depends.is_some() {
+        Verdict::Holds
+    } else {
+        Verdict::Inconclusive
+    };
+    Claim {
+        statement,
+        verdict,
+        evidence: ev,
+    }
+}
+
+fn claim2(s: &Summary) -> Claim {
+    let statement = "Naive co-training can fall below robot-only as the gap grows.";
+    if let Some(m) = need_methods(s, &["naive", "robot-only"]) {
+        return Claim {
+            statement,
+            verdict: Verdict::Inconclusive,
+            evidence: vec![m],
+        };
+    }
+    let gaps = &s.config.gaps;
+    let gmin = gaps.iter().copied().fold(f32::INFINITY, f32::min);
+    let gmax = gaps.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    let mut ev = Vec::new();
+    let mut below = 0;
+    let mut above_at_max = 0;
+    for (t, task) in s.config.tasks.iter().enumerate() {
+        for (g, &gap) in gaps.iter().enumerate() {
+            let (Some(n), Some(r)) = (s.get(t, g, "naive"), s.get(t, g, "robot-only")) else {
+                continue;
+            };
+            let c = compare(n, r);
+            if c == Comparison::Below && gap > gmin {
+                below += 1;
+                ev.push(format!(
+                    "{task}, g = {gap}: naive {} is below robot-only {}",
+                    fmt_rate(n),
+                    fmt_rate(r)
+                ));
+            }
+            if gap == gmax && c == Comparison::Above {
+                above_at_max += 1;
+            }
+            if gap == gmax && c != Comparison::Below {
+                ev.push(format!(
+                    "{task}, g = {gap}: naive {} vs robot-only {}: {}",
+                    fmt_rate(n),
+                    fmt_rate(r),
+                    if c == Comparison::Above {
+                        "naive above"
+                    } else {
+                        "overlap"
+                    }
+                ));
+            }
+        }
+    }
+    let verdict = if below > 0 {
+        Verdict::Holds
+    } else if above_at_max == s.config.tasks.len() {
+        Verdict::DoesNotHold
+    } else {
+        Verdict::Inconclusive
+    };
+    if below == 0 {
+        ev.insert(
+            0,
+            "naive is never below robot-only beyond the intervals".into(),
+        );
+    }
+    Claim {
+        statement,
+        verdict,
+        evidence: ev,
+    }
+}
+
+/// X-Diffusion against `other` over every (task, gap): (verdict, evidence).
+fn geq(s: &Summary, other: &str) -> (Verdict, Vec<String>) {
+    if let Some(m) = need_methods(s, &["x-diffusion", other]) {
+        return (Verdict::Inconclusive, vec![m]);
+    }
+    let (mut above, mut below, mut overlap) = (0, 0, 0);
+    let mut ev = Vec::new();
+    for (t, task) in s.config.tasks.iter().enumerate() {
+        for (g, &gap) in s.config.gaps.iter().enumerate() {
+            let (Some(x), Some(o)) = (s.get(t, g, "x-diffusion"), s.get(t, g, other)) else {
+                continue;
+            };
+            match compare(x, o) {
+                Comparison::Above => {
+                    above += 1;
+                    ev.push(format!(
+                        "{task}, g = {gap}: x-diffusion {} above {other} {}",
+                        fmt_rate(x),
+                        fmt_rate(o)
+                    ));
+                }
+                Comparison::Below => {
+                    below += 1;
+                    ev.push(format!(
+                        "{task}, g = {gap}: x-diffusion {} **below** {other} {}",
+                        fmt_rate(x),
+                        fmt_rate(o)
+                    ));
+                }
+                Comparison::Overlap => overlap += 1,
+            }
+        }
+    }
+    ev.insert(
+        0,
+        format!("vs {other}: above in {above}, overlapping in {overlap}, below in {below} (task, gap) cells"),
+    );
+    let v = if below > 0 {
+        Verdict::DoesNotHold
+    } else if above > 0 {
+        Verdict::Holds
+    } else {
+        Verdict::Inconclusive
+    };
+    (v, ev)
+}
+
+fn claim3(s: &Summary) -> Claim {
+    let statement = "X-Diffusion ≥ robot-only at every gap, and ≥ naive.";
+    let (a, mut ev) = geq(s, "robot-only");
+    let (b, ev2) = geq(s, "naive");
+    ev.extend(ev2);
+    let verdict = if a == Verdict::DoesNotHold || b == Verdict::DoesNotHold {
+        Verdict::DoesNotHold
+    } else if a == Verdict::Holds && b == Verdict::Holds {
+        Verdict::Holds
+    } else {
+        Verdict::Inconclusive
+    };
+    Claim {
+        statement,
+        verdict,
+        evidence: ev,
+    }
+}
+
+fn claim4(s: &Summary) -> Claim {
+    let (verdict, evidence) = geq(s, "filtered");
+    Claim {
+        statement: "X-Diffusion ≥ filtered, because it still uses the infeasible demos at high noise.",
+        verdict,
+        evidence,
+    }
+}
+
+fn claim5(s: &Summary) -> Claim {
+    let statement = "At g = 0, X-Diffusion ≈ naive (k* ≈ 0).";
+    if let Some(m) = need_methods(s, &["x-diffusion", "naive"]) {
+        return Claim {
+            statement,
+            verdict: Verdict::Inconclusive,
+            evidence: vec![m],
+        };
+    }
+    let Some(g0) = s.config.gaps.iter().position(|&g| g == 0.0) else {
+        return Claim {
+            statement,
+            verdict: Verdict::Inconclusive,
+            evidence: vec!["not measured: g = 0 is not in the grid".into()],
+        };
+    };
+    let k_limit = s.k_steps() as f64 / 10.0;
+    let mut ev = Vec::new();
+    let mut apart = false;
+    let mut any = false;
+    for (t, task) in s.config.tasks.iter().enumerate() {
+        if let (Some(x), Some(n)) = (s.get(t, g0, "x-diffusion"), s.get(t, g0, "naive")) {
+            any = true;
+            let c = compare(x, n);
+            apart |= c != Comparison::Overlap;
+            ev.push(format!(
+                "{task}: x-diffusion {} vs naive {}: {}",
+                fmt_rate(x),
+                fmt_rate(n),
+                if c == Comparison::Overlap {
+                    "overlap"
+                } else {
+                    "apart"
+                }
+            ));
+        }
+        match &s.per_gap[t][g0].kstar {
+            Some(k) => {
+                let high = k.p50 > k_limit;
+                apart |= high;
+                ev.push(format!(
+                    "{task}: median k* at g = 0 is {} (limit K/10 = {k_limit:.1}){}",
+                    fmt_k(k.p50),
+                    if high { ": not ≈ 0" } else { "" }
+                ));
+            }
+            None => ev.push(format!(
+                "{task}: no k* reported at g = 0 (judged on success only)"
+            )),
+        }
+    }
+    let verdict = if !any {
+        Verdict::Inconclusive
+    } else if apart {
+        Verdict::DoesNotHold
+    } else {
+        Verdict::Holds
+    };
+    Claim {
+        statement,
+        verdict,
+        evidence: ev,
+    }
+}
+
+/// The five claims of DESIGN §6, decided by [`RULES`].
+pub fn claims(s: &Summary) -> Vec<Claim> {
+    vec![claim1(s), claim2(s), claim3(s), claim4(s), claim5(s)]
+}
+
+/// A written plot: file name (under `plots/`) and caption.
+pub type PlotFile = (String, String);
+
+fn write_svg(dir: &Path, name: &str, fig: &Figure) -> Result<(), StudyError> {
+    write_atomic(dir.join(name), fig.to_svg().as_bytes())?;
+    Ok(())
+}
+
+/// Writes the figures that have data; returns what was written, with captions.
+pub fn write_plots(dir: &Path, s: &Summary) -> Result<Vec<PlotFile>, StudyError> {
+    let cfg = &s.config;
+    let mut out = Vec::new();
+    let k = s.k_steps() as f64;
+
+    let mut fig = Figure::new(
+        "Success rate vs embodiment gap",
+        "gap level g",
+        "success rate",
+    );
+    fig.x_range = Some((-0.05, 1.05));
+    fig.y_range = Some((0.0, 1.0));
+    for (t, task) in cfg.tasks.iter().enumerate() {
+        let mut panel = Panel {
+            title: task.clone(),
+            ..Default::default()
+        };
+        for (m, method) in cfg.methods.iter().enumerate() {
+            let mut pts = Vec::new();
+            let mut band = Vec::new();
+            for (g, &gap) in cfg.gaps.iter().enumerate() {
+                if let Some(p) = &s.success[t][g][m] {
+                    let c = p.ci();
+                    pts.push((gap as f64, p.rate()));
+                    band.push((gap as f64, c[0], c[1]));
+                }
+            }
+            let order = |v: &mut Vec<(f64, f64)>| v.sort_by(|a, b| a.0.total_cmp(&b.0));
+            order(&mut pts);
+            band.sort_by(|a, b| a.0.total_cmp(&b.0));
+            if !pts.is_empty() {
+                panel
+                    .series
+                    .push(Series::new(method.clone(), pts).with_band(band));
+            }
+        }
+        fig.panels.push(panel);
+    }
+    if s.cells > 0 {
+        write_svg(dir, "success_vs_gap.svg", &fig)?;
+        out.push((
+            "success_vs_gap.svg".into(),
+            "Success rate against gap, per method, one panel per task; bands: 95% Wilson intervals.".into(),
+        ));
+    }
+
+    let mut fig = Figure::new(
+        "k* vs embodiment gap (median, IQR band)",
+        "gap level g",
+        "k*",
+    );
+    fig.x_range = Some((-0.05, 1.05));
+    fig.y_range = Some((0.0, k));
+    fig.columns = 1;
+    let mut panel = Panel {
+        title: "median k* per task".into(),
+        ..Default::default()
+    };
+    panel.hlines.push((k, "never".into()));
+    for (t, task) in cfg.tasks.iter().enumerate() {
+        let mut pts = Vec::new();
+        let mut band = Vec::new();
+        for (g, &gap) in cfg.gaps.iter().enumerate() {
+            if let Some(ks) = &s.per_gap[t][g].kstar {
+                let cap = |v: f64| if v.is_finite() { v } else { f64::NAN };
+                pts.push((gap as f64, cap(ks.p50)));
+                band.push((gap as f64, cap(ks.p25), ks.p75.min(k)));
+            }
+        }
+        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+        band.sort_by(|a, b| a.0.total_cmp(&b.0));
+        if !pts.is_empty() {
+            panel
+                .series
+                .push(Series::new(task.clone(), pts).with_band(band));
+        }
+    }
+    if !panel.series.is_empty() {
+        fig.panels.push(panel);
+        write_svg(dir, "kstar_vs_gap.svg", &fig)?;
+        out.push((
+            "kstar_vs_gap.svg".into(),
+            "Median k* against gap, per task; bands: interquartile range (capped at K where the upper quartile never crosses); a missing point: the median never crosses.".into(),
+        ));
+    }
+
+    for (file, title, y_label, chance, caption, pick) in [
+        (
+            "admitted_vs_k.svg",
+            "Admitted share of human samples vs noise step k",
+            "admitted fraction",
+            false,
+            "Share of human samples admitted (k ≥ k*) at each noise step k, per task, one line per gap.",
+            0usize,
+        ),
+        (
+            "accuracy_vs_k.svg",
+            "Classifier accuracy vs noise step k",
+            "accuracy",
+            true,
+            "Embodiment-classifier accuracy at each noise step k, per task, one line per gap; dashed: chance. At g = 0 it should sit near chance.",
+            1,
+        ),
+    ] {
+        let mut fig = Figure::new(title, "noise step k", y_label);
+        fig.palette = Palette::Sequential;
+        fig.y_range = Some((0.0, 1.0));
+        fig.x_range = Some((0.0, k - 1.0));
+        for (t, task) in cfg.tasks.iter().enumerate() {
+            let mut panel = Panel {
+                title: task.clone(),
+                ..Default::default()
+            };
+            if chance {
+                panel.hlines.push((0.5, "chance".into()));
+            }
+            let mut order: Vec<usize> = (0..cfg.gaps.len()).collect();
+            order.sort_by(|&a, &b| cfg.gaps[a].total_cmp(&cfg.gaps[b]));
+            for g in order {
+                let gs = &s.per_gap[t][g];
+                let curve = if pick == 0 {
+                    &gs.admitted_by_k
+                } else {
+                    &gs.accuracy_by_k
+                };
+                if let Some(c) = curve {
+                    let pts = c.iter().enumerate().map(|(k, &y)| (k as f64, y)).collect();
+                    panel
+                        .series
+                        .push(Series::new(gap_label(cfg.gaps[g]), pts).without_markers());
+                }
+            }
+            if !panel.series.is_empty() {
+                fig.panels.push(panel);
+            }
+        }
+        if !fig.panels.is_empty() {
+            write_svg(dir, file, &fig)?;
+            out.push((file.into(), caption.into()));
+        }
+    }
+    Ok(out)
+}
+
+/// `report.md`.
+pub fn report_md(s: &Summary, missing: &[super::Cell], plots: &[PlotFile]) -> String {
+    let cfg = &s.config;
+    let mut r = String::new();
+    let _ = writeln!(r, "# Gap study `{}`\n", cfg.name);
+    let _ = writeln!(
+        r,
+        "xdiffusion {}, git revision {}. {} of {} cells present{}. The resolved configuration is \
+         in `config.toml` (and at the end of this report); per-cell numbers are in \
+         `results.json` / `results.csv`.\n",
+        env!("CARGO_PKG_VERSION"),
+        super::results::git_revision().unwrap_or_else(|| "unknown".into()),
+        s.cells,
+        s.cells + missing.len(),
+        if missing.is_empty() {
+            String::new()
+        } else {
+            format!(
+                " — **incomplete**: {} cells missing (other shards? run `xdiff merge`, or rerun to resume); the tables below cover the present cells only",
+                missing.len()
+            )
+        }
+    );
+    let _ = writeln!(
+        r,
+        "Robot demos {}, human demos {}, {} test rollouts per cell (seeds ≥ 100000), {} training seed(s), denoiser {:?}, {} training steps, τ = {}.\n",
+        cfg.data.robot_demos,
+        cfg.data.human_demos,
+        cfg.eval.rollouts,
+        cfg.seeds,
+        cfg.train.denoiser,
+        cfg.train.steps,
+        cfg.kstar.tau()
+    );
+
+    // (a) Paper-style table.
+    let tg = cfg.table_gap();
+    let gi = cfg.gaps.iter().position(|&g| g == tg);
+    let _ = writeln!(r, "## 1. Success rate at g = {tg}\n");
+    if tg != cfg.report.table_gap {
+        let _ = writeln!(
+            r,
+            "(`report.table_gap` = {} is not in the grid; the nearest gap is shown.)\n",
+            cfg.report.table_gap
+        );
+    }
+    let _ = writeln!(
+        r,
+        "Success rate [95% Wilson interval] of Panda rollouts, pooled over seeds; bold: the highest rate in the row.\n"
+    );
+    let _ = writeln!(r, "| task | {} |", cfg.methods.join(" | "));
+    let _ = writeln!(r, "|---|{}", "---|".repeat(cfg.methods.len()));
+    if let Some(g) = gi {
+        let mut pooled: Vec<Pooled> = cfg
+            .methods
+            .iter()
+            .map(|_| Pooled {
+                successes: 0,
+                rollouts: 0,
+                per_seed: Vec::new(),
+            })
+            .collect();
+        for (t, task) in cfg.tasks.iter().enumerate() {
+            let row: Vec<Option<&Pooled>> = (0..cfg.methods.len())
+                .map(|m| s.success[t][g][m].as_ref())
+                .collect();
+            for (m, p) in row.iter().enumerate() {
+                if let Some(p) = p {
+                    pooled[m].successes += p.successes;
+                    pooled[m].rollouts += p.rollouts;
+                }
+            }
+            let _ = writeln!(r, "| {task} | {} |", table_row(&row));
+        }
+        let row: Vec<Option<&Pooled>> = pooled
+            .iter()
+            .map(|p| (p.rollouts > 0).then_some(p))
+            .collect();
+        let _ = writeln!(r, "| **all tasks** | {} |", table_row(&row));
+    }
+    r.push('\n');
+
+    // (b) Claims.
+    let _ = writeln!(r, "## 2. The five claims (DESIGN §6)\n");
+    let _ = writeln!(r, "{RULES}\n");
+    let _ = writeln!(r, "| # | claim | verdict |\n|---|---|---|");
+    let cs = claims(s);
+    for (i, c) in cs.iter().enumerate() {
+        let _ = writeln!(r, "| {} | {} | **{}** |", i + 1, c.statement, c.verdict);
+    }
+    r.push('\n');
+    for (i, c) in cs.iter().enumerate() {
+        let _ = writeln!(
+            r,
+            "### Claim {}: {} — **{}**\n",
+            i + 1,
+            c.statement,
+            c.verdict
+        );
+        for e in &c.evidence {
+            let _ = writeln!(r, "- {e}");
+        }
+        r.push('\n');
+    }
+
+    // (c) τ sensitivity.
+    let tau0 = cfg.kstar.tau();
+    let _ = writeln!(r, "## 3. Sensitivity to the threshold τ\n");
+    let _ = writeln!(
+        r,
+        "Median k* [IQR] and the never-crossing share at each τ (from the x-diffusion cells), and x-diffusion's success when trained at that τ. The study trains at τ = {tau0}; success at the other thresholds is shown only where the runner measured it (`extra.success_by_tau`).\n"
+    );
+    let mut header = String::from("| task | g |");
+    let mut sep = String::from("|---|---|");
+    for &tau in &cfg.kstar.taus {
+        let mark = if (tau - tau0).abs() < 1e-9 {
+            " (trained)"
+        } else {
+            ""
+        };
+        let _ = write!(header, " k* at τ = {tau}{mark} | success at τ = {tau} |");
+        sep.push_str("---|---|");
+    }
+    let _ = writeln!(r, "{header}\n{sep}");
+    let mut any_success_other = false;
+    for (t, task) in cfg.tasks.iter().enumerate() {
+        for (g, &gap) in cfg.gaps.iter().enumerate() {
+            let gs = &s.per_gap[t][g];
+            let mut line = format!("| {task} | {gap} |");
+            for &tau in &cfg.kstar.taus {
+                let at = |v: &[(f64, KstarSummary)]| {
+                    v.iter()
+                        .find(|(x, _)| (x - tau).abs() < 1e-9)
+                        .map(|(_, k)| k.clone())
+                };
+                let trained = (tau - tau0).abs() < 1e-9;
+                let k =
+                    at(&gs.kstar_by_tau).or_else(|| if trained { gs.kstar.clone() } else { None });
+                let kcell = k
+                    .map(|k| format!("{}, never {:.0}%", fmt_kstar(&k), 100.0 * k.never_share))
+                    .unwrap_or_else(|| "—".into());
+                let succ = gs
+                    .success_by_tau
+                    .iter()
+                    .find(|(x, _)| (x - tau).abs() < 1e-9)
+                    .map(|(_, p)| p.clone())
+                    .or_else(|| {
+                        if trained {
+                            s.get(t, g, "x-diffusion").cloned()
+                        } else {
+                            None
+                        }
+                    });
+                if !trained && succ.is_some() {
+                    any_success_other = true;
+                }
+                let scell = succ.map(|p| fmt_rate(&p)).unwrap_or_else(|| "—".into());
+                let _ = write!(line, " {kcell} | {scell} |");
+            }
+            let _ = writeln!(r, "{line}");
+        }
+    }
+    if !any_success_other {
+        let _ = writeln!(
+            r,
+            "\nThe runner did not measure success at thresholds other than τ = {tau0} (no `extra.success_by_tau`): those columns are empty, not zero."
+        );
+    }
+    r.push('\n');
+
+    // All cells.
+    let _ = writeln!(r, "## 4. Success rate at every gap\n");
+    let _ = writeln!(
+        r,
+        "| task | g | replay-feasible | {} |",
+        cfg.methods.join(" | ")
+    );
+    let _ = writeln!(r, "|---|---|---|{}", "---|".repeat(cfg.methods.len()));
+    for (t, task) in cfg.tasks.iter().enumerate() {
+        for (g, &gap) in cfg.gaps.iter().enumerate() {
+            let row: Vec<Option<&Pooled>> = (0..cfg.methods.len())
+                .map(|m| s.success[t][g][m].as_ref())
+                .collect();
+            let feas = s.per_gap[t][g]
+                .replay_feasible_share
+                .map(|f| format!("{:.0}%", 100.0 * f))
+                .unwrap_or_else(|| "—".into());
+            let _ = writeln!(r, "| {task} | {gap} | {feas} | {} |", table_row(&row));
+        }
+    }
+    if cfg.seeds > 1 {
+        let _ = writeln!(
+            r,
+            "\nSpread between training seeds (min–max of per-seed success):\n"
+        );
+        let _ = writeln!(r, "| task | g | {} |", cfg.methods.join(" | "));
+        let _ = writeln!(r, "|---|---|{}", "---|".repeat(cfg.methods.len()));
+        for (t, task) in cfg.tasks.iter().enumerate() {
+            for (g, &gap) in cfg.gaps.iter().enumerate() {
+                let cells: Vec<String> = (0..cfg.methods.len())
+                    .map(|m| match &s.success[t][g][m] {
+                        Some(p) if !p.per_seed.is_empty() => {
+                            let lo = p.per_seed.iter().copied().fold(f64::INFINITY, f64::min);
+                            let hi = p.per_seed.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                            format!("{lo:.2}–{hi:.2}")
+                        }
+                        _ => "—".into(),
+                    })
+                    .collect();
+                let _ = writeln!(r, "| {task} | {gap} | {} |", cells.join(" | "));
+            }
+        }
+    }
+    r.push('\n');
+
+    // (d) Plots.
+    let _ = writeln!(r, "## 5. Plots\n");
+    if plots.is_empty() {
+        let _ = writeln!(r, "No plots: no cell results yet.\n");
+    }
+    for (file, caption) in plots {
+        let _ = writeln!(r, "![{file}](plots/{file})\n\n*{caption}*\n");
+    }
+    for (file, what) in [
+        ("kstar_vs_gap.svg", "k*"),
+        ("admitted_vs_k.svg", "the admitted share per k"),
+        ("accuracy_vs_k.svg", "the classifier accuracy per k"),
+    ] {
+        if !plots.iter().any(|(f, _)| f == file) {
+            let _ = writeln!(r, "(No `{file}`: no cell reported {what}.)\n");
+        }
+    }
+
+    let _ = writeln!(
+        r,
+        "## Compute\n\n{:.0} s of cell time in total (data + training + evaluation, summed over cells; wall time is lower when cells run in parallel).\n",
+        s.compute_s
+    );
+    // Markdown would read the '*' of k* as emphasis.
+    let mut r = r.replace("k*", "k\\*");
+    let _ = writeln!(r, "## Configuration\n\n```toml\n{}```", cfg.to_toml());
+    r
+}
+
+fn table_row(row: &[Option<&Pooled>]) -> String {
+    let best = row
+        .iter()
+        .flatten()
+        .map(|p| p.rate())
+        .fold(f64::NEG_INFINITY, f64::max);
+    row.iter()
+        .map(|p| match p {
+            Some(p) if p.rate() == best && row.iter().flatten().count() > 1 => {
+                format!("**{}**", fmt_rate(p))
+            }
+            Some(p) => fmt_rate(p),
+            None => "—".into(),
+        })
+        .collect::<Vec<_>>()
+        .join(" | ")
+}

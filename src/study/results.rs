@@ -1,0 +1,536 @@
+//! Study outputs rebuilt from the cell files: `results.json`, `results.csv`, `config.toml`,
+//! and the per-(task, gap, method) aggregates the report and the plots read.
+//!
+//! Seeds are pooled: a (task, gap, method) point counts all its rollouts over all seeds, and
+//! its Wilson interval is that of the pooled count. It covers rollout noise, not the spread
+//! between training seeds; the report shows that spread beside it when there are several seeds.
+
+use super::cache::CacheStats;
+use super::{Cell, CellOutcome, StudyConfig, StudyError, cell_path, config_hash, grid, read_cell};
+use crate::eval::wilson95;
+use crate::fsutil::write_atomic;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+/// Keys holding wall-clock times: the only fields allowed to differ between two runs of the
+/// same study.
+pub const TIMING_KEYS: [&str; 3] = ["train_s", "eval_s", "wall_s"];
+
+/// Removes every [`TIMING_KEYS`] entry, at any depth, so two results can be compared.
+pub fn strip_timing(v: &mut serde_json::Value) {
+    match v {
+        serde_json::Value::Object(m) => {
+            for k in TIMING_KEYS {
+                m.remove(k);
+            }
+            for x in m.values_mut() {
+                strip_timing(x);
+            }
+        }
+        serde_json::Value::Array(a) => a.iter_mut().for_each(strip_timing),
+        _ => {}
+    }
+}
+
+/// The first dotted path where two JSON values differ (`train.lr`, `gaps[2]`), if any.
+pub fn first_difference(
+    a: &serde_json::Value,
+    b: &serde_json::Value,
+    path: &str,
+) -> Option<String> {
+    use serde_json::Value;
+    let join = |k: &str| {
+        if path.is_empty() {
+            k.to_string()
+        } else {
+            format!("{path}.{k}")
+        }
+    };
+    match (a, b) {
+        (Value::Object(x), Value::Object(y)) => {
+            let mut keys: Vec<&String> = x.keys().chain(y.keys()).collect();
+            keys.sort();
+            keys.dedup();
+            keys.into_iter().find_map(|k| match (x.get(k), y.get(k)) {
+                (Some(p), Some(q)) => first_difference(p, q, &join(k)),
+                _ => Some(join(k)),
+            })
+        }
+        (Value::Array(x), Value::Array(y)) => {
+            if x.len() != y.len() {
+                return Some(format!("{path} (length {} vs {})", x.len(), y.len()));
+            }
+            x.iter()
+                .zip(y)
+                .enumerate()
+                .find_map(|(i, (p, q))| first_difference(p, q, &format!("{path}[{i}]")))
+        }
+        _ if a == b => None,
+        _ => Some(format!("{path} ({a} vs {b})")),
+    }
+}
+
+/// The git revision of the source tree this binary was built from, if git can tell.
+pub fn git_revision() -> Option<String> {
+    static REV: OnceLock<Option<String>> = OnceLock::new();
+    REV.get_or_init(|| {
+        if let Some(r) = option_env!("XDIFF_GIT_REVISION") {
+            return Some(r.to_string());
+        }
+        let dir = env!("CARGO_MANIFEST_DIR");
+        let git = |args: &[&str]| {
+            std::process::Command::new("git")
+                .arg("-C")
+                .arg(dir)
+                .args(args)
+                .output()
+                .ok()
+                .filter(|o| o.status.success())
+                .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+        };
+        let rev = git(&["rev-parse", "--short=12", "HEAD"]).filter(|r| !r.is_empty())?;
+        let dirty =
+            git(&["status", "--porcelain", "--untracked-files=no"]).is_some_and(|s| !s.is_empty());
+        Some(if dirty { format!("{rev}-dirty") } else { rev })
+    })
+    .clone()
+}
+
+/// `config.toml`: the resolved configuration, loadable with `--config`, with provenance in
+/// comments (so the file stays a valid config).
+pub fn config_toml(cfg: &StudyConfig) -> String {
+    format!(
+        "# Resolved study configuration. Rerun: xdiff study --config config.toml --out DIR\n\
+         # crate_version = \"{}\"\n# git_revision = \"{}\"\n\n{}",
+        env!("CARGO_PKG_VERSION"),
+        git_revision().unwrap_or_else(|| "unknown".into()),
+        cfg.to_toml()
+    )
+}
+
+/// One row of `results.json`: the cell, its id and what was measured.
+#[derive(Serialize)]
+struct ResultCell<'a> {
+    id: String,
+    #[serde(flatten)]
+    cell: &'a Cell,
+    #[serde(flatten)]
+    outcome: &'a CellOutcome,
+}
+
+#[derive(Serialize)]
+struct Provenance {
+    crate_version: &'static str,
+    git_revision: Option<String>,
+}
+
+#[derive(Serialize)]
+struct ResultsJson<'a> {
+    format: u32,
+    provenance: Provenance,
+    /// All grid cells have a file.
+    complete: bool,
+    cells_expected: usize,
+    /// Ids of grid cells without a file (other shards', or not yet run).
+    missing: Vec<String>,
+    config: &'a StudyConfig,
+    cells: Vec<ResultCell<'a>>,
+}
+
+/// What a study directory holds after a run or a merge.
+#[derive(Clone, Debug)]
+pub struct StudyResults {
+    pub out: PathBuf,
+    pub config: StudyConfig,
+    /// Finished cells, in grid order.
+    pub cells: Vec<(Cell, CellOutcome)>,
+    /// Grid cells without a file.
+    pub missing: Vec<Cell>,
+    /// Cells run by this call, and cells found finished.
+    pub ran: usize,
+    pub resumed: usize,
+    pub cache: CacheStats,
+}
+
+/// Reads every grid cell present in `OUT/cells` and writes `results.json`, `results.csv`,
+/// `report.md` and `plots/*.svg`.
+pub fn rebuild_outputs(out: &Path, cfg: &StudyConfig) -> Result<StudyResults, StudyError> {
+    let hash = config_hash(cfg);
+    let mut cells = Vec::new();
+    let mut missing = Vec::new();
+    for cell in grid(cfg) {
+        match read_cell(&cell_path(out, &cell), &cell, &hash)? {
+            Some(f) => cells.push((cell, f.outcome)),
+            None => missing.push(cell),
+        }
+    }
+    let res = StudyResults {
+        out: out.to_path_buf(),
+        config: cfg.clone(),
+        cells,
+        missing,
+        ran: 0,
+        resumed: 0,
+        cache: CacheStats::default(),
+    };
+    let json = ResultsJson {
+        format: 1,
+        provenance: Provenance {
+            crate_version: env!("CARGO_PKG_VERSION"),
+            git_revision: git_revision(),
+        },
+        complete: res.missing.is_empty(),
+        cells_expected: res.cells.len() + res.missing.len(),
+        missing: res.missing.iter().map(Cell::id).collect(),
+        config: cfg,
+        cells: res
+            .cells
+            .iter()
+            .map(|(c, o)| ResultCell {
+                id: c.id(),
+                cell: c,
+                outcome: o,
+            })
+            .collect(),
+    };
+    let text = serde_json::to_string_pretty(&json).expect("results always serialize") + "\n";
+    write_atomic(out.join("results.json"), text.as_bytes())?;
+    write_atomic(out.join("results.csv"), results_csv(&res.cells).as_bytes())?;
+    let summary = Summary::new(cfg, &res.cells);
+    let plots_dir = out.join("plots");
+    std::fs::create_dir_all(&plots_dir).map_err(|e| StudyError::Io {
+        path: plots_dir.clone(),
+        op: "create directory",
+        message: e.to_string(),
+    })?;
+    let plots = super::report::write_plots(&plots_dir, &summary)?;
+    let report = super::report::report_md(&summary, &res.missing, &plots);
+    write_atomic(out.join("report.md"), report.as_bytes())?;
+    Ok(res)
+}
+
+fn kstar_field(v: &Option<serde_json::Value>, key: &str) -> Option<f64> {
+    v.as_ref()?.get(key)?.as_f64()
+}
+
+fn csv_num(x: Option<f64>) -> String {
+    x.map(|v| v.to_string()).unwrap_or_default()
+}
+
+fn csv_list(v: &Option<Vec<f64>>) -> String {
+    v.as_ref()
+        .map(|v| {
+            v.iter()
+                .map(|x| x.to_string())
+                .collect::<Vec<_>>()
+                .join(";")
+        })
+        .unwrap_or_default()
+}
+
+/// `results.csv`: one row per cell; lists (per k) are `;`-joined in one field.
+fn results_csv(cells: &[(Cell, CellOutcome)]) -> String {
+    let mut s = String::from(
+        "task,method,gap,seed,success_rate,ci95_lo,ci95_hi,rollouts,seed_first,seed_last,\
+         kstar_p10,kstar_p25,kstar_p50,kstar_p75,kstar_p90,kstar_never_share,\
+         replay_feasible_share,admitted_by_k,accuracy_by_k,train_s,eval_s\n",
+    );
+    for (c, o) in cells {
+        let k = |f| csv_num(kstar_field(&o.kstar, f));
+        s.push_str(&format!(
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            c.task,
+            c.method,
+            c.gap,
+            c.seed,
+            o.success_rate,
+            o.ci95[0],
+            o.ci95[1],
+            o.rollouts,
+            o.seeds[0],
+            o.seeds[1],
+            k("p10"),
+            k("p25"),
+            k("p50"),
+            k("p75"),
+            k("p90"),
+            k("never_share"),
+            csv_num(o.replay_feasible_share),
+            csv_list(&o.admitted_by_k),
+            csv_list(&o.accuracy_by_k),
+            o.train_s,
+            o.eval_s,
+        ));
+    }
+    s
+}
+
+/// Pooled success of one (task, gap, method) over its seeds.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Pooled {
+    pub successes: usize,
+    pub rollouts: usize,
+    /// Per-seed success rates (the spread between training seeds).
+    pub per_seed: Vec<f64>,
+}
+
+impl Pooled {
+    pub fn rate(&self) -> f64 {
+        if self.rollouts == 0 {
+            f64::NAN
+        } else {
+            self.successes as f64 / self.rollouts as f64
+        }
+    }
+
+    /// Wilson 95% interval of the pooled count.
+    pub fn ci(&self) -> [f64; 2] {
+        wilson95(self.successes, self.rollouts)
+    }
+}
+
+/// k* quantiles of one (task, gap), averaged over seeds. `None`: no cell reported it; a
+/// quantile that is `null` in some seed (never crosses) is `f64::INFINITY`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct KstarSummary {
+    pub p10: f64,
+    pub p25: f64,
+    pub p50: f64,
+    pub p75: f64,
+    pub p90: f64,
+    pub never_share: f64,
+    /// Cells averaged.
+    pub n: usize,
+}
+
+/// Per-k curves and labels of one (task, gap), averaged over the cells reporting them.
+#[derive(Clone, Debug, Default)]
+pub struct GapSummary {
+    pub kstar: Option<KstarSummary>,
+    /// τ → k* at τ (from `kstar_by_tau`).
+    pub kstar_by_tau: Vec<(f64, KstarSummary)>,
+    pub admitted_by_k: Option<Vec<f64>>,
+    pub accuracy_by_k: Option<Vec<f64>>,
+    pub replay_feasible_share: Option<f64>,
+    /// τ → pooled x-diffusion success at τ (from `extra.success_by_tau`).
+    pub success_by_tau: Vec<(f64, Pooled)>,
+}
+
+/// Everything the report and the plots need, indexed `[task][gap][method]` in config order.
+#[derive(Clone, Debug)]
+pub struct Summary {
+    pub config: StudyConfig,
+    pub success: Vec<Vec<Vec<Option<Pooled>>>>,
+    pub per_gap: Vec<Vec<GapSummary>>,
+    /// Sum of per-cell train and eval seconds.
+    pub compute_s: f64,
+    pub cells: usize,
+}
+
+/// The method whose cells carry the k* statistics the report prefers.
+const KSTAR_METHOD: &str = "x-diffusion";
+
+fn mean_curves(curves: &[&Vec<f64>]) -> Option<Vec<f64>> {
+    let len = curves.iter().map(|c| c.len()).min()?;
+    if len == 0 {
+        return None;
+    }
+    Some(
+        (0..len)
+            .map(|k| curves.iter().map(|c| c[k]).sum::<f64>() / curves.len() as f64)
+            .collect(),
+    )
+}
+
+fn kstar_summary(objs: &[&serde_json::Value]) -> Option<KstarSummary> {
+    if objs.is_empty() {
+        return None;
+    }
+    let mean = |key: &str| {
+        objs.iter()
+            .map(|o| o.get(key).and_then(|x| x.as_f64()).unwrap_or(f64::INFINITY))
+            .sum::<f64>()
+            / objs.len() as f64
+    };
+    let never = objs
+        .iter()
+        .map(|o| o.get("never_share").and_then(|x| x.as_f64()).unwrap_or(0.0))
+        .sum::<f64>()
+        / objs.len() as f64;
+    Some(KstarSummary {
+        p10: mean("p10"),
+        p25: mean("p25"),
+        p50: mean("p50"),
+        p75: mean("p75"),
+        p90: mean("p90"),
+        never_share: never,
+        n: objs.len(),
+    })
+}
+
+/// Parses τ keys like `"0.45"` and collects the values per τ of `taus`.
+fn by_tau<'a>(
+    taus: &[f64],
+    maps: impl Iterator<Item = &'a serde_json::Value>,
+) -> Vec<(f64, Vec<&'a serde_json::Value>)> {
+    let maps: Vec<&serde_json::Map<String, serde_json::Value>> =
+        maps.filter_map(|m| m.as_object()).collect();
+    taus.iter()
+        .map(|&tau| {
+            let vals = maps
+                .iter()
+                .filter_map(|m| {
+                    m.iter()
+                        .find(|(k, _)| k.parse::<f64>().is_ok_and(|t| (t - tau).abs() < 1e-9))
+                        .map(|(_, v)| v)
+                })
+                .collect();
+            (tau, vals)
+        })
+        .collect()
+}
+
+impl Summary {
+    pub fn new(cfg: &StudyConfig, cells: &[(Cell, CellOutcome)]) -> Self {
+        let mut success = Vec::new();
+        let mut per_gap = Vec::new();
+        for task in &cfg.tasks {
+            let mut s_t = Vec::new();
+            let mut g_t = Vec::new();
+            for &gap in &cfg.gaps {
+                let here: Vec<&(Cell, CellOutcome)> = cells
+                    .iter()
+                    .filter(|(c, _)| &c.task == task && c.gap == gap)
+                    .collect();
+                let s_g = cfg
+                    .methods
+                    .iter()
+                    .map(|m| {
+                        let mine: Vec<&CellOutcome> = here
+                            .iter()
+                            .filter(|(c, _)| &c.method == m)
+                            .map(|(_, o)| o)
+                            .collect();
+                        if mine.is_empty() {
+                            return None;
+                        }
+                        let mut p = Pooled {
+                            successes: 0,
+                            rollouts: 0,
+                            per_seed: Vec::new(),
+                        };
+                        for o in mine {
+                            let (k, n) = o.counts();
+                            p.successes += k;
+                            p.rollouts += n;
+                            p.per_seed.push(o.success_rate);
+                        }
+                        Some(p)
+                    })
+                    .collect();
+                s_t.push(s_g);
+                // Prefer x-diffusion's cells for k* and the classifier curves; fall back to any.
+                let preferred: Vec<&CellOutcome> = here
+                    .iter()
+                    .filter(|(c, o)| c.method == KSTAR_METHOD && o.kstar.is_some())
+                    .map(|(_, o)| o)
+                    .collect();
+                let src: Vec<&CellOutcome> = if preferred.is_empty() {
+                    here.iter().map(|(_, o)| o).collect()
+                } else {
+                    preferred
+                };
+                let kobjs: Vec<&serde_json::Value> =
+                    src.iter().filter_map(|o| o.kstar.as_ref()).collect();
+                let adm: Vec<&Vec<f64>> = src
+                    .iter()
+                    .filter_map(|o| o.admitted_by_k.as_ref())
+                    .collect();
+                let acc: Vec<&Vec<f64>> = src
+                    .iter()
+                    .filter_map(|o| o.accuracy_by_k.as_ref())
+                    .collect();
+                let rep: Vec<f64> = here
+                    .iter()
+                    .filter_map(|(_, o)| o.replay_feasible_share)
+                    .collect();
+                let kstar_by_tau = by_tau(
+                    &cfg.kstar.taus,
+                    src.iter().filter_map(|o| o.kstar_by_tau.as_ref()),
+                )
+                .into_iter()
+                .filter_map(|(t, v)| Some((t, kstar_summary(&v)?)))
+                .collect();
+                let xd: Vec<&CellOutcome> = here
+                    .iter()
+                    .filter(|(c, _)| c.method == KSTAR_METHOD)
+                    .map(|(_, o)| o)
+                    .collect();
+                let success_by_tau = by_tau(
+                    &cfg.kstar.taus,
+                    xd.iter().filter_map(|o| o.extra.get("success_by_tau")),
+                )
+                .into_iter()
+                .filter(|(_, v)| !v.is_empty())
+                .map(|(t, v)| {
+                    let mut p = Pooled {
+                        successes: 0,
+                        rollouts: 0,
+                        per_seed: Vec::new(),
+                    };
+                    for e in v {
+                        let rate = e.get("success_rate").and_then(|x| x.as_f64());
+                        let n = e.get("rollouts").and_then(|x| x.as_u64());
+                        if let (Some(r), Some(n)) = (rate, n) {
+                            p.successes += (r * n as f64).round() as usize;
+                            p.rollouts += n as usize;
+                            p.per_seed.push(r);
+                        }
+                    }
+                    (t, p)
+                })
+                .filter(|(_, p)| p.rollouts > 0)
+                .collect();
+                g_t.push(GapSummary {
+                    kstar: kstar_summary(&kobjs),
+                    kstar_by_tau,
+                    admitted_by_k: mean_curves(&adm),
+                    accuracy_by_k: mean_curves(&acc),
+                    replay_feasible_share: (!rep.is_empty())
+                        .then(|| rep.iter().sum::<f64>() / rep.len() as f64),
+                    success_by_tau,
+                });
+            }
+            success.push(s_t);
+            per_gap.push(g_t);
+        }
+        Self {
+            config: cfg.clone(),
+            success,
+            per_gap,
+            compute_s: cells.iter().map(|(_, o)| o.train_s + o.eval_s).sum(),
+            cells: cells.len(),
+        }
+    }
+
+    /// Pooled success of (task, gap, method) by name/value.
+    pub fn get(&self, task: usize, gap: usize, method: &str) -> Option<&Pooled> {
+        let m = self.config.methods.iter().position(|x| x == method)?;
+        self.success[task][gap][m].as_ref()
+    }
+
+    /// K, the number of noise steps, from the per-k curves (100 if no cell reported one).
+    pub fn k_steps(&self) -> usize {
+        self.per_gap
+            .iter()
+            .flatten()
+            .find_map(|g| {
+                g.admitted_by_k
+                    .as_ref()
+                    .or(g.accuracy_by_k.as_ref())
+                    .map(|v| v.len())
+            })
+            .unwrap_or(100)
+    }
+}

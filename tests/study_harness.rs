@@ -1,0 +1,532 @@
+//! The study harness's mechanics, with a small deterministic runner defined here (success
+//! drawn from a hash of the cell and the rollout). The real cell runner (data, training,
+//! evaluation) is tested by the method's own tests; this file checks resume, sharding and
+//! merge, thread-count independence, config errors, the cache and the report's verdicts.
+
+use rayon::prelude::*;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use xdiffusion::study::cache::{Cache, fnv1a128};
+use xdiffusion::study::report::{Verdict, claims};
+use xdiffusion::study::results::Summary;
+use xdiffusion::study::{
+    Cell, CellContext, CellOutcome, CellRunner, GridOverrides, RunOptions, Shard, StudyConfig,
+    StudyError, grid, merge, run_study, strip_timing,
+};
+
+const K: usize = 100;
+
+/// Deterministic stand-in for the real runner. The success probability per method and gap is
+/// chosen so the claims have something to decide; each rollout's outcome is a hash of the
+/// cell, the cached "dataset" and the rollout index.
+struct HashRunner {
+    /// How often the "dataset" was generated (through the cache).
+    data_made: AtomicUsize,
+    /// Fail (return an error) on the cell with this index of the calls, counting from 0.
+    fail_at_call: Option<usize>,
+    calls: AtomicUsize,
+}
+
+impl HashRunner {
+    fn new() -> Self {
+        Self {
+            data_made: AtomicUsize::new(0),
+            fail_at_call: None,
+            calls: AtomicUsize::new(0),
+        }
+    }
+
+    fn failing_at(call: usize) -> Self {
+        Self {
+            fail_at_call: Some(call),
+            ..Self::new()
+        }
+    }
+}
+
+/// A uniform draw in [0, 1) from text: FNV-1a folded to 64 bits, then the splitmix64
+/// finalizer (FNV alone leaves the high bits nearly unchanged by the last byte).
+fn h(text: &str) -> f64 {
+    let x = fnv1a128(text.as_bytes());
+    let mut z = (x as u64) ^ ((x >> 64) as u64);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58476d1ce4e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d049bb133111eb);
+    z ^= z >> 31;
+    (z >> 11) as f64 / (1u64 << 53) as f64
+}
+
+impl CellRunner for HashRunner {
+    fn run(
+        &self,
+        cell: &Cell,
+        cfg: &StudyConfig,
+        ctx: &CellContext,
+    ) -> Result<CellOutcome, StudyError> {
+        let call = self.calls.fetch_add(1, Ordering::SeqCst);
+        if self.fail_at_call == Some(call) {
+            return Err(StudyError::Runner("simulated crash".into()));
+        }
+        let t0 = std::time::Instant::now();
+        ctx.stage("generating demos");
+        let key = (&cell.task, cell.gap, cell.seed, cfg.data.human_demos);
+        let data = ctx.cached(&key, "demos", || {
+            self.data_made.fetch_add(1, Ordering::SeqCst);
+            Ok(format!("{key:?}").into_bytes())
+        })?;
+        ctx.stage("evaluating");
+        let g = cell.gap as f64;
+        let p = match cell.method.as_str() {
+            "robot-only" => 0.5,
+            "naive" => 0.82 - 0.67 * g,
+            "filtered" => 0.6,
+            _ => 0.8,
+        };
+        let n = cfg.eval.rollouts;
+        // Parallel over rollouts, so the thread count has a chance to matter.
+        let successes: Vec<bool> = (0..n)
+            .into_par_iter()
+            .map(|i| h(&format!("{}|{}|{i}", cell.id(), data.len())) < p)
+            .collect();
+        let k = successes.iter().filter(|&&s| s).count();
+        let xd = cell.method == "x-diffusion";
+        let task_off = cfg.tasks.iter().position(|t| t == &cell.task).unwrap_or(0) as f64 * 15.0;
+        let med = 2.0 + 60.0 * g + task_off;
+        let kstar = |m: f64| {
+            serde_json::json!({
+                "p10": m - 6.0, "p25": m - 3.0, "p50": m, "p75": m + 3.0, "p90": m + 6.0,
+                "never_share": 0.1 * g,
+            })
+        };
+        let mut by_tau = serde_json::Map::new();
+        for &tau in &cfg.kstar.taus {
+            by_tau.insert(format!("{tau}"), kstar(med + (0.45 - tau) * 40.0));
+        }
+        Ok(CellOutcome {
+            success_rate: k as f64 / n as f64,
+            ci95: xdiffusion::eval::wilson95(k, n),
+            rollouts: n,
+            seeds: [100_000, 100_000 + n as u64 - 1],
+            successes,
+            kstar: xd.then(|| kstar(med)),
+            kstar_by_tau: xd.then(|| serde_json::Value::Object(by_tau)),
+            admitted_by_k: xd.then(|| {
+                (0..K)
+                    .map(|k| if (k as f64) >= med { 0.9 } else { 0.0 })
+                    .collect()
+            }),
+            accuracy_by_k: xd.then(|| {
+                (0..K)
+                    .map(|k| 0.5 + 0.4 * g * (1.0 - k as f64 / K as f64))
+                    .collect()
+            }),
+            replay_feasible_share: Some(1.0 - 0.8 * g),
+            // Real wall time: the comparisons below must ignore it.
+            train_s: t0.elapsed().as_secs_f64() + call as f64 * 1e-3,
+            eval_s: t0.elapsed().as_secs_f64(),
+            extra: serde_json::json!({"note": "test runner"}),
+        })
+    }
+}
+
+/// A fresh directory under the temp dir, removed when the guard drops (kept on failure, to
+/// look at).
+struct Tmp(PathBuf);
+
+impl std::ops::Deref for Tmp {
+    type Target = PathBuf;
+    fn deref(&self) -> &PathBuf {
+        &self.0
+    }
+}
+
+impl Drop for Tmp {
+    fn drop(&mut self) {
+        if !std::thread::panicking() {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+}
+
+fn tmp(name: &str) -> Tmp {
+    let d = std::env::temp_dir().join(format!("xdiff-study-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    Tmp(d)
+}
+
+/// Two tasks × three gaps × four methods × two seeds = 48 cells.
+fn small_config() -> StudyConfig {
+    StudyConfig::quick()
+        .with_overrides(&GridOverrides {
+            tasks: Some(vec!["push-plate".into(), "serve-egg".into()]),
+            seeds: Some(2),
+            ..Default::default()
+        })
+        .expect("valid overrides")
+}
+
+fn opts(out: &Path) -> RunOptions {
+    RunOptions {
+        progress: false,
+        ..RunOptions::new(out)
+    }
+}
+
+/// results.json with the timing fields removed.
+fn results_without_timing(dir: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(dir.join("results.json")).expect("results.json exists");
+    let mut v: serde_json::Value = serde_json::from_str(&text).expect("valid JSON");
+    strip_timing(&mut v);
+    v
+}
+
+#[test]
+fn full_run_writes_every_output() {
+    let cfg = small_config();
+    let out = tmp("full");
+    let r = run_study(&cfg, &HashRunner::new(), &opts(&out)).expect("study runs");
+    assert_eq!(r.cells.len(), 48);
+    assert!(r.missing.is_empty());
+    assert_eq!(r.ran, 48);
+    for f in ["results.json", "results.csv", "config.toml", "report.md"] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    for f in [
+        "success_vs_gap.svg",
+        "kstar_vs_gap.svg",
+        "admitted_vs_k.svg",
+        "accuracy_vs_k.svg",
+    ] {
+        let svg = std::fs::read_to_string(out.join("plots").join(f)).expect("plot written");
+        assert!(
+            svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"),
+            "{f}"
+        );
+    }
+    // The resolved config can be loaded again and is the same study.
+    let back = StudyConfig::load(&out.join("config.toml")).expect("config.toml loads");
+    assert_eq!(back, cfg);
+    let v = results_without_timing(&out);
+    assert_eq!(v["cells"].as_array().map(Vec::len), Some(48));
+    assert_eq!(v["complete"], serde_json::json!(true));
+    let c0 = &v["cells"][0];
+    for key in [
+        "task",
+        "method",
+        "gap",
+        "seed",
+        "success_rate",
+        "ci95",
+        "rollouts",
+        "seeds",
+    ] {
+        assert!(c0.get(key).is_some(), "results.json cell lacks {key}");
+    }
+    let csv = std::fs::read_to_string(out.join("results.csv")).expect("csv");
+    assert_eq!(csv.lines().count(), 49);
+    let report = std::fs::read_to_string(out.join("report.md")).expect("report");
+    for needle in [
+        "## 1. Success rate at g = 0.5",
+        "Claim 5",
+        "k\\* at τ = 0.45 (trained)",
+    ] {
+        assert!(report.contains(needle), "report lacks {needle:?}");
+    }
+}
+
+#[test]
+fn resume_after_a_crash_gives_the_same_results() {
+    let mut cfg = small_config();
+    cfg.run.parallel_cells = 1;
+    let reference = tmp("resume-ref");
+    run_study(&cfg, &HashRunner::new(), &opts(&reference)).expect("reference run");
+
+    let out = tmp("resume");
+    let err = run_study(&cfg, &HashRunner::failing_at(17), &opts(&out))
+        .expect_err("the simulated crash is reported");
+    assert!(err.to_string().contains("simulated crash"), "{err}");
+    let present = std::fs::read_dir(out.join("cells"))
+        .expect("cells dir")
+        .count();
+    assert_eq!(
+        present, 17,
+        "one worker: the 17 cells before the crash are kept"
+    );
+    // A half-written temp file from a killed process must not confuse the resume.
+    std::fs::write(out.join("cells").join("x.json.tmp-1-1"), b"{").expect("write");
+
+    let runner = HashRunner::new();
+    let r = run_study(&cfg, &runner, &opts(&out)).expect("resume");
+    assert_eq!((r.resumed, r.ran), (17, 31));
+    assert_eq!(
+        runner.calls.load(Ordering::SeqCst),
+        31,
+        "finished cells are not rerun"
+    );
+    assert_eq!(
+        results_without_timing(&out),
+        results_without_timing(&reference)
+    );
+}
+
+#[test]
+fn two_shards_merged_equal_one_unsharded_run() {
+    let cfg = small_config();
+    let whole = tmp("shard-whole");
+    run_study(&cfg, &HashRunner::new(), &opts(&whole)).expect("unsharded");
+    let guards: Vec<Tmp> = (0..2).map(|i| tmp(&format!("shard-{i}"))).collect();
+    let dirs: Vec<PathBuf> = guards.iter().map(|d| d.to_path_buf()).collect();
+    for (i, d) in dirs.iter().enumerate() {
+        let o = RunOptions {
+            shard: Some(Shard { index: i, count: 2 }),
+            ..opts(d)
+        };
+        let r = run_study(&cfg, &HashRunner::new(), &o).expect("shard runs");
+        assert_eq!(r.cells.len(), 24);
+        assert_eq!(r.missing.len(), 24);
+    }
+    let merged = tmp("shard-merged");
+    let r = merge(&dirs, &merged).expect("merge");
+    assert!(r.missing.is_empty());
+    assert_eq!(
+        results_without_timing(&merged),
+        results_without_timing(&whole)
+    );
+    // Byte-identical files per cell, and merging into one of the shard dirs works too.
+    for cell in grid(&cfg) {
+        let name = format!("{}.json", cell.id());
+        let a = std::fs::read(merged.join("cells").join(&name)).expect("merged cell");
+        let b = std::fs::read(dirs[0].join("cells").join(&name))
+            .or_else(|_| std::fs::read(dirs[1].join("cells").join(&name)))
+            .expect("shard cell");
+        assert_eq!(a, b, "{name}");
+    }
+    merge(&dirs, &dirs[0]).expect("merge into a shard dir");
+    assert_eq!(
+        results_without_timing(&dirs[0]),
+        results_without_timing(&whole)
+    );
+}
+
+#[test]
+fn one_and_two_threads_give_identical_results() {
+    let cfg = small_config();
+    let outs: Vec<Tmp> = [1usize, 2]
+        .iter()
+        .map(|&n| {
+            let d = tmp(&format!("threads-{n}"));
+            let o = RunOptions {
+                threads: Some(n),
+                ..opts(&d)
+            };
+            run_study(&cfg, &HashRunner::new(), &o).expect("study runs");
+            d
+        })
+        .collect();
+    assert_eq!(
+        results_without_timing(&outs[0]),
+        results_without_timing(&outs[1])
+    );
+}
+
+#[test]
+fn cache_computes_each_dataset_once_and_reuses_it_across_reruns() {
+    let cfg = small_config();
+    let out = tmp("cache");
+    let runner = HashRunner::new();
+    run_study(&cfg, &runner, &opts(&out)).expect("study runs");
+    // One dataset per (task, gap, seed), shared by the 4 methods, with 2 cells in flight.
+    assert_eq!(runner.data_made.load(Ordering::SeqCst), 2 * 3 * 2);
+    std::fs::remove_dir_all(out.join("cells")).expect("drop cells");
+    let again = HashRunner::new();
+    let r = run_study(&cfg, &again, &opts(&out)).expect("rerun");
+    assert_eq!(
+        again.data_made.load(Ordering::SeqCst),
+        0,
+        "reused from disk"
+    );
+    assert_eq!((r.cache.computed, r.cache.reused), (0, 48));
+}
+
+#[test]
+fn cache_under_contention_computes_once_per_key() {
+    let dir = tmp("cache-contention");
+    let cache = Cache::new(dir.to_path_buf());
+    let made = AtomicUsize::new(0);
+    let results: Vec<Vec<u8>> = (0..16)
+        .into_par_iter()
+        .map(|i| {
+            cache
+                .get_or_make(&("key", i % 2), "blob", || {
+                    made.fetch_add(1, Ordering::SeqCst);
+                    std::thread::sleep(std::time::Duration::from_millis(20));
+                    Ok(vec![(i % 2) as u8; 4])
+                })
+                .expect("cache works")
+        })
+        .collect();
+    assert_eq!(made.load(Ordering::SeqCst), 2);
+    for (i, r) in results.iter().enumerate() {
+        assert_eq!(r, &vec![(i % 2) as u8; 4]);
+    }
+    let files = std::fs::read_dir(&*dir).expect("cache dir").count();
+    assert_eq!(files, 2, "one file per key, no temp files left");
+    let bad = cache.get_or_make(&1, "Bad Kind", || Ok(vec![]));
+    assert!(bad.is_err());
+}
+
+#[test]
+fn config_errors_name_the_file_and_the_field() {
+    let text = StudyConfig::embedded_text("quick").expect("embedded");
+    let cases = [
+        ("lr = 1e-4", "lr = -1.0", "train.lr"),
+        ("rollouts = 30", "rollouts = 0", "eval.rollouts"),
+        ("gaps = [0.0, 0.5, 1.0]", "gaps = [0.0, 1.5]", "gaps[1]"),
+        ("\"serve-egg\",", "\"serve-eggs\",", "tasks[1]"),
+        ("\"naive\",", "\"naive\", \"naive\",", "methods[2]"),
+        (
+            "parallel_cells = 2",
+            "parallel_cells = 0",
+            "run.parallel_cells",
+        ),
+        (
+            "denoiser = \"mlp\"",
+            "denoiser = \"transformer\"",
+            "denoiser",
+        ),
+        ("[eval]", "[eval]\nrolouts = 3", "rolouts"),
+        ("tau_eps = 0.05", "tau_eps = 0.7", "kstar.tau_eps"),
+    ];
+    for (from, to, field) in cases {
+        assert!(text.contains(from), "profile lacks {from:?}");
+        let edited = text.replacen(from, to, 1);
+        let err = StudyConfig::from_toml(&edited, "my-study.toml")
+            .expect_err(&format!("{to:?} must be rejected"))
+            .to_string();
+        assert!(err.contains("my-study.toml"), "{err}");
+        assert!(err.contains(field), "{to:?}: {err}");
+    }
+    let err = StudyConfig::quick()
+        .with_overrides(&GridOverrides {
+            methods: Some(vec!["x-diffusion".into(), "magic".into()]),
+            ..Default::default()
+        })
+        .expect_err("unknown method")
+        .to_string();
+    assert!(err.contains("methods[1]") && err.contains("magic"), "{err}");
+    for bad in ["2/2", "1", "a/3", "0/0"] {
+        assert!(bad.parse::<Shard>().is_err(), "{bad}");
+    }
+    assert_eq!(
+        "1/4".parse::<Shard>().ok(),
+        Some(Shard { index: 1, count: 4 })
+    );
+}
+
+#[test]
+fn profiles_match_the_issue() {
+    let q = StudyConfig::quick();
+    assert_eq!(q.tasks.len(), 5);
+    assert_eq!(q.gaps, vec![0.0, 0.5, 1.0]);
+    assert_eq!(
+        q.methods,
+        ["robot-only", "naive", "filtered", "x-diffusion"]
+    );
+    assert_eq!((q.seeds, q.eval.rollouts), (1, 30));
+    let p = StudyConfig::paper();
+    assert_eq!(p.tasks.len(), 5);
+    assert_eq!(p.gaps, vec![0.0, 0.25, 0.5, 0.75, 1.0]);
+    assert_eq!(p.methods.len(), 7);
+    assert_eq!((p.seeds, p.eval.rollouts), (3, 50));
+    assert_eq!((p.data.robot_demos, p.data.human_demos), (5, 100));
+    assert_eq!(p.kstar.taus, vec![0.5, 0.45, 0.4]);
+}
+
+#[test]
+fn a_changed_config_does_not_reuse_cells_and_mismatched_shards_do_not_merge() {
+    let cfg = small_config();
+    let out = tmp("stale");
+    run_study(&cfg, &HashRunner::new(), &opts(&out)).expect("first run");
+    let mut other = cfg.clone();
+    other.eval.rollouts = 31;
+    let err = run_study(&other, &HashRunner::new(), &opts(&out))
+        .expect_err("different knobs in the same OUT")
+        .to_string();
+    assert!(err.contains("eval.rollouts"), "{err}");
+    // Growing the grid is fine: only the new cells run.
+    let mut more = cfg.clone();
+    more.gaps.push(0.25);
+    let r = run_study(&more, &HashRunner::new(), &opts(&out)).expect("grid grows");
+    assert_eq!((r.resumed, r.ran), (48, 16));
+
+    let b = tmp("stale-b");
+    run_study(&other, &HashRunner::new(), &opts(&b)).expect("other study");
+    let err = merge(&[out.to_path_buf(), b.to_path_buf()], &tmp("stale-merged"))
+        .expect_err("configs differ")
+        .to_string();
+    assert!(
+        err.contains("eval.rollouts") || err.contains("gaps"),
+        "{err}"
+    );
+}
+
+#[test]
+fn runner_panics_become_errors_naming_the_cell() {
+    struct Panics;
+    impl CellRunner for Panics {
+        fn run(
+            &self,
+            _: &Cell,
+            _: &StudyConfig,
+            _: &CellContext,
+        ) -> Result<CellOutcome, StudyError> {
+            panic!("boom");
+        }
+    }
+    let cfg = small_config();
+    let err = run_study(&cfg, &Panics, &opts(&tmp("panic"))).expect_err("panic reported");
+    let msg = err.to_string();
+    assert!(
+        msg.contains("boom") && msg.contains("push-plate_g0_robot-only_s0"),
+        "{msg}"
+    );
+}
+
+fn verdicts(cfg: &StudyConfig, runner: &HashRunner, name: &str) -> Vec<Verdict> {
+    let r = run_study(cfg, runner, &opts(&tmp(name))).expect("study runs");
+    claims(&Summary::new(cfg, &r.cells))
+        .iter()
+        .map(|c| c.verdict)
+        .collect()
+}
+
+#[test]
+fn claim_verdicts_follow_the_rules() {
+    // 120 rollouts make the test runner's gaps in success (0.5 vs 0.8, naive falling to 0.15)
+    // far wider than the intervals.
+    let mut cfg = small_config();
+    cfg.eval.rollouts = 120;
+    let v = verdicts(&cfg, &HashRunner::new(), "claims");
+    // 1: k* median rises 2 → 62 (IQR ±3) and the tasks differ by 15.
+    assert_eq!(v[0], Verdict::Holds);
+    // 2: naive 0.15 at g = 1 vs robot-only 0.5.
+    assert_eq!(v[1], Verdict::Holds);
+    // 3: x-diffusion 0.8 vs robot-only 0.5, and vs naive (0.82 at g = 0: overlaps, never below).
+    assert_eq!(v[2], Verdict::Holds);
+    // 4: 0.8 vs filtered 0.6.
+    assert_eq!(v[3], Verdict::Holds);
+    // 5: at g = 0, 0.8 vs 0.82 overlap, median k* 2 ≤ K/10 (task 1 at 17 breaks it).
+    assert_eq!(v[4], Verdict::DoesNotHold);
+
+    // With one task the task dependence cannot be shown, and claim 5 holds.
+    let mut one = cfg.clone();
+    one.tasks.truncate(1);
+    let v = verdicts(&one, &HashRunner::new(), "claims-one");
+    assert_eq!(v[0], Verdict::Inconclusive);
+    assert_eq!(v[4], Verdict::Holds);
+
+    // Without filtered in the study claim 4 is not measured.
+    let mut nof = cfg.clone();
+    nof.methods.retain(|m| m != "filtered");
+    let v = verdicts(&nof, &HashRunner::new(), "claims-nofilter");
+    assert_eq!(v[3], Verdict::Inconclusive);
+}
