@@ -108,7 +108,7 @@ impl CellRunner for HashRunner {
             seeds: [100_000, 100_000 + n as u64 - 1],
             successes,
             kstar: xd.then(|| kstar(med)),
-            kstar_by_tau: xd.then(|| serde_json::Value::Object(by_tau)),
+            kstar_by_tau: xd.then_some(serde_json::Value::Object(by_tau)),
             admitted_by_k: xd.then(|| {
                 (0..K)
                     .map(|k| if (k as f64) >= med { 0.9 } else { 0.0 })

@@ -72,6 +72,10 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Run the gap study: tasks × gaps × methods × seeds; results, report and plots in --out.
+    Study(StudyArgs),
+    /// Combine study shard directories into one study (as if run unsharded).
+    Merge(MergeArgs),
 }
 
 #[derive(Args)]
@@ -163,6 +167,8 @@ fn run(cli: Cli) -> Result<i32> {
             Ok(0)
         }
         Command::Replay { file, json } => replay_cmd(&file, json),
+        Command::Study(args) => study_cmd(args, cli.seed),
+        Command::Merge(args) => merge_cmd(args),
         Command::Pick { json } => {
             let started = std::time::Instant::now();
             let r = run_pick(&PickConfig::default());
@@ -409,4 +415,174 @@ fn ik_starts(model: &PandaModel) -> Vec<[f64; N_JOINTS]> {
         v.push(q);
     }
     v
+}
+
+// ---------------------------------------------------------------------------------------------
+// `study` and `merge` (the study harness, src/study). Kept in one block so that the method
+// commands can be merged beside it without conflicts.
+// ---------------------------------------------------------------------------------------------
+
+use xdiffusion::study::{self, CellRunner, GridOverrides, RunOptions, Shard, StudyConfig};
+
+#[derive(Args)]
+struct StudyArgs {
+    /// The quick profile (studies/quick.toml): minutes on 2 cores. Default: the paper profile.
+    #[arg(long, conflicts_with = "config")]
+    quick: bool,
+    /// A study TOML of your own (start from `xdiff study --quick --print-config`).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Output directory; rerunning into it resumes (finished cells are skipped).
+    #[arg(long, required_unless_present = "print_config")]
+    out: Option<PathBuf>,
+    /// Override the tasks, comma-separated.
+    #[arg(long, value_delimiter = ',')]
+    tasks: Option<Vec<String>>,
+    /// Override the gap levels, comma-separated.
+    #[arg(long, value_delimiter = ',')]
+    gaps: Option<Vec<f32>>,
+    /// Override the methods, comma-separated.
+    #[arg(long, value_delimiter = ',')]
+    methods: Option<Vec<String>>,
+    /// Override the number of training seeds per cell.
+    #[arg(long)]
+    seeds: Option<u64>,
+    /// Run only shard i of n (0 ≤ i < n): cell j of the grid belongs to shard j mod n.
+    #[arg(long)]
+    shard: Option<Shard>,
+    /// Override `run.parallel_cells` (cells in flight at once).
+    #[arg(long)]
+    parallel_cells: Option<usize>,
+    /// Print the resolved configuration as TOML and exit.
+    #[arg(long)]
+    print_config: bool,
+    /// Print one JSON object (cells, missing, claims) instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+struct MergeArgs {
+    /// Study directories (shards) to combine.
+    #[arg(required = true, num_args = 1..)]
+    dirs: Vec<PathBuf>,
+    /// Where the merged study goes (default: the first directory).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    #[arg(long)]
+    json: bool,
+}
+
+/// The cell runner `xdiff study` uses: data, training and evaluation of one cell.
+fn study_runner() -> Result<Box<dyn CellRunner>> {
+    bail!(
+        "no cell runner is wired in yet: the study harness is ready, and the method side \
+         (train / eval / k*) plugs in at study_runner() in src/bin/xdiff.rs"
+    )
+}
+
+fn study_cmd(a: StudyArgs, seed: u64) -> Result<i32> {
+    let untouched = a.config.is_none()
+        && a.tasks.is_none()
+        && a.gaps.is_none()
+        && a.methods.is_none()
+        && a.seeds.is_none()
+        && a.parallel_cells.is_none()
+        && seed == 0;
+    if a.print_config && untouched {
+        // The embedded profile with its comments: the file to copy and edit.
+        let name = if a.quick { "quick" } else { "paper" };
+        print!("{}", StudyConfig::embedded_text(name).unwrap_or_default());
+        return Ok(0);
+    }
+    let base = match (&a.config, a.quick) {
+        (Some(path), _) => StudyConfig::load(path)?,
+        (None, true) => StudyConfig::quick(),
+        (None, false) => StudyConfig::paper(),
+    };
+    let mut cfg = base.with_overrides(&GridOverrides {
+        tasks: a.tasks,
+        gaps: a.gaps,
+        methods: a.methods,
+        seeds: a.seeds,
+        // `--seed` defaults to 0, which is also the profiles' base seed: only a non-zero
+        // `--seed` overrides a config file's `base_seed`.
+        base_seed: (seed != 0).then_some(seed),
+    })?;
+    if let Some(n) = a.parallel_cells {
+        cfg.run.parallel_cells = n;
+        cfg.validate("--parallel-cells")?;
+    }
+    if a.print_config {
+        print!("{}", cfg.to_toml());
+        return Ok(0);
+    }
+    let out = a.out.context("--out is required")?;
+    let runner = study_runner()?;
+    let opts = RunOptions {
+        shard: a.shard,
+        // The global pool is already sized by --threads / RAYON_NUM_THREADS.
+        threads: None,
+        progress: !a.json,
+        ..RunOptions::new(&out)
+    };
+    let started = std::time::Instant::now();
+    let res = study::run_study(&cfg, runner.as_ref(), &opts)?;
+    print_study(&res, started.elapsed().as_secs_f64(), a.json)?;
+    Ok(0)
+}
+
+fn merge_cmd(a: MergeArgs) -> Result<i32> {
+    let out = a.out.clone().unwrap_or_else(|| a.dirs[0].clone());
+    let started = std::time::Instant::now();
+    let res = study::merge(&a.dirs, &out)?;
+    print_study(&res, started.elapsed().as_secs_f64(), a.json)?;
+    if !res.missing.is_empty() {
+        eprintln!(
+            "warning: {} cells of the grid are in none of the directories (first: {}); \
+             the merged study is incomplete",
+            res.missing.len(),
+            res.missing[0].id()
+        );
+        return Ok(2);
+    }
+    Ok(0)
+}
+
+fn print_study(res: &study::StudyResults, wall_s: f64, json: bool) -> Result<()> {
+    let summary = study::results::Summary::new(&res.config, &res.cells);
+    let claims = study::report::claims(&summary);
+    if json {
+        let v = serde_json::json!({
+            "out": res.out,
+            "cells": res.cells.len(),
+            "missing": res.missing.iter().map(|c| c.id()).collect::<Vec<_>>(),
+            "ran": res.ran,
+            "resumed": res.resumed,
+            "wall_s": wall_s,
+            "claims": claims.iter().map(|c| serde_json::json!({
+                "claim": c.statement, "verdict": c.verdict.to_string(),
+            })).collect::<Vec<_>>(),
+        });
+        println!("{v}");
+    } else {
+        println!(
+            "study {}: {} cells present ({} run now, {} resumed), {} missing, {wall_s:.1} s",
+            res.config.name,
+            res.cells.len(),
+            res.ran,
+            res.resumed,
+            res.missing.len()
+        );
+        for (i, c) in claims.iter().enumerate() {
+            println!(
+                "  claim {}: {:<14} {}",
+                i + 1,
+                c.verdict.to_string(),
+                c.statement
+            );
+        }
+        println!("  report: {}", res.out.join("report.md").display());
+    }
+    Ok(())
 }

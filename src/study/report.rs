@@ -173,17 +173,17 @@ fn claim1(s: &Summary) -> Claim {
     'outer: for (g, &gap) in gaps.iter().enumerate() {
         for a in 0..s.config.tasks.len() {
             for b in a + 1..s.config.tasks.len() {
-                if let (Some(x), Some(y)) = (&s.per_gap[a][g].kstar, &s.per_gap[b][g].kstar) {
-                    if x.p25 > y.p75 || y.p25 > x.p75 {
-                        depends = Some(format!(
-                            "task dependence: at g = {gap}, {} has k* {} and {} has {} (IQRs disjoint)",
-                            s.config.tasks[a],
-                            fmt_kstar(x),
-                            s.config.tasks[b],
-                            fmt_kstar(y)
-                        ));
-                        break 'outer;
-                    }
+                if let (Some(x), Some(y)) = (&s.per_gap[a][g].kstar, &s.per_gap[b][g].kstar)
+                    && (x.p25 > y.p75 || y.p25 > x.p75)
+                {
+                    depends = Some(format!(
+                        "task dependence: at g = {gap}, {} has k* {} and {} has {} (IQRs disjoint)",
+                        s.config.tasks[a],
+                        fmt_kstar(x),
+                        s.config.tasks[b],
+                        fmt_kstar(y)
+                    ));
+                    break 'outer;
                 }
             }
         }
