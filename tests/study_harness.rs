@@ -128,8 +128,8 @@ impl CellRunner for HashRunner {
     }
 }
 
-/// A fresh directory under the temp dir, removed when the guard drops (kept on failure, to
-/// look at).
+/// A fresh directory under the temp dir, removed when the guard drops (kept on failure, or
+/// with `XDIFF_TEST_KEEP=1`, to look at).
 struct Tmp(PathBuf);
 
 impl std::ops::Deref for Tmp {
@@ -141,7 +141,7 @@ impl std::ops::Deref for Tmp {
 
 impl Drop for Tmp {
     fn drop(&mut self) {
-        if !std::thread::panicking() {
+        if !std::thread::panicking() && std::env::var_os("XDIFF_TEST_KEEP").is_none() {
             let _ = std::fs::remove_dir_all(&self.0);
         }
     }
@@ -529,4 +529,164 @@ fn claim_verdicts_follow_the_rules() {
     nof.methods.retain(|m| m != "filtered");
     let v = verdicts(&nof, &HashRunner::new(), "claims-nofilter");
     assert_eq!(v[3], Verdict::Inconclusive);
+}
+
+/// A cell with `k` successes out of `n`, and optionally a k* median (IQR ±3).
+fn made(
+    task: &str,
+    gap: f32,
+    method: &str,
+    k: usize,
+    n: usize,
+    kstar: Option<f64>,
+) -> (Cell, CellOutcome) {
+    let cell = Cell {
+        task: task.into(),
+        gap,
+        method: method.into(),
+        seed: 0,
+    };
+    let outcome = CellOutcome {
+        success_rate: k as f64 / n as f64,
+        ci95: xdiffusion::eval::wilson95(k, n),
+        rollouts: n,
+        seeds: [100_000, 100_000 + n as u64 - 1],
+        successes: (0..n).map(|i| i < k).collect(),
+        kstar: kstar.map(|m| serde_json::json!({"p25": m - 3.0, "p50": m, "p75": m + 3.0})),
+        kstar_by_tau: None,
+        admitted_by_k: None,
+        accuracy_by_k: None,
+        replay_feasible_share: None,
+        train_s: 0.0,
+        eval_s: 0.0,
+        extra: serde_json::Value::Null,
+    };
+    (cell, outcome)
+}
+
+fn hand_made_verdicts(cells: &[(Cell, CellOutcome)]) -> Vec<Verdict> {
+    let cfg = StudyConfig::quick()
+        .with_overrides(&GridOverrides {
+            tasks: Some(vec!["push-plate".into()]),
+            gaps: Some(vec![0.0, 1.0]),
+            ..Default::default()
+        })
+        .expect("valid");
+    claims(&Summary::new(&cfg, cells))
+        .iter()
+        .map(|c| c.verdict)
+        .collect()
+}
+
+#[test]
+fn claims_decide_from_wilson_intervals_on_hand_made_cells() {
+    // 50 rollouts: 30 vs 45 successes are apart (Wilson [0.46, 0.73] vs [0.79, 0.96]), and
+    // 10 vs 30 (10: [0.11, 0.33]); 25 vs 30 overlap.
+    let t = "push-plate";
+    let mut cells = vec![
+        made(t, 0.0, "robot-only", 25, 50, None),
+        made(t, 0.0, "naive", 25, 50, None),
+        made(t, 0.0, "filtered", 25, 50, None),
+        made(t, 0.0, "x-diffusion", 25, 50, Some(40.0)),
+        made(t, 1.0, "robot-only", 30, 50, None),
+        made(t, 1.0, "naive", 45, 50, None),
+        made(t, 1.0, "filtered", 10, 50, None),
+        made(t, 1.0, "x-diffusion", 10, 50, Some(10.0)),
+    ];
+    let v = hand_made_verdicts(&cells);
+    assert_eq!(v[0], Verdict::DoesNotHold, "k* falls 40 → 10");
+    assert_eq!(
+        v[1],
+        Verdict::DoesNotHold,
+        "naive above robot-only at the largest gap"
+    );
+    assert_eq!(
+        v[2],
+        Verdict::DoesNotHold,
+        "x-diffusion below robot-only at g = 1"
+    );
+    assert_eq!(
+        v[3],
+        Verdict::Inconclusive,
+        "x-diffusion and filtered overlap everywhere"
+    );
+    assert_eq!(
+        v[4],
+        Verdict::DoesNotHold,
+        "median k* 40 at g = 0 is not ≈ 0"
+    );
+
+    // Everything equal, k* rising but one task only: nothing shown, claim 5 holds.
+    for (c, o) in cells.iter_mut() {
+        *o = made(&c.task, c.gap, &c.method, 30, 50, None).1;
+        if c.method == "x-diffusion" {
+            o.kstar = made(
+                t,
+                0.0,
+                "",
+                0,
+                1,
+                Some(if c.gap == 0.0 { 2.0 } else { 60.0 }),
+            )
+            .1
+            .kstar;
+        }
+    }
+    let v = hand_made_verdicts(&cells);
+    assert_eq!(
+        v,
+        [
+            Verdict::Inconclusive, // rises, but task dependence needs two tasks
+            Verdict::Inconclusive,
+            Verdict::Inconclusive,
+            Verdict::Inconclusive,
+            Verdict::Holds,
+        ]
+    );
+}
+
+#[test]
+fn xdiff_merge_cli_combines_shards() {
+    let cfg = small_config();
+    let whole = tmp("cli-whole");
+    run_study(&cfg, &HashRunner::new(), &opts(&whole)).expect("unsharded");
+    let guards: Vec<Tmp> = (0..2).map(|i| tmp(&format!("cli-shard-{i}"))).collect();
+    for (i, d) in guards.iter().enumerate() {
+        let o = RunOptions {
+            shard: Some(Shard { index: i, count: 2 }),
+            ..opts(d)
+        };
+        run_study(&cfg, &HashRunner::new(), &o).expect("shard");
+    }
+    let merged = tmp("cli-merged");
+    let run = |dirs: &[&Path]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_xdiff"))
+            .arg("merge")
+            .args(dirs)
+            .arg("--out")
+            .arg(&*merged)
+            .arg("--json")
+            .output()
+            .expect("xdiff runs")
+    };
+    let only_one = run(&[&guards[0]]);
+    assert_eq!(
+        only_one.status.code(),
+        Some(2),
+        "a missing shard is reported"
+    );
+    let both = run(&[&guards[0], &guards[1]]);
+    assert_eq!(
+        both.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&both.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&both.stdout).expect("one JSON object");
+    assert_eq!(v["cells"], serde_json::json!(48));
+    assert_eq!(v["claims"].as_array().map(Vec::len), Some(5));
+    assert_eq!(
+        results_without_timing(&merged),
+        results_without_timing(&whole)
+    );
 }
