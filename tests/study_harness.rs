@@ -280,7 +280,10 @@ fn two_shards_merged_equal_one_unsharded_run() {
             shard: Some(Shard { index: i, count: 2 }),
             ..opts(d)
         };
-        let r = run_study(&cfg, &HashRunner::new(), &o).expect("shard runs");
+        // The [run] knobs may differ between shards: they never change results.
+        let mut c = cfg.clone();
+        c.run.parallel_cells = 1 + i;
+        let r = run_study(&c, &HashRunner::new(), &o).expect("shard runs");
         assert_eq!(r.cells.len(), 24);
         assert_eq!(r.missing.len(), 24);
     }

@@ -73,6 +73,15 @@ pub enum DenoiserKind {
     Unet,
 }
 
+impl std::fmt::Display for DenoiserKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            DenoiserKind::Mlp => "mlp",
+            DenoiserKind::Unet => "unet",
+        })
+    }
+}
+
 /// Policy training knobs.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -594,7 +594,7 @@ pub fn report_md(s: &Summary, missing: &[super::Cell], plots: &[PlotFile]) -> St
     );
     let _ = writeln!(
         r,
-        "Robot demos {}, human demos {}, {} test rollouts per cell (seeds ≥ 100000), {} training seed(s), denoiser {:?}, {} training steps, τ = {}.\n",
+        "Robot demos {}, human demos {}, {} test rollouts per cell (seeds ≥ 100000), {} training seed(s), denoiser {}, {} training steps, τ = {}.\n",
         cfg.data.robot_demos,
         cfg.data.human_demos,
         cfg.eval.rollouts,

@@ -134,7 +134,9 @@ struct ResultsJson<'a> {
     cells_expected: usize,
     /// Ids of grid cells without a file (other shards', or not yet run).
     missing: Vec<String>,
-    config: &'a StudyConfig,
+    /// The resolved configuration without `[run]` (which never changes results, and may
+    /// differ between the shards of one study); `config.toml` has all of it.
+    config: serde_json::Value,
     cells: Vec<ResultCell<'a>>,
 }
 
@@ -183,7 +185,16 @@ pub fn rebuild_outputs(out: &Path, cfg: &StudyConfig) -> Result<StudyResults, St
         complete: res.missing.is_empty(),
         cells_expected: res.cells.len() + res.missing.len(),
         missing: res.missing.iter().map(Cell::id).collect(),
-        config: cfg,
+        config: {
+            // Through text, so f32 gaps read as written (0.1, not 0.10000000149011612).
+            let text = serde_json::to_string(cfg).expect("a study config always serializes");
+            let mut v: serde_json::Value =
+                serde_json::from_str(&text).expect("serde_json reads its own output");
+            if let Some(m) = v.as_object_mut() {
+                m.remove("run");
+            }
+            v
+        },
         cells: res
             .cells
             .iter()
