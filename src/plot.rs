@@ -385,6 +385,42 @@ impl Figure {
     }
 }
 
+/// An SVG rasterizer found on `PATH` (`rsvg-convert` or `resvg`), looked up once.
+fn rasterizer() -> Option<&'static str> {
+    static FOUND: std::sync::OnceLock<Option<&'static str>> = std::sync::OnceLock::new();
+    *FOUND.get_or_init(|| {
+        ["rsvg-convert", "resvg"].into_iter().find(|tool| {
+            std::process::Command::new(tool)
+                .arg("--version")
+                .output()
+                .is_ok_and(|o| o.status.success())
+        })
+    })
+}
+
+/// Renders `svg` to `png` at 2× with an external rasterizer, if one is installed; `false`
+/// when none is (PNG is a convenience for slides, the SVG is the figure). The PNG appears
+/// atomically: the tool writes a temp file that is renamed.
+pub fn svg_to_png(svg: &std::path::Path, png: &std::path::Path) -> bool {
+    let Some(tool) = rasterizer() else {
+        return false;
+    };
+    let tmp = png.with_extension(format!("png.tmp-{}", std::process::id()));
+    let mut cmd = std::process::Command::new(tool);
+    match tool {
+        "rsvg-convert" => cmd
+            .args(["-z", "2", "-b", "white", "-o"])
+            .arg(&tmp)
+            .arg(svg),
+        _ => cmd.args(["--zoom", "2"]).arg(svg).arg(&tmp),
+    };
+    let ok = cmd.output().is_ok_and(|o| o.status.success()) && std::fs::rename(&tmp, png).is_ok();
+    if !ok {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    ok
+}
+
 /// Maximal runs of consecutive items that pass `ok`.
 fn finite_runs<T: Copy>(items: &[T], ok: impl Fn(&T) -> bool) -> Vec<Vec<T>> {
     let mut runs = Vec::new();

@@ -123,7 +123,7 @@ impl CellRunner for HashRunner {
             // Real wall time: the comparisons below must ignore it.
             train_s: t0.elapsed().as_secs_f64() + call as f64 * 1e-3,
             eval_s: t0.elapsed().as_secs_f64(),
-            extra: serde_json::json!({"note": "test runner"}),
+            extra: serde_json::json!({"note": "test runner", "classifier_s": t0.elapsed().as_secs_f64()}),
         })
     }
 }

@@ -129,8 +129,9 @@ pub struct CellOutcome {
     /// Wall seconds of data + training, and of evaluation (timing: ignored by comparisons).
     pub train_s: f64,
     pub eval_s: f64,
-    /// Anything else. The report reads `extra.success_by_tau`: τ → `{"success_rate",
-    /// "rollouts"}` (x-diffusion trained at other thresholds), if the runner measured it.
+    /// Anything else. Keys ending in `_s` are wall-clock seconds (ignored by comparisons).
+    /// The report reads `extra.success_by_tau`: τ → `{"success_rate", "rollouts"}`
+    /// (x-diffusion trained at other thresholds), if the runner measured it.
     pub extra: serde_json::Value,
 }
 

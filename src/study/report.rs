@@ -419,8 +419,11 @@ pub fn claims(s: &Summary) -> Vec<Claim> {
 /// A written plot: file name (under `plots/`) and caption.
 pub type PlotFile = (String, String);
 
+/// Writes `name` (and its PNG, where a rasterizer is installed).
 fn write_svg(dir: &Path, name: &str, fig: &Figure) -> Result<(), StudyError> {
-    write_atomic(dir.join(name), fig.to_svg().as_bytes())?;
+    let path = dir.join(name);
+    write_atomic(&path, fig.to_svg().as_bytes())?;
+    crate::plot::svg_to_png(&path, &path.with_extension("png"));
     Ok(())
 }
 
@@ -791,6 +794,12 @@ pub fn report_md(s: &Summary, missing: &[super::Cell], plots: &[PlotFile]) -> St
     }
     for (file, caption) in plots {
         let _ = writeln!(r, "![{file}](plots/{file})\n\n*{caption}*\n");
+    }
+    if !plots.is_empty() {
+        let _ = writeln!(
+            r,
+            "PNG copies (`plots/*.png`) are written beside the SVGs when `rsvg-convert` or `resvg` is installed.\n"
+        );
     }
     for (file, what) in [
         ("kstar_vs_gap.svg", "k*"),

@@ -14,16 +14,21 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 /// Keys holding wall-clock times: the only fields allowed to differ between two runs of the
-/// same study.
+/// same study. By convention any other key ending in `_s` (in a runner's `extra`, say
+/// `classifier_s`) is wall-clock seconds too.
 pub const TIMING_KEYS: [&str; 3] = ["train_s", "eval_s", "wall_s"];
 
-/// Removes every [`TIMING_KEYS`] entry, at any depth, so two results can be compared.
+/// Is `key` a timing field ([`TIMING_KEYS`], or any key ending in `_s`)?
+pub fn is_timing_key(key: &str) -> bool {
+    TIMING_KEYS.contains(&key) || key.ends_with("_s")
+}
+
+/// Removes every timing field ([`is_timing_key`]), at any depth, so two results can be
+/// compared.
 pub fn strip_timing(v: &mut serde_json::Value) {
     match v {
         serde_json::Value::Object(m) => {
-            for k in TIMING_KEYS {
-                m.remove(k);
-            }
+            m.retain(|k, _| !is_timing_key(k));
             for x in m.values_mut() {
                 strip_timing(x);
             }
