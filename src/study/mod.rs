@@ -193,8 +193,20 @@ impl CellOutcome {
     }
 }
 
-/// Runs one cell. The lead's real runner generates data, trains and evaluates; tests use a
-/// small deterministic one.
+/// Runs one cell: generates (or fetches from the cache) the data, trains and evaluates. The
+/// tests use a small deterministic runner (`tests/study_harness.rs`).
+///
+/// A runner typically caches what several methods share, keyed by everything it depends on:
+///
+/// ```text
+/// let demos = ctx.cached(&(&cell.task, cell.gap, cell.seed, &cfg.data), "demos", || ...)?;
+/// let kstar = ctx.cached(&(&cell.task, cell.gap, cell.seed, &cfg.data, &cfg.classifier,
+///                          &cfg.kstar), "kstar", || ...)?;
+/// ctx.stage("training x-diffusion");
+/// ```
+///
+/// Call `ctx.cached` from the cell's own thread, not from inside a rayon parallel loop: the
+/// per-key lock is not re-entrant.
 pub trait CellRunner: Sync {
     /// Runs one cell: data, training, evaluation. Must be a pure function of (cell, config):
     /// the harness relies on that for resume, sharding and thread-count independence.
@@ -456,7 +468,9 @@ pub fn run_study(
                     let bar = mp.add(ProgressBar::new_spinner());
                     bar.set_style(cell_style.clone());
                     bar.set_prefix(id.clone());
-                    bar.enable_steady_tick(std::time::Duration::from_millis(250));
+                    if opts.progress {
+                        bar.enable_steady_tick(std::time::Duration::from_millis(250));
+                    }
                     let ctx = CellContext::new(&cache, bar.clone(), id.clone());
                     let t0 = Instant::now();
                     let run = || runner.run(cell, cfg, &ctx);
