@@ -317,6 +317,9 @@ pub struct CellFile {
 
 const CELL_FORMAT: u32 = 1;
 
+/// How often a running study refreshes results and report (after a cell finishes).
+const INTERIM_REBUILD: std::time::Duration = std::time::Duration::from_secs(60);
+
 /// The hash cell files carry.
 pub fn config_hash(cfg: &StudyConfig) -> String {
     let text = cache::canonical_json(&cfg.cell_config());
@@ -454,6 +457,10 @@ pub fn run_study(
     let done = AtomicUsize::new(0);
     let stop = AtomicBool::new(false);
     let errors: Mutex<Vec<(usize, StudyError)>> = Mutex::new(Vec::new());
+    // Outputs are also rebuilt now and then during a long run, so report.md can be read
+    // before the study ends. One rebuild at a time; a busy or failed one is skipped (the
+    // final rebuild reports errors).
+    let last_rebuild = Mutex::new(Instant::now());
     let workers = cfg.run.parallel_cells.min(todo.len()).max(1);
     std::thread::scope(|s| {
         for _ in 0..workers {
@@ -505,6 +512,12 @@ pub fn run_study(
                         Ok(rate) => {
                             let n = done.fetch_add(1, Ordering::SeqCst) + 1;
                             overall.inc(1);
+                            if let Ok(mut t) = last_rebuild.try_lock()
+                                && t.elapsed() >= INTERIM_REBUILD
+                            {
+                                let _ = results::rebuild_outputs(out, cfg);
+                                *t = Instant::now();
+                            }
                             if log_lines {
                                 eprintln!(
                                     "[{n}/{}] {id}: success {rate:.3} ({:.1} s)",
