@@ -693,3 +693,30 @@ fn xdiff_merge_cli_combines_shards() {
         results_without_timing(&whole)
     );
 }
+
+#[test]
+fn shards_partition_the_paper_grid() {
+    let cfg = StudyConfig::paper();
+    let all = grid(&cfg);
+    assert_eq!(all.len(), 5 * 5 * 7 * 3);
+    let ids: std::collections::BTreeSet<String> = all.iter().map(Cell::id).collect();
+    assert_eq!(ids.len(), all.len(), "cell ids are unique");
+    for n in [1usize, 2, 7, 8, 600] {
+        let mut seen = Vec::new();
+        let mut sizes = Vec::new();
+        for i in 0..n {
+            let part = xdiffusion::study::shard_cells(&cfg, Some(Shard { index: i, count: n }));
+            sizes.push(part.len());
+            seen.extend(part.iter().map(Cell::id));
+        }
+        seen.sort();
+        let mut want: Vec<String> = ids.iter().cloned().collect();
+        want.sort();
+        assert_eq!(seen, want, "{n} shards cover every cell exactly once");
+        let (lo, hi) = (sizes.iter().min(), sizes.iter().max());
+        assert!(
+            hi.zip(lo).is_some_and(|(h, l)| h - l <= 1),
+            "{n} shards are balanced"
+        );
+    }
+}
