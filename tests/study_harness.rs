@@ -720,3 +720,35 @@ fn shards_partition_the_paper_grid() {
         );
     }
 }
+
+#[test]
+fn a_non_finite_outcome_is_refused_not_written_as_null() {
+    struct NanTimes;
+    impl CellRunner for NanTimes {
+        fn run(
+            &self,
+            cell: &Cell,
+            cfg: &StudyConfig,
+            _: &CellContext,
+        ) -> Result<CellOutcome, StudyError> {
+            let mut o = made(
+                &cell.task,
+                cell.gap,
+                &cell.method,
+                1,
+                cfg.eval.rollouts,
+                None,
+            )
+            .1;
+            o.train_s = f64::NAN;
+            Ok(o)
+        }
+    }
+    let out = tmp("nan");
+    let err = run_study(&small_config(), &NanTimes, &opts(&out)).expect_err("NaN refused");
+    assert!(err.to_string().contains("non-finite train_s"), "{err}");
+    let cells = std::fs::read_dir(out.join("cells"))
+        .expect("cells dir")
+        .count();
+    assert_eq!(cells, 0, "no cell file for a refused outcome");
+}
