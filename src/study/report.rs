@@ -620,7 +620,7 @@ pub fn report_md(s: &Summary, missing: &[super::Cell], plots: &[PlotFile]) -> St
     }
     let _ = writeln!(
         r,
-        "Success rate [95% Wilson interval] of Panda rollouts, pooled over seeds; bold: the highest rate in the row.\n"
+        "Success rate [95% Wilson interval] of Panda rollouts, pooled over training seeds (the interval covers rollout noise, not the spread between seeds: see §4); bold: the highest rate in the row.\n"
     );
     let _ = writeln!(r, "| task | {} |", cfg.methods.join(" | "));
     let _ = writeln!(r, "|---|{}", "---|".repeat(cfg.methods.len()));
@@ -697,6 +697,7 @@ pub fn report_md(s: &Summary, missing: &[super::Cell], plots: &[PlotFile]) -> St
     }
     let _ = writeln!(r, "{header}\n{sep}");
     let mut any_success_other = false;
+    let mut any_kstar_other = false;
     for (t, task) in cfg.tasks.iter().enumerate() {
         for (g, &gap) in cfg.gaps.iter().enumerate() {
             let gs = &s.per_gap[t][g];
@@ -710,6 +711,7 @@ pub fn report_md(s: &Summary, missing: &[super::Cell], plots: &[PlotFile]) -> St
                 let trained = (tau - tau0).abs() < 1e-9;
                 let k =
                     at(&gs.kstar_by_tau).or_else(|| if trained { gs.kstar.clone() } else { None });
+                any_kstar_other |= !trained && k.is_some();
                 let kcell = k
                     .map(|k| format!("{}, never {:.0}%", fmt_kstar(&k), 100.0 * k.never_share))
                     .unwrap_or_else(|| "—".into());
@@ -733,6 +735,12 @@ pub fn report_md(s: &Summary, missing: &[super::Cell], plots: &[PlotFile]) -> St
             }
             let _ = writeln!(r, "{line}");
         }
+    }
+    if !any_kstar_other {
+        let _ = writeln!(
+            r,
+            "\nThe runner reported k* only at τ = {tau0} (no `kstar_by_tau`): the other k* columns are empty."
+        );
     }
     if !any_success_other {
         let _ = writeln!(
