@@ -5,8 +5,10 @@
 #   SHARDS=16 OUT=$SCRATCH/xdiff-paper bash examples/slurm_study.sbatch
 #
 # What happens: `sbatch --array=0-(SHARDS-1)` runs this file once per array task; task i runs
-# `xdiff study --shard i/SHARDS --out $OUT/shard-i` (cell j of the grid belongs to shard
-# j mod SHARDS). A second job, held until every array task has succeeded (afterok), runs
+# `xdiff study --shard i/SHARDS --out $OUT/shard-i`. Shards get whole (task, gap, seed)
+# groups, dealt round-robin, so each dataset is generated in one shard only; the paper grid
+# has 75 groups, so up to 75 shards stay busy (`xdiff study --shard i/N --list-cells` shows
+# a shard's cells). A second job, held until every array task has succeeded (afterok), runs
 # `xdiff merge` into $OUT/merged: results.json there equals one unsharded run, timings aside.
 #
 # A failed or timed-out task is simply resubmitted: a study resumes, skipping its finished

@@ -283,8 +283,11 @@ fn two_shards_merged_equal_one_unsharded_run() {
         // The [run] knobs may differ between shards: they never change results.
         let mut c = cfg.clone();
         c.run.parallel_cells = 1 + i;
-        let r = run_study(&c, &HashRunner::new(), &o).expect("shard runs");
+        let runner = HashRunner::new();
+        let r = run_study(&c, &runner, &o).expect("shard runs");
         assert_eq!(r.cells.len(), 24);
+        // Whole (task, gap, seed) groups per shard: each of its 6 datasets is made once.
+        assert_eq!(runner.data_made.load(Ordering::SeqCst), 6);
         assert_eq!(r.missing.len(), 24);
     }
     let merged = tmp("shard-merged");
@@ -701,12 +704,23 @@ fn shards_partition_the_paper_grid() {
     assert_eq!(all.len(), 5 * 5 * 7 * 3);
     let ids: std::collections::BTreeSet<String> = all.iter().map(Cell::id).collect();
     assert_eq!(ids.len(), all.len(), "cell ids are unique");
-    for n in [1usize, 2, 7, 8, 600] {
+    let groups = 5 * 5 * 3;
+    for n in [1usize, 2, 7, 8, 75, 76, 600] {
         let mut seen = Vec::new();
         let mut sizes = Vec::new();
         for i in 0..n {
             let part = xdiffusion::study::shard_cells(&cfg, Some(Shard { index: i, count: n }));
             sizes.push(part.len());
+            if n <= groups {
+                // Every (task, gap, seed) group lies whole in one shard (its data is made once).
+                for c in &part {
+                    let same_group = part
+                        .iter()
+                        .filter(|d| d.task == c.task && d.gap == c.gap && d.seed == c.seed)
+                        .count();
+                    assert_eq!(same_group, 7, "{n} shards: group of {} split", c.id());
+                }
+            }
             seen.extend(part.iter().map(Cell::id));
         }
         seen.sort();
@@ -714,9 +728,10 @@ fn shards_partition_the_paper_grid() {
         want.sort();
         assert_eq!(seen, want, "{n} shards cover every cell exactly once");
         let (lo, hi) = (sizes.iter().min(), sizes.iter().max());
+        let slack = if n <= groups { 7 } else { 1 };
         assert!(
-            hi.zip(lo).is_some_and(|(h, l)| h - l <= 1),
-            "{n} shards are balanced"
+            hi.zip(lo).is_some_and(|(h, l)| h - l <= slack),
+            "{n} shards are balanced: {sizes:?}"
         );
     }
 }

@@ -433,7 +433,7 @@ struct StudyArgs {
     #[arg(long)]
     config: Option<PathBuf>,
     /// Output directory; rerunning into it resumes (finished cells are skipped).
-    #[arg(long, required_unless_present = "print_config")]
+    #[arg(long, required_unless_present_any = ["print_config", "list_cells"])]
     out: Option<PathBuf>,
     /// Override the tasks, comma-separated.
     #[arg(long, value_delimiter = ',')]
@@ -447,7 +447,7 @@ struct StudyArgs {
     /// Override the number of training seeds per cell.
     #[arg(long)]
     seeds: Option<u64>,
-    /// Run only shard i of n (0 ≤ i < n): cell j of the grid belongs to shard j mod n.
+    /// Run only shard i of n (0 ≤ i < n): the (task, gap, seed) groups are dealt round-robin.
     #[arg(long)]
     shard: Option<Shard>,
     /// Override `run.parallel_cells` (cells in flight at once).
@@ -456,6 +456,9 @@ struct StudyArgs {
     /// Print the resolved configuration as TOML and exit.
     #[arg(long)]
     print_config: bool,
+    /// List the cells this run (or shard) covers, with whether --out already has them, and exit.
+    #[arg(long)]
+    list_cells: bool,
     /// Print one JSON object (cells, missing, claims) instead of text.
     #[arg(long)]
     json: bool,
@@ -515,6 +518,31 @@ fn study_cmd(a: StudyArgs, seed: u64) -> Result<i32> {
     }
     if a.print_config {
         print!("{}", cfg.to_toml());
+        return Ok(0);
+    }
+    if a.list_cells {
+        let hash = study::config_hash(&cfg);
+        let mut rows = Vec::new();
+        for cell in study::shard_cells(&cfg, a.shard) {
+            let done = match &a.out {
+                Some(out) => {
+                    study::read_cell(&study::cell_path(out, &cell), &cell, &hash)?.is_some()
+                }
+                None => false,
+            };
+            rows.push((cell.id(), done));
+        }
+        if a.json {
+            let cells: Vec<_> = rows
+                .iter()
+                .map(|(id, done)| serde_json::json!({"id": id, "done": done}))
+                .collect();
+            println!("{}", serde_json::json!({ "cells": cells }));
+        } else {
+            for (id, done) in &rows {
+                println!("{id}\t{}", if *done { "done" } else { "todo" });
+            }
+        }
         return Ok(0);
     }
     let out = a.out.context("--out is required")?;

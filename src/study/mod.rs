@@ -218,9 +218,11 @@ pub trait CellRunner: Sync {
     ) -> Result<CellOutcome, StudyError>;
 }
 
-/// A deterministic subset of the grid: cell `j` (in grid order) belongs to shard `j mod n`.
-/// Round-robin rather than blocks, so every shard gets a mix of tasks and methods and the
-/// shards of a job array finish at about the same time.
+/// A deterministic subset of the grid, for job arrays. The grid's (task, gap, seed) groups
+/// (the cells that share one dataset and one classifier in the cache) are dealt round-robin:
+/// group `j` goes to shard `j mod n`, so no two shards generate the same data and every shard
+/// gets a mix of tasks and gaps. With more shards than groups, single cells are dealt instead
+/// (cell `j` to shard `j mod n`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Shard {
     pub index: usize,
@@ -293,12 +295,20 @@ pub fn grid(cfg: &StudyConfig) -> Vec<Cell> {
     cells
 }
 
-/// The cells of one shard, in grid order.
+/// The cells of one shard, in grid order (see [`Shard`]).
 pub fn shard_cells(cfg: &StudyConfig, shard: Option<Shard>) -> Vec<Cell> {
-    grid(cfg)
+    let cells = grid(cfg);
+    let Some(s) = shard else { return cells };
+    let per_group = cfg.methods.len();
+    let groups = cells.len() / per_group.max(1);
+    cells
         .into_iter()
         .enumerate()
-        .filter(|(j, _)| shard.is_none_or(|s| j % s.count == s.index))
+        .filter(|(j, _)| {
+            // grid() lists the methods of one group next to each other.
+            let unit = if s.count <= groups { j / per_group } else { *j };
+            unit % s.count == s.index
+        })
         .map(|(_, c)| c)
         .collect()
 }
