@@ -9,7 +9,11 @@ fn main() {
     let seed: u64 = args.get(2).map(|v| v.parse().unwrap()).unwrap_or(0);
     let r = run_robot_expert(task.as_ref(), Arc::new(PandaModel::embedded()), seed);
     let h = run_human_expert(task.as_ref(), &Gap::level(0.0).unwrap(), seed).unwrap();
-    println!("robot {} steps, human {} steps", r.observations.len(), h.observations.len());
+    println!(
+        "robot {} steps, human {} steps",
+        r.observations.len(),
+        h.observations.len()
+    );
     let n = r.observations.len().max(h.observations.len());
     for t in (0..n).step_by(4) {
         let f = |rec: &xdiffusion::rollout::Recording| {

@@ -1,9 +1,9 @@
 //! Closed-loop rollout of a checkpoint on one seed, side by side with the robot expert's demo.
 use std::sync::Arc;
 use xdiffusion::diffusion::Policy;
+use xdiffusion::embodiment::Proprio;
 use xdiffusion::embodiment::panda::PandaModel;
 use xdiffusion::eval::ChunkActor;
-use xdiffusion::embodiment::Proprio;
 use xdiffusion::replay::action_target;
 use xdiffusion::rollout::{PandaScene, episode_rng, run_robot_expert};
 fn main() {
@@ -11,7 +11,10 @@ fn main() {
     let task = xdiffusion::task::by_name(&args[1]).unwrap();
     let mut policy = Policy::load(std::path::Path::new(&args[2])).unwrap();
     if std::env::var("XD_DDPM").is_ok() {
-        policy.set_sampler(xdiffusion::diffusion::SamplerConfig { kind: xdiffusion::diffusion::SamplerKind::Ddpm, clip_sample: true });
+        policy.set_sampler(xdiffusion::diffusion::SamplerConfig {
+            kind: xdiffusion::diffusion::SamplerKind::Ddpm,
+            clip_sample: true,
+        });
     }
     let seed: u64 = args.get(3).map(|v| v.parse().unwrap()).unwrap_or(0);
     let model = Arc::new(PandaModel::embedded());
@@ -30,9 +33,13 @@ fn main() {
         let di = step.min(d.len() - 1);
         let mut dobs = d[di.saturating_sub(1)].state();
         dobs.extend(d[di].state());
-        let noise: Vec<f32> = (0..160).map(|_| rng.sample(rand_distr::StandardNormal)).collect();
+        let noise: Vec<f32> = (0..160)
+            .map(|_| rng.sample(rand_distr::StandardNormal))
+            .collect();
         let both = [obs.clone(), dobs].concat();
-        let chunk = policy.chunks(&both, [noise.clone(), noise].concat(), 2).unwrap();
+        let chunk = policy
+            .chunks(&both, [noise.clone(), noise].concat(), 2)
+            .unwrap();
         let dpred = &chunk[160..];
         let chunk = &chunk[..160];
         let exec = &chunk[10..90];
@@ -57,5 +64,9 @@ fn main() {
         }
     }
     let o = scene.observe(task.as_ref());
-    println!("final plate {:.3?} demo final {:.3?}", o.keypoints[0], demo.observations.last().unwrap().keypoints[0]);
+    println!(
+        "final plate {:.3?} demo final {:.3?}",
+        o.keypoints[0],
+        demo.observations.last().unwrap().keypoints[0]
+    );
 }

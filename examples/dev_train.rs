@@ -1,8 +1,6 @@
 use rayon::prelude::*;
 use std::sync::Arc;
-use xdiffusion::diffusion::{
-    TrainConfig, TrainSet, Trainer,
-};
+use xdiffusion::diffusion::{TrainConfig, TrainSet, Trainer};
 use xdiffusion::embodiment::panda::PandaModel;
 use xdiffusion::eval::{FIRST_TEST_SEED, evaluate};
 use xdiffusion::policy_data::episode_data;
@@ -65,8 +63,12 @@ fn main() {
     .unwrap();
     let policy = tr.into_policy();
     let t2 = std::time::Instant::now();
-    let first: u64 = std::env::var("XD_EVAL_SEED").map(|v| v.parse().unwrap()).unwrap_or(FIRST_TEST_SEED);
-    let nr: usize = std::env::var("XD_ROLLOUTS").map(|v| v.parse().unwrap()).unwrap_or(100);
+    let first: u64 = std::env::var("XD_EVAL_SEED")
+        .map(|v| v.parse().unwrap())
+        .unwrap_or(FIRST_TEST_SEED);
+    let nr: usize = std::env::var("XD_ROLLOUTS")
+        .map(|v| v.parse().unwrap())
+        .unwrap_or(100);
     let r = evaluate(task.as_ref(), model, &policy, nr, first, None).unwrap();
     println!("steps {:?}", r.steps);
     println!(

@@ -102,7 +102,9 @@ pub enum MethodError {
     NotReplayed { seed: u64 },
     #[error("{0} is not implemented yet")]
     NotImplemented(Method),
-    #[error("demo-diffusion switch {0} must be in (0, 1): the share of reverse steps the human policy runs")]
+    #[error(
+        "demo-diffusion switch {0} must be in (0, 1): the share of reverse steps the human policy runs"
+    )]
     BadSwitch(f64),
     #[error("{path}: {problem}")]
     Saved { path: String, problem: String },
@@ -433,8 +435,9 @@ pub fn train(
             if !(cfg.demo_switch > 0.0 && cfg.demo_switch < 1.0) {
                 return Err(MethodError::BadSwitch(cfg.demo_switch));
             }
-            let switch_k = ((k as f64) * (1.0 - cfg.demo_switch)).round().clamp(1.0, k as f64 - 1.0)
-                as u16;
+            let switch_k = ((k as f64) * (1.0 - cfg.demo_switch))
+                .round()
+                .clamp(1.0, k as f64 - 1.0) as u16;
             let high = fit(TrainSet::ungated(hw), sub("high").as_deref(), &mut report)?;
             let low = fit(TrainSet::ungated(rw), sub("low").as_deref(), &mut report)?;
             (

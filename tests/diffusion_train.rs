@@ -7,9 +7,8 @@ use std::path::PathBuf;
 use xdiffusion::diffusion::denoiser::{StepHyper, TrainBatch};
 use xdiffusion::diffusion::window::make_windows;
 use xdiffusion::diffusion::{
-    ActionFrame,
-    DenoiserConfig, DiffusionError, EpisodeData, GateSampling, Horizons, MlpConfig, NetShape,
-    ObsActNormalizer, Policy, SamplerConfig, SamplerKind, TrainConfig, TrainSet, Trainer,
+    ActionFrame, DenoiserConfig, DiffusionError, EpisodeData, GateSampling, Horizons, MlpConfig,
+    NetShape, ObsActNormalizer, Policy, SamplerConfig, SamplerKind, TrainConfig, TrainSet, Trainer,
     UnetConfig, Weights,
 };
 

@@ -203,7 +203,10 @@ fn filtered_keeps_only_replay_feasible_human_demos() {
     )
     .err()
     .unwrap();
-    assert!(matches!(err, MethodError::NotReplayed { seed: 101 }), "{err}");
+    assert!(
+        matches!(err, MethodError::NotReplayed { seed: 101 }),
+        "{err}"
+    );
 }
 
 #[test]
@@ -223,7 +226,13 @@ fn methods_that_need_a_body_say_so_when_it_is_missing() {
             .err()
             .unwrap();
         assert!(
-            matches!(err, MethodError::NoEpisodes { embodiment: "human", .. }),
+            matches!(
+                err,
+                MethodError::NoEpisodes {
+                    embodiment: "human",
+                    ..
+                }
+            ),
             "{m}: {err}"
         );
         assert!(err.to_string().contains("human"), "{err}");
@@ -233,7 +242,13 @@ fn methods_that_need_a_body_say_so_when_it_is_missing() {
             .err()
             .unwrap();
         assert!(
-            matches!(err, MethodError::NoEpisodes { embodiment: "robot", .. }),
+            matches!(
+                err,
+                MethodError::NoEpisodes {
+                    embodiment: "robot",
+                    ..
+                }
+            ),
             "{m}: {err}"
         );
     }

@@ -447,7 +447,11 @@ fn train_cmd(a: TrainArgs, seed: u64) -> Result<i32> {
     let spec = xdiffusion::generate::DemoSpec {
         task: a.task.clone(),
         gap_level: a.gap,
-        robot: if a.robot_data.is_some() { 0 } else { a.robot_demos },
+        robot: if a.robot_data.is_some() {
+            0
+        } else {
+            a.robot_demos
+        },
         human: if a.human_data.is_some() || !m.uses_human() {
             0
         } else {
@@ -466,17 +470,7 @@ fn train_cmd(a: TrainArgs, seed: u64) -> Result<i32> {
     let (r, _) = method::split(&robot.episodes);
     let (_, h) = method::split(&human.episodes);
     let cfg = MethodConfig::new(tc);
-    let (_, report) = method::train(
-        m,
-        &r,
-        &h,
-        &cfg,
-        None,
-        &a.task,
-        a.gap,
-        Some(&a.out),
-        !a.json,
-    )?;
+    let (_, report) = method::train(m, &r, &h, &cfg, None, &a.task, a.gap, Some(&a.out), !a.json)?;
     if a.json {
         println!("{}", serde_json::to_string(&report)?);
     } else {
@@ -796,10 +790,7 @@ struct MergeArgs {
 
 /// The cell runner `xdiff study` uses: data, training and evaluation of one cell.
 fn study_runner() -> Result<Box<dyn CellRunner>> {
-    bail!(
-        "no cell runner is wired in yet: the study harness is ready, and the method side \
-         (train / eval / k*) plugs in at study_runner() in src/bin/xdiff.rs"
-    )
+    Ok(Box::new(xdiffusion::study::runner::XdiffRunner::default()))
 }
 
 fn study_cmd(a: StudyArgs, seed: u64) -> Result<i32> {

@@ -110,7 +110,10 @@ impl Policy {
     /// Executes `t_a` actions per chunk instead of the trained T_a (re-plans more or less often;
     /// the network is unchanged). Errors if the executed actions would leave the chunk.
     pub fn set_action_steps(&mut self, t_a: usize) -> Result<()> {
-        let h = Horizons { t_a, ..self.horizons };
+        let h = Horizons {
+            t_a,
+            ..self.horizons
+        };
         h.validate()?;
         self.horizons = h;
         Ok(())
@@ -172,12 +175,8 @@ impl Policy {
         self.norm.action.unnormalize(x);
         let (c, t_o) = (self.shape().cond_dim, self.horizons.t_o);
         let s = c / t_o;
-        let current: Vec<&[f32]> = obs
-            .chunks(c)
-            .map(|stack| &stack[(t_o - 1) * s..])
-            .collect();
-        self.frame
-            .to_absolute(x, self.shape().action_dim, &current);
+        let current: Vec<&[f32]> = obs.chunks(c).map(|stack| &stack[(t_o - 1) * s..]).collect();
+        self.frame.to_absolute(x, self.shape().action_dim, &current);
     }
 
     /// The action frame chunks are predicted in.

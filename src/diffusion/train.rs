@@ -168,7 +168,10 @@ impl TrainConfig {
         let w = windows
             .first()
             .ok_or_else(|| DiffusionError::data("windows", "no windows to fit on"))?;
-        let (s, a) = (w.obs.len() / self.horizons.t_o, w.actions.len() / self.horizons.t_p);
+        let (s, a) = (
+            w.obs.len() / self.horizons.t_o,
+            w.actions.len() / self.horizons.t_p,
+        );
         ObsActNormalizer::fit_windows(windows, s, a, &self.identity_dims)
     }
 

@@ -19,6 +19,7 @@ pub mod cache;
 pub mod config;
 pub mod report;
 pub mod results;
+pub mod runner;
 
 pub use cache::{Cache, CacheStats, CellContext};
 pub use config::{GridOverrides, METHODS, StudyConfig};

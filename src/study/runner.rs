@@ -1,0 +1,305 @@
+//! The cell runner of `xdiff study`: one cell = generate (or reuse) the demos, train the method,
+//! roll it out on the Panda.
+//!
+//! Everything a cell computes is a pure function of the cell and the config, so the harness can
+//! resume, shard and run cells in any order. What several cells share goes through the
+//! content-hash cache: the robot demos (per task and seed, shared across gaps), the human demos
+//! with their replay labels (per task, gap and seed, shared across methods), and robot-only's
+//! whole outcome (it never sees a human demo, so it is the same at every gap).
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use serde::Serialize;
+
+use super::config::{DenoiserKind, StudyConfig};
+use super::{Cell, CellContext, CellOutcome, CellRunner, StudyError};
+use crate::data::{Dataset, decode_dataset, encode_dataset};
+use crate::diffusion::{
+    DenoiserConfig, MlpConfig, Profile, SamplerConfig, SamplerKind, TrainConfig, UnetConfig,
+};
+use crate::embodiment::panda::PandaModel;
+use crate::eval::{FIRST_TEST_SEED, evaluate};
+use crate::generate::{DemoSpec, demos};
+use crate::method::{self, KstarReport, Method, MethodConfig, TrainedActor};
+use crate::task;
+
+/// The runner behind `xdiff study`.
+pub struct XdiffRunner {
+    model: Arc<PandaModel>,
+}
+
+impl Default for XdiffRunner {
+    fn default() -> Self {
+        Self {
+            model: Arc::new(PandaModel::embedded()),
+        }
+    }
+}
+
+/// The method settings a study config resolves to.
+pub fn method_config(cfg: &StudyConfig, seed: u64) -> Result<MethodConfig, StudyError> {
+    let t = &cfg.train;
+    let profile = match t.profile.as_str() {
+        "quick" => Profile::Quick,
+        "paper" => Profile::Paper,
+        other => {
+            return Err(StudyError::runner(format!(
+                "train.profile must be quick or paper, got {other:?}"
+            )));
+        }
+    };
+    let mut tc = TrainConfig::profile(profile);
+    tc.steps = t.steps;
+    tc.lr = t.lr;
+    tc.batch_size = t.batch_size;
+    tc.seed = seed;
+    tc.checkpoint_every = 0;
+    tc.net = match t.denoiser {
+        DenoiserKind::Mlp => DenoiserConfig::Mlp(MlpConfig {
+            hidden: t.hidden,
+            ..MlpConfig::default()
+        }),
+        DenoiserKind::Unet => {
+            let d = UnetConfig::default();
+            DenoiserConfig::Unet(UnetConfig {
+                down_dims: vec![t.hidden, 2 * t.hidden, 4 * t.hidden],
+                ..d
+            })
+        }
+    };
+    tc.sampler = SamplerConfig {
+        kind: SamplerKind::Ddim {
+            steps: cfg.eval.ddim_steps,
+            eta: 0.0,
+        },
+        ..tc.sampler
+    };
+    let mut mc = MethodConfig::new(tc);
+    mc.classifier.steps = cfg.classifier.steps;
+    mc.kstar.draws = cfg.classifier.draws;
+    mc.kstar.tau_eps = cfg.kstar.tau_eps as f32;
+    mc.report_taus = cfg.kstar.taus.iter().map(|&t| t as f32).collect();
+    Ok(mc)
+}
+
+fn quantiles_json(s: &crate::xdiff::kstar::KstarSummary) -> serde_json::Value {
+    let q = &s.kstar;
+    serde_json::json!({
+        "p10": q.p10, "p25": q.p25, "p50": q.p50, "p75": q.p75, "p90": q.p90,
+        "never_share": s.never_share,
+    })
+}
+
+impl XdiffRunner {
+    /// A dataset through the cache, stored as MCAP bytes (the cache files open in Foxglove).
+    fn dataset(
+        &self,
+        ctx: &CellContext,
+        key: &impl Serialize,
+        kind: &str,
+        make: impl FnOnce() -> Result<Dataset, StudyError>,
+    ) -> Result<Dataset, StudyError> {
+        let bytes = ctx.cached(key, kind, || {
+            encode_dataset(&make()?).map_err(StudyError::runner)
+        })?;
+        decode_dataset(&bytes).map_err(StudyError::runner)
+    }
+
+    fn demos(
+        &self,
+        cell: &Cell,
+        cfg: &StudyConfig,
+        ctx: &CellContext,
+        with_human: bool,
+    ) -> Result<(Dataset, Dataset), StudyError> {
+        let t = task::by_name(&cell.task).map_err(StudyError::runner)?;
+        let spec = |robot, human, gap_level| DemoSpec {
+            task: cell.task.clone(),
+            gap_level,
+            robot,
+            human,
+            seed: cell.seed,
+            replay: true,
+        };
+        let robot_spec = spec(cfg.data.robot_demos, 0, 0.0);
+        ctx.stage("robot demos");
+        let robot = self.dataset(ctx, &robot_spec, "robot-demos", || {
+            Ok(demos(t.as_ref(), self.model.clone(), &robot_spec, false)
+                .map_err(StudyError::runner)?
+                .0)
+        })?;
+        if !with_human {
+            return Ok((robot, Dataset::new(Vec::new())));
+        }
+        let human_spec = spec(0, cfg.data.human_demos, cell.gap);
+        ctx.stage("human demos + replay");
+        let human = self.dataset(ctx, &human_spec, "human-demos", || {
+            Ok(demos(t.as_ref(), self.model.clone(), &human_spec, false)
+                .map_err(StudyError::runner)?
+                .1)
+        })?;
+        Ok((robot, human))
+    }
+
+    fn run_uncached(
+        &self,
+        cell: &Cell,
+        cfg: &StudyConfig,
+        ctx: &CellContext,
+    ) -> Result<CellOutcome, StudyError> {
+        let started = Instant::now();
+        let m: Method = cell.method.parse().map_err(StudyError::runner)?;
+        let t = task::by_name(&cell.task).map_err(StudyError::runner)?;
+        let (robot, human) = self.demos(cell, cfg, ctx, m.uses_human())?;
+        let feasible_share = feasible_share(&human);
+        let mc = method_config(cfg, cell.seed)?;
+        let r: Vec<_> = robot.episodes.iter().collect();
+        let h: Vec<_> = human.episodes.iter().collect();
+        // x-diffusion's k* through the cache: the classifier is the expensive part of a rerun.
+        let kstar = if m == Method::XDiffusion {
+            ctx.stage("classifier + k*");
+            let key = (cell, &cfg.data, &mc);
+            let bytes = ctx.cached(&key, "kstar", || {
+                let (rep, _) = method::kstar_for(&r, &h, &mc).map_err(StudyError::runner)?;
+                serde_json::to_vec(&rep).map_err(StudyError::runner)
+            })?;
+            Some(serde_json::from_slice::<KstarReport>(&bytes).map_err(StudyError::runner)?)
+        } else {
+            None
+        };
+        ctx.stage(format!("training {m}"));
+        let (actor, report) = method::train(
+            m,
+            &r,
+            &h,
+            &mc,
+            kstar.as_ref().map(|k| k.kstar.clone()),
+            &cell.task,
+            cell.gap,
+            None,
+            false,
+        )
+        .map_err(StudyError::runner)?;
+        let train_s = started.elapsed().as_secs_f64();
+        ctx.stage(format!("{} rollouts", cfg.eval.rollouts));
+        let t_eval = Instant::now();
+        let ev = evaluate(
+            t.as_ref(),
+            self.model.clone(),
+            &actor_with_sampler(actor, &mc),
+            cfg.eval.rollouts,
+            FIRST_TEST_SEED,
+            None,
+        )
+        .map_err(StudyError::runner)?;
+        let (kstar_json, by_tau, admitted, accuracy) = match &kstar {
+            Some(k) => (
+                Some(quantiles_json(&k.summary)),
+                Some(serde_json::Value::Object(
+                    k.by_tau
+                        .iter()
+                        .map(|s| (format!("{}", s.tau), quantiles_json(s)))
+                        .collect(),
+                )),
+                Some(k.summary.admitted_by_k.clone()),
+                Some(k.accuracy_by_k.clone()),
+            ),
+            None => (None, None, None, None),
+        };
+        Ok(CellOutcome {
+            success_rate: ev.success_rate,
+            ci95: ev.ci95,
+            rollouts: ev.rollouts,
+            seeds: ev.seeds,
+            successes: ev.successes,
+            kstar: kstar_json,
+            kstar_by_tau: by_tau,
+            admitted_by_k: admitted,
+            accuracy_by_k: accuracy,
+            replay_feasible_share: feasible_share,
+            train_s,
+            eval_s: t_eval.elapsed().as_secs_f64(),
+            extra: serde_json::json!({
+                "robot_windows": report.robot_windows,
+                "human_windows": report.human_windows,
+                "human_episodes_used": report.human_episodes_used,
+                "human_admitted_share": report.human_admitted_share,
+                "final_loss": report.final_loss,
+                "train_steps": report.train_steps,
+                "classifier_s": kstar.as_ref().map(|k| k.classifier_s),
+                "kstar_s": kstar.as_ref().map(|k| k.kstar_s),
+                "non_finite_actions": ev.non_finite_actions,
+            }),
+        })
+    }
+}
+
+/// Share of the replayed human demos that succeeded on the Panda.
+fn feasible_share(human: &Dataset) -> Option<f64> {
+    let replayed: Vec<bool> = human
+        .episodes
+        .iter()
+        .filter_map(|e| e.meta.robot_feasible)
+        .collect();
+    (!replayed.is_empty())
+        .then(|| replayed.iter().filter(|f| **f).count() as f64 / replayed.len() as f64)
+}
+
+/// The policy as the study evaluates it: the config's sampler on every network.
+fn actor_with_sampler(actor: TrainedActor, mc: &MethodConfig) -> TrainedActor {
+    let s = mc.train.sampler;
+    match actor {
+        TrainedActor::One(mut p) => {
+            p.set_sampler(s);
+            TrainedActor::One(p)
+        }
+        TrainedActor::Chained {
+            mut high,
+            mut low,
+            switch_k,
+        } => {
+            high.set_sampler(s);
+            low.set_sampler(s);
+            TrainedActor::Chained {
+                high,
+                low,
+                switch_k,
+            }
+        }
+    }
+}
+
+impl CellRunner for XdiffRunner {
+    fn run(
+        &self,
+        cell: &Cell,
+        cfg: &StudyConfig,
+        ctx: &CellContext,
+    ) -> Result<CellOutcome, StudyError> {
+        if cell.method != Method::RobotOnly.name() {
+            return self.run_uncached(cell, cfg, ctx);
+        }
+        // Robot-only never sees a human demo: its outcome is the same at every gap, so it is
+        // computed once per (task, seed) and shared (the cell keeps its own gap; the replay
+        // share of its gap's human demos is filled in from the cached datasets).
+        let key = (
+            &cell.task,
+            cell.seed,
+            &cfg.data,
+            method_config(cfg, cell.seed)?,
+            cfg.eval.rollouts,
+        );
+        let gap0 = Cell {
+            gap: 0.0,
+            ..cell.clone()
+        };
+        let bytes = ctx.cached(&key, "robot-only-outcome", || {
+            serde_json::to_vec(&self.run_uncached(&gap0, cfg, ctx)?).map_err(StudyError::runner)
+        })?;
+        let mut out: CellOutcome = serde_json::from_slice(&bytes).map_err(StudyError::runner)?;
+        let (_, human) = self.demos(cell, cfg, ctx, true)?;
+        out.replay_feasible_share = feasible_share(&human);
+        Ok(out)
+    }
+}
