@@ -240,22 +240,28 @@ pub enum TrainedActor {
     One(Policy),
     /// Demo-diffusion: `high` runs the reverse steps `t ≥ switch_k`, `low` the rest.
     Chained {
-        high: Policy,
-        low: Policy,
+        high: Box<Policy>,
+        low: Box<Policy>,
         switch_k: u16,
     },
 }
 
-impl ChunkActor for TrainedActor {
-    fn horizons(&self) -> Horizons {
+impl TrainedActor {
+    /// The policy that produces the final, clean chunk.
+    fn last(&self) -> &Policy {
         match self {
-            Self::One(p) | Self::Chained { low: p, .. } => p.horizons(),
+            Self::One(p) => p,
+            Self::Chained { low, .. } => low,
         }
     }
+}
+
+impl ChunkActor for TrainedActor {
+    fn horizons(&self) -> Horizons {
+        self.last().horizons()
+    }
     fn shape(&self) -> NetShape {
-        match self {
-            Self::One(p) | Self::Chained { low: p, .. } => p.shape(),
-        }
+        self.last().shape()
     }
     fn chunks(&self, obs: &[f32], noise: Vec<f32>, b: usize) -> diffusion::Result<Vec<f32>> {
         match self {
@@ -308,8 +314,8 @@ impl TrainedActor {
         let actor = match meta.switch_k {
             None => Self::One(Policy::load(dir)?),
             Some(switch_k) => Self::Chained {
-                high: Policy::load(&dir.join("high"))?,
-                low: Policy::load(&dir.join("low"))?,
+                high: Box::new(Policy::load(&dir.join("high"))?),
+                low: Box::new(Policy::load(&dir.join("low"))?),
                 switch_k,
             },
         };
@@ -442,8 +448,8 @@ pub fn train(
             let low = fit(TrainSet::ungated(rw), sub("low").as_deref(), &mut report)?;
             (
                 TrainedActor::Chained {
-                    high,
-                    low,
+                    high: Box::new(high),
+                    low: Box::new(low),
                     switch_k,
                 },
                 Some(switch_k),
