@@ -16,13 +16,12 @@ use std::time::Instant;
 
 use burn::module::Module;
 use burn::nn::conv::{Conv1d, Conv1dConfig};
-use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig, PaddingConfig1d};
+use burn::nn::{Initializer, LayerNorm, LayerNormConfig, Linear, LinearConfig, PaddingConfig1d};
 use burn::prelude::*;
-use burn::tensor::activation::{mish, sigmoid};
+use burn::tensor::activation::{mish, relu, sigmoid};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::diffusion::burn_net::{
@@ -131,6 +130,15 @@ pub struct ClassifierConfig {
     /// At most this many held-out windows per embodiment enter the accuracy curve (evenly
     /// spaced), which bounds its cost at `2 · eval_windows · K · eval_draws` forward rows.
     pub eval_windows: usize,
+    /// Every this many steps (and before the first), measure the balanced BCE on held-out
+    /// episodes (4 fixed (k, noise) draws per held-out window) and keep the weights where it is
+    /// lowest: early stopping. 0 = keep the last weights. Ignored when nothing is held out.
+    ///
+    /// Why: with few robot demos the classifier memorizes the robot windows, so *any* unseen
+    /// chunk, even one from the robot distribution, leans human and k* is pushed up
+    /// (measured on the kstar tests' same-distribution set: 36 % of humans admitted at k = 0
+    /// after 1500 steps without it).
+    pub select_every: u64,
 }
 
 impl Default for ClassifierConfig {
@@ -156,6 +164,7 @@ impl ClassifierConfig {
             heldout_share: 0.2,
             eval_draws: 4,
             eval_windows: 512,
+            select_every: 100,
         }
     }
 
@@ -273,6 +282,10 @@ pub struct ClassifierReport {
     pub accuracy_by_k: Vec<f64>,
     /// Trainable parameters.
     pub params: usize,
+    /// `(step, balanced held-out BCE)` at every selection point (empty without selection).
+    pub heldout_bce: Vec<(u64, f64)>,
+    /// Optimizer steps behind the kept weights (= `steps` without selection).
+    pub selected_step: u64,
     /// Windows trained on, robot / human.
     pub train_windows: [usize; 2],
     /// Held-out windows in the accuracy curve, robot / human.
@@ -281,12 +294,38 @@ pub struct ClassifierReport {
 
 // ---------------------------------------------------------------- networks
 
+/// Step embedding `[B, dsed]` by lookup: the sinusoid and its MLP run on the K distinct steps
+/// only, then rows are gathered by `k` (`[B]`, integral floats). Per-row, the Mish alone cost
+/// more than the rest of the MLP classifier (burn-flex: ≈ 29 ns per element, measured).
+fn step_lookup(
+    step1: &Linear,
+    step2: &Linear,
+    k: Tensor<1>,
+    dim: usize,
+    k_steps: usize,
+) -> Tensor<2> {
+    let all = Tensor::<1, Int>::arange(0..k_steps as i64, &k.device()).float();
+    let table = step2.forward(mish(step1.forward(sinusoidal(all, dim))));
+    table.select(0, k.int())
+}
+
 /// A classifier network: `x: [B, T_p, A]`, `k: [B]`, `cond: [B, C]` → logits `[B]`.
 trait ClsNet: Module + Clone + std::fmt::Debug + Send + Sync + 'static {
     fn logits(&self, x: Tensor<3>, k: Tensor<1>, cond: Tensor<2>) -> Tensor<1>;
 }
 
-/// `h + W2(FiLM(Mish(LN(W1 h))))`, FiLM as `(1 + scale)·y + bias`.
+/// The logit layer, zero-initialized: the untrained classifier says exactly P = 0.5
+/// everywhere, so held-out selection (`select_every`) falls back to "cannot tell" rather than to
+/// a random initial function when no trained weights beat chance on held-out episodes.
+fn zero_head(i: usize, d: &Device) -> Linear {
+    LinearConfig::new(i, 1)
+        .with_initializer(Initializer::Zeros)
+        .init(d)
+}
+
+/// `h + W2(FiLM(ReLU(LN(W1 h))))`, FiLM as `(1 + scale)·y + bias`. ReLU, not the denoiser's
+/// Mish: the same classifier runs samples × K × M times for k*, and Mish costs ≈ 100× a ReLU
+/// on burn-flex (7.7–11 ms vs 0.06 ms on `[4096, 64]`, measured).
 #[derive(Module, Debug)]
 struct MlpBlock {
     l1: Linear,
@@ -305,10 +344,18 @@ struct MlpCls {
     blocks: Vec<MlpBlock>,
     out: Linear,
     step_dim: usize,
+    k_steps: usize,
 }
 
 impl MlpCls {
-    fn new(hidden: usize, blocks: usize, dsed: usize, s: &Shape3, d: &Device) -> Self {
+    fn new(
+        hidden: usize,
+        blocks: usize,
+        dsed: usize,
+        s: &Shape3,
+        k_steps: usize,
+        d: &Device,
+    ) -> Self {
         let cd = dsed + s.cond_dim;
         let h = hidden;
         Self {
@@ -324,8 +371,9 @@ impl MlpCls {
                     hidden: h,
                 })
                 .collect(),
-            out: LinearConfig::new(h, 1).init(d),
+            out: zero_head(h, d),
             step_dim: dsed,
+            k_steps,
         }
     }
 }
@@ -333,21 +381,19 @@ impl MlpCls {
 impl ClsNet for MlpCls {
     fn logits(&self, x: Tensor<3>, k: Tensor<1>, cond: Tensor<2>) -> Tensor<1> {
         let [b, t, a] = x.dims();
-        let se = self
-            .step2
-            .forward(mish(self.step1.forward(sinusoidal(k, self.step_dim))));
+        let se = step_lookup(&self.step1, &self.step2, k, self.step_dim, self.k_steps);
         let c = Tensor::cat(vec![se, cond], 1);
         let mut h = self
             .inp
             .forward(Tensor::cat(vec![x.reshape([b, t * a]), c.clone()], 1));
         for blk in &self.blocks {
-            let y = mish(blk.n1.forward(blk.l1.forward(h.clone())));
-            let e = blk.film.forward(mish(c.clone()));
+            let y = relu(blk.n1.forward(blk.l1.forward(h.clone())));
+            let e = blk.film.forward(relu(c.clone()));
             let scale = e.clone().narrow(1, 0, blk.hidden);
             let bias = e.narrow(1, blk.hidden, blk.hidden);
             h = h + blk.l2.forward(y.clone() * scale + y + bias);
         }
-        self.out.forward(mish(h)).reshape([b])
+        self.out.forward(relu(h)).reshape([b])
     }
 }
 
@@ -366,10 +412,18 @@ struct UnetDownCls {
     levels: Vec<DownLevel>,
     head: Linear,
     step_dim: usize,
+    k_steps: usize,
 }
 
 impl UnetDownCls {
-    fn new(down_dims: &[usize], kernel: usize, dsed: usize, s: &Shape3, d: &Device) -> Self {
+    fn new(
+        down_dims: &[usize],
+        kernel: usize,
+        dsed: usize,
+        s: &Shape3,
+        k_steps: usize,
+        d: &Device,
+    ) -> Self {
         let cd = dsed + s.cond_dim;
         let mut chans = vec![s.action_dim];
         chans.extend_from_slice(down_dims);
@@ -392,8 +446,9 @@ impl UnetDownCls {
             step1: LinearConfig::new(dsed, dsed * 4).init(d),
             step2: LinearConfig::new(dsed * 4, dsed).init(d),
             levels,
-            head: LinearConfig::new(down_dims[n - 1], 1).init(d),
+            head: zero_head(down_dims[n - 1], d),
             step_dim: dsed,
+            k_steps,
         }
     }
 }
@@ -401,9 +456,7 @@ impl UnetDownCls {
 impl ClsNet for UnetDownCls {
     fn logits(&self, x: Tensor<3>, k: Tensor<1>, cond: Tensor<2>) -> Tensor<1> {
         let b = x.dims()[0];
-        let se = self
-            .step2
-            .forward(mish(self.step1.forward(sinusoidal(k, self.step_dim))));
+        let se = step_lookup(&self.step1, &self.step2, k, self.step_dim, self.k_steps);
         let g = Tensor::cat(vec![se, cond], 1);
         let mut h = x.swap_dims(1, 2); // [B, A, T]
         for l in &self.levels {
@@ -571,8 +624,165 @@ fn spread<T: Copy>(v: &[T], max: usize) -> Vec<T> {
     (0..max).map(|i| v[i * v.len() / max]).collect()
 }
 
+/// Runs `f(w)` for `w` in `0..n` on `n` fresh OS threads, each inside its own one-thread rayon
+/// pool, and returns the results in `w` order.
+///
+/// Why: burn-flex hands large matmuls to `gemm` with `Parallelism::Rayon(0)`, and gemm picks
+/// its packing and work split from the thread count. No bit change from that was observed here,
+/// but nothing promises there is none; where rayon sees one thread, every product is computed
+/// the same way whatever `RAYON_NUM_THREADS` says, by construction. Parallelism comes from
+/// independent batches on separate threads instead (≈ 2× on 2 cores for the k* curves, where
+/// gemm's own threading gains ≈ 1.1×, notes/ml_framework.md). Plain threads (not rayon
+/// workers) wait by blocking, so a caller inside a rayon pool cannot re-enter.
+///
+/// What *does* change bits is the batch composition: a row's P(robot) can differ in the last
+/// ulp with the batch size (gemm's kernels depend on the row count), so the k* `batch` knob is
+/// part of the configuration.
+pub(crate) fn solo_threads<T: Send>(n: usize, f: impl Fn(usize) -> T + Sync) -> Result<Vec<T>> {
+    let f = &f;
+    std::thread::scope(|sc| {
+        let handles: Vec<_> = (0..n)
+            .map(|w| {
+                sc.spawn(move || {
+                    rayon::ThreadPoolBuilder::new()
+                        .num_threads(1)
+                        .build()
+                        .map(|pool| pool.install(|| f(w)))
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| match h.join() {
+                Ok(Ok(v)) => Ok(v),
+                Ok(Err(e)) => Err(XdiffError::data(
+                    "rayon",
+                    format!("could not start a one-thread pool: {e}"),
+                )),
+                Err(panic) => std::panic::resume_unwind(panic),
+            })
+            .collect()
+    })
+}
+
+/// [`solo_threads`] with one thread.
+pub(crate) fn solo<T: Send>(f: impl FnOnce() -> T + Send) -> Result<T> {
+    let cell = std::sync::Mutex::new(Some(f));
+    let mut v = solo_threads(1, |_| {
+        let f = cell.lock().ok().and_then(|mut g| g.take());
+        f.map(|f| f())
+    })?;
+    v.pop()
+        .flatten()
+        .ok_or_else(|| XdiffError::data("rayon", "worker produced no result"))
+}
+
 const DOMAIN_STEP: u64 = 0x5844_4946_4301;
 const DOMAIN_EVAL: u64 = 0x5844_4946_4302;
+const DOMAIN_SELECT: u64 = 0x5844_4946_4304;
+
+/// Appends window `i` of `d`, noised to step `k`, to `x` (chunk) and `o` (obs, noised too if
+/// `noise_state`), drawing ε from `rng` (chunk first, then obs).
+#[allow(clippy::too_many_arguments)]
+fn push_noised(
+    d: &Normalized,
+    i: usize,
+    k: usize,
+    schedule: &NoiseSchedule,
+    noise_state: bool,
+    rng: &mut ChaCha8Rng,
+    x: &mut Vec<f32>,
+    o: &mut Vec<f32>,
+) {
+    let nc = d.act.len() / d.n;
+    let no = d.obs.len() / d.n;
+    let ab = schedule.alpha_bar[k];
+    let (s0, s1) = (ab.sqrt(), (1.0 - ab).sqrt());
+    for &v in &d.act[i * nc..(i + 1) * nc] {
+        let e: f32 = rng.sample(StandardNormal);
+        x.push(s0 * v + s1 * e);
+    }
+    for &v in &d.obs[i * no..(i + 1) * no] {
+        if noise_state {
+            let e: f32 = rng.sample(StandardNormal);
+            o.push(s0 * v + s1 * e);
+        } else {
+            o.push(v);
+        }
+    }
+}
+
+/// Fixed held-out rows for early stopping: robot rows first (`n_robot` of them), then human.
+struct SelectSet {
+    k: Vec<f32>,
+    x: Vec<f32>,
+    o: Vec<f32>,
+    n_robot: usize,
+}
+
+const SELECT_DRAWS: usize = 4;
+
+impl SelectSet {
+    fn new(eval: &[Normalized; 2], schedule: &NoiseSchedule, cfg: &ClassifierConfig) -> Self {
+        let (mut k, mut x, mut o) = (Vec::new(), Vec::new(), Vec::new());
+        for (c, d) in eval.iter().enumerate() {
+            for i in 0..d.n {
+                let mut rng = pair_stream(cfg.seed, DOMAIN_SELECT + c as u64, i, 0);
+                for _ in 0..SELECT_DRAWS {
+                    let kk = rng.random_range(0..schedule.len());
+                    k.push(kk as f32);
+                    push_noised(
+                        d,
+                        i,
+                        kk,
+                        schedule,
+                        cfg.noise_state,
+                        &mut rng,
+                        &mut x,
+                        &mut o,
+                    );
+                }
+            }
+        }
+        Self {
+            k,
+            x,
+            o,
+            n_robot: eval[0].n * SELECT_DRAWS,
+        }
+    }
+
+    /// Balanced BCE (mean over robot rows and over human rows, averaged) of `net`'s logits.
+    fn bce<N: ClsNet>(&self, net: &N, s: Shape3) -> Result<f64> {
+        let b = self.k.len();
+        let d = infer_device();
+        let z = net
+            .logits(
+                tensor(&self.x, [b, s.horizon, s.action_dim], &d),
+                tensor(&self.k, [b], &d),
+                tensor(&self.o, [b, s.cond_dim], &d),
+            )
+            .into_data()
+            .try_to_vec::<f32>()
+            .map_err(|e| XdiffError::data("classifier.output", format!("{e:?}")))?;
+        let bce = |z: f32, y: f64| {
+            let z = z as f64;
+            z.max(0.0) - z * y + (-z.abs()).exp().ln_1p()
+        };
+        let (r, h) = z.split_at(self.n_robot);
+        let mr = r.iter().map(|&v| bce(v, 1.0)).sum::<f64>() / r.len().max(1) as f64;
+        let mh = h.iter().map(|&v| bce(v, 0.0)).sum::<f64>() / h.len().max(1) as f64;
+        Ok(0.5 * (mr + mh))
+    }
+}
+
+/// What the training loop hands back.
+struct Trained<N> {
+    net: N,
+    losses: Vec<f32>,
+    heldout_bce: Vec<(u64, f64)>,
+    selected_step: u64,
+}
 
 /// A ChaCha8 stream for one (window, k) pair of a P grid: its M draws come from it in order,
 /// so the noise depends only on `(seed, domain, i, k, m)`, never on batching or threads.
@@ -646,22 +856,44 @@ impl Classifier {
             spread(&pick(HUMAN_TAG, true), cfg.eval_windows),
         ];
 
+        let select = (!eval[0].is_empty() && !eval[1].is_empty()).then(|| {
+            let d = [normalize(&eval[0], norm), normalize(&eval[1], norm)];
+            SelectSet::new(&d, schedule, cfg)
+        });
+        let select = select.as_ref();
         let dsed = cfg.step_embed_dim;
         let t0 = Instant::now();
-        let (net, losses) = match &cfg.arch {
+        let (net, (losses, heldout_bce, selected_step)) = match &cfg.arch {
             ClassifierArch::Mlp { hidden, blocks } => {
                 let net = with_seeded_init(cfg.seed, |d| {
-                    init_now(MlpCls::new(*hidden, *blocks, dsed, &shape, d))
+                    init_now(MlpCls::new(
+                        *hidden,
+                        *blocks,
+                        dsed,
+                        &shape,
+                        schedule.len(),
+                        d,
+                    ))
                 });
-                let (net, l) = train_net(net, cfg, &train, shape, schedule)?;
-                (Net::Mlp(net), l)
+                let t = solo(|| train_net(net, cfg, &train, select, shape, schedule))??;
+                (Net::Mlp(t.net), (t.losses, t.heldout_bce, t.selected_step))
             }
             ClassifierArch::UnetDown { down_dims, kernel } => {
                 let net = with_seeded_init(cfg.seed, |d| {
-                    init_now(UnetDownCls::new(down_dims, *kernel, dsed, &shape, d))
+                    init_now(UnetDownCls::new(
+                        down_dims,
+                        *kernel,
+                        dsed,
+                        &shape,
+                        schedule.len(),
+                        d,
+                    ))
                 });
-                let (net, l) = train_net(net, cfg, &train, shape, schedule)?;
-                (Net::UnetDown(net), l)
+                let t = solo(|| train_net(net, cfg, &train, select, shape, schedule))??;
+                (
+                    Net::UnetDown(t.net),
+                    (t.losses, t.heldout_bce, t.selected_step),
+                )
             }
         };
         let train_s = t0.elapsed().as_secs_f64();
@@ -691,6 +923,8 @@ impl Classifier {
             eval_s: t1.elapsed().as_secs_f64(),
             accuracy_by_k,
             params: clf.net.num_params(),
+            heldout_bce,
+            selected_step,
             train_windows: [train[0].n, train[1].n],
             heldout_windows: [eval[0].len(), eval[1].len()],
             losses,
@@ -744,8 +978,15 @@ impl Classifier {
         if b == 0 {
             return Ok(Vec::new());
         }
-        let d = infer_device();
+        solo(|| self.forward_probs(k, x_k, obs))?
+    }
+
+    /// P(robot) without checks or thread isolation: callers are already inside [`solo_threads`].
+    fn forward_probs(&self, k: &[u16], x_k: &[f32], obs: &[f32]) -> Result<Vec<f32>> {
+        let b = k.len();
+        let s = self.shape;
         let kf: Vec<f32> = k.iter().map(|&v| v as f32).collect();
+        let d = infer_device();
         let logits = self.net.logits(
             tensor(x_k, [b, s.horizon, s.action_dim], &d),
             tensor(&kf, [b], &d),
@@ -761,8 +1002,9 @@ impl Classifier {
     /// `m < draws`, the chunk (and the obs, if `noise_state`) noised to k with noise from
     /// [`pair_stream`]`(seed, domain, i, k)`. Returns `[N, |ks|, M]`, i-major.
     ///
-    /// Work is split into fixed groups of `⌈batch / M⌉` (window, k) pairs that rayon runs in
-    /// parallel; the grouping does not depend on the thread count, so neither does the result.
+    /// Work is split into fixed groups of `⌊batch / M⌋` (window, k) pairs, taken in turn by
+    /// `rayon::current_num_threads()` workers (see [`solo_threads`]); a group's rows do not
+    /// depend on the thread count, so neither does the result.
     pub(crate) fn p_grid(
         &self,
         data: &Normalized,
@@ -778,40 +1020,38 @@ impl Classifier {
             .flat_map(|i| ks.iter().map(move |&k| (i, k)))
             .collect();
         let per = (batch / draws).max(1);
-        let parts: Vec<Result<Vec<f32>>> = pairs
-            .par_chunks(per)
-            .map(|grp| {
-                let rows = grp.len() * draws;
-                let mut kk = Vec::with_capacity(rows);
-                let mut x = Vec::with_capacity(rows * nc);
-                let mut o = Vec::with_capacity(rows * no);
-                for &(i, k) in grp {
-                    let mut rng = pair_stream(seed, domain, i, k);
-                    let ab = self.schedule.alpha_bar[k];
-                    let (s0, s1) = (ab.sqrt(), (1.0 - ab).sqrt());
-                    let a0 = &data.act[i * nc..(i + 1) * nc];
-                    let o0 = &data.obs[i * no..(i + 1) * no];
-                    for _ in 0..draws {
-                        kk.push(k as u16);
-                        x.extend(a0.iter().map(|&v| {
-                            let e: f32 = rng.sample(StandardNormal);
-                            s0 * v + s1 * e
-                        }));
-                        if self.cfg.noise_state {
-                            o.extend(o0.iter().map(|&v| {
-                                let e: f32 = rng.sample(StandardNormal);
-                                s0 * v + s1 * e
-                            }));
-                        } else {
-                            o.extend_from_slice(o0);
-                        }
-                    }
+        let groups: Vec<&[(usize, usize)]> = pairs.chunks(per).collect();
+        let next = std::sync::atomic::AtomicUsize::new(0);
+        let run_group = |grp: &[(usize, usize)]| -> Result<Vec<f32>> {
+            let rows = grp.len() * draws;
+            let mut kk = Vec::with_capacity(rows);
+            let mut x = Vec::with_capacity(rows * nc);
+            let mut o = Vec::with_capacity(rows * no);
+            for &(i, k) in grp {
+                let mut rng = pair_stream(seed, domain, i, k);
+                for _ in 0..draws {
+                    kk.push(k as u16);
+                    let ns = self.cfg.noise_state;
+                    push_noised(data, i, k, &self.schedule, ns, &mut rng, &mut x, &mut o);
                 }
-                self.p_robot(&kk, &x, &o)
-            })
-            .collect();
+            }
+            self.forward_probs(&kk, &x, &o)
+        };
+        let workers = rayon::current_num_threads().clamp(1, groups.len().max(1));
+        let done = solo_threads(workers, |_| {
+            let mut mine = Vec::new();
+            loop {
+                let g = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                let Some(grp) = groups.get(g) else {
+                    return mine;
+                };
+                mine.push((g, run_group(grp)));
+            }
+        })?;
+        let mut parts: Vec<(usize, Result<Vec<f32>>)> = done.into_iter().flatten().collect();
+        parts.sort_by_key(|(g, _)| *g);
         let mut out = Vec::with_capacity(pairs.len() * draws);
-        for p in parts {
+        for (_, p) in parts {
             out.extend(p?);
         }
         Ok(out)
@@ -853,9 +1093,10 @@ fn train_net<N: ClsNet>(
     mut net: N,
     cfg: &ClassifierConfig,
     train: &[Normalized; 2],
+    select: Option<&SelectSet>,
     s: Shape3,
     schedule: &NoiseSchedule,
-) -> Result<(N, Vec<f32>)> {
+) -> Result<Trained<N>> {
     let b = cfg.batch_size;
     let half = b / 2;
     let (nc, no) = (s.chunk_len(), s.cond_dim);
@@ -865,7 +1106,24 @@ fn train_net<N: ClsNet>(
     let mut adam_v = zeros_like_module(&net);
     let mut losses = Vec::with_capacity(cfg.steps as usize);
     let labels: Vec<f32> = (0..b).map(|j| if j < half { 1.0 } else { 0.0 }).collect();
-    for step in 0..cfg.steps {
+    let select = select.filter(|_| cfg.select_every > 0);
+    let mut heldout_bce = Vec::new();
+    let mut best: Option<(f64, u64, N)> = None;
+    for step in 0..=cfg.steps {
+        if let Some(sel) = select
+            && (step % cfg.select_every == 0 || step == cfg.steps)
+        {
+            let v = net.valid();
+            let l = sel.bce(&v, s)?;
+            heldout_bce.push((step, l));
+            // Strictly lower only: ties keep the earlier (less trained) weights.
+            if best.as_ref().is_none_or(|(bl, _, _)| l < *bl) {
+                best = Some((l, step, v));
+            }
+        }
+        if step == cfg.steps {
+            break;
+        }
         let mut rng = stream(cfg.seed, DOMAIN_STEP, step);
         let mut kk = Vec::with_capacity(b);
         let mut x = Vec::with_capacity(b * nc);
@@ -874,21 +1132,8 @@ fn train_net<N: ClsNet>(
             let d = &train[usize::from(j >= half)];
             let i = rng.random_range(0..d.n);
             let k = rng.random_range(0..kn);
-            let ab = schedule.alpha_bar[k];
-            let (s0, s1) = (ab.sqrt(), (1.0 - ab).sqrt());
             kk.push(k as f32);
-            for &v in &d.act[i * nc..(i + 1) * nc] {
-                let e: f32 = rng.sample(StandardNormal);
-                x.push(s0 * v + s1 * e);
-            }
-            for &v in &d.obs[i * no..(i + 1) * no] {
-                if cfg.noise_state {
-                    let e: f32 = rng.sample(StandardNormal);
-                    o.push(s0 * v + s1 * e);
-                } else {
-                    o.push(v);
-                }
-            }
+            push_noised(d, i, k, schedule, cfg.noise_state, &mut rng, &mut x, &mut o);
         }
         let z = net.logits(
             tensor(&x, [b, s.horizon, s.action_dim], &dev),
@@ -922,5 +1167,18 @@ fn train_net<N: ClsNet>(
         net = adamw_apply(net, &mut grads, &mut adam_m, &mut adam_v, step + 1, gn, &hp);
         losses.push(loss_val);
     }
-    Ok((net.valid(), losses))
+    Ok(match best {
+        Some((_, step, v)) => Trained {
+            net: v,
+            losses,
+            heldout_bce,
+            selected_step: step,
+        },
+        None => Trained {
+            net: net.valid(),
+            losses,
+            heldout_bce,
+            selected_step: cfg.steps,
+        },
+    })
 }
