@@ -360,220 +360,99 @@ fn missing_embodiment_is_a_typed_error() {
     assert!(e.to_string().contains("classifier.batch_size"), "{e}");
 }
 
-/// Diagnostics for the same-distribution case (not a check): in-sample vs fresh humans.
+/// Measurement, not a check (`cargo test --release --test xdiff_kstar -- --ignored
+/// --nocapture measure_`, ≈ 15 min on 2 cores): MLP vs unet_down classifiers on the shifted
+/// sets (accuracy by k, train time, median k*), and the k-grid refinement against the full
+/// curves.
 #[test]
 #[ignore]
-fn probe_same_distribution() {
-    let fresh = synth(HUMAN_TAG, 10, 40, 100, 0.0, 99);
-    for (steps, hidden) in [(800u64, 64usize), (300, 64), (800, 32), (1500, 128)] {
-        let cfg = ClassifierConfig {
-            steps,
-            arch: ClassifierArch::Mlp { hidden, blocks: 2 },
-            ..test_cfg(3)
-        };
-        let r = run(0.0, &cfg);
-        let kc = KstarConfig::default();
-        let t = std::time::Instant::now();
-        let c_in = kstar::curves(&r.clf, &r.human, &r.norm, r.clf.schedule(), &kc).unwrap();
-        let curve_s = t.elapsed().as_secs_f64();
-        let c_out = kstar::curves(&r.clf, &fresh, &r.norm, r.clf.schedule(), &kc).unwrap();
-        let s_in = summarize(&kstars(&c_in, 0.45), 0.45, K);
-        let s_out = summarize(&kstars(&c_out, 0.45), 0.45, K);
-        let s_in4 = summarize(&kstars(&c_in, 0.4), 0.4, K);
-        let mean_at =
-            |c: &[Vec<f32>], k: usize| c.iter().map(|v| v[k] as f64).sum::<f64>() / c.len() as f64;
-        let sd_at = |c: &[Vec<f32>], k: usize| {
-            let m = mean_at(c, k);
-            (c.iter().map(|v| (v[k] as f64 - m).powi(2)).sum::<f64>() / c.len() as f64).sqrt()
-        };
-        eprintln!(
-            "steps {steps} hidden {hidden} (selected {}): train {:.1}s ({:.0} steps/s) eval {:.1}s curves {curve_s:.1}s ({} rows) loss {:.4}",
-            r.report.selected_step,
-            r.report.train_s,
-            r.report.steps_per_s,
-            r.report.eval_s,
-            r.human.len() * K * 8,
-            r.report.final_loss
-        );
-        eprintln!(
-            "  in-sample: p50 {:?} adm0 {:.3} | fresh: p50 {:?} adm0 {:.3} | in τ=0.4: p50 {:?} adm0 {:.3}",
-            s_in.kstar.p50,
-            s_in.admitted_by_k[0],
-            s_out.kstar.p50,
-            s_out.admitted_by_k[0],
-            s_in4.kstar.p50,
-            s_in4.admitted_by_k[0]
-        );
-        for k in [0, 10, 30, 50, 70, 90, 99] {
-            eprintln!(
-                "  k={k}: in mean {:.3} sd {:.3} | fresh mean {:.3} sd {:.3}",
-                mean_at(&c_in, k),
-                sd_at(&c_in, k),
-                mean_at(&c_out, k),
-                sd_at(&c_out, k)
-            );
-        }
-    }
-}
-
-#[test]
-#[ignore]
-fn probe_determinism() {
-    let robot = synth(ROBOT_TAG, 4, 30, 0, 0.0, 21);
-    let human = synth(HUMAN_TAG, 6, 30, 4, 0.3, 22);
-    let norm = robot_norm(&robot);
-    let mut all = robot.clone();
-    all.extend(human.iter().cloned());
-    let cfg = ClassifierConfig {
-        steps: 3,
-        ..test_cfg(9)
-    };
-    for n in [1, 1, 2, 2, 1] {
-        let (clf, rep) = in_pool(n, || {
-            Classifier::train(&cfg, &all, &norm, &cosine()).unwrap()
-        });
-        let p = clf
-            .p_robot(&[0, 50], &vec![0.1; 2 * TP * A], &vec![0.2; 2 * TO * S])
-            .unwrap();
-        eprintln!(
-            "threads {n}: losses {:?} p {:?}",
-            rep.losses.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
-            p.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
-        );
-    }
-}
-
-#[test]
-#[ignore]
-fn probe_determinism_curves() {
-    let robot = synth(ROBOT_TAG, 4, 30, 0, 0.0, 21);
-    let human = synth(HUMAN_TAG, 6, 30, 4, 0.3, 22);
-    let norm = robot_norm(&robot);
-    let mut all = robot.clone();
-    all.extend(human.iter().cloned());
-    let cfg = ClassifierConfig {
-        steps: 30,
-        ..test_cfg(9)
-    };
-    let (clf, _) = Classifier::train(&cfg, &all, &norm, &cosine()).unwrap();
-    let kcfg = KstarConfig {
-        batch: 1000,
-        ..KstarConfig::default()
-    };
-    let mut prev: Option<Vec<Vec<f32>>> = None;
-    for n in [1, 1, 2, 2, 1] {
-        let c = in_pool(n, || {
-            kstar::curves(&clf, &human, &norm, clf.schedule(), &kcfg).unwrap()
-        });
-        if let Some(p) = &prev {
-            let diff = p
-                .iter()
-                .flatten()
-                .zip(c.iter().flatten())
-                .filter(|(a, b)| a.to_bits() != b.to_bits())
-                .count();
-            let first = p
-                .iter()
-                .flatten()
-                .zip(c.iter().flatten())
-                .position(|(a, b)| a.to_bits() != b.to_bits());
-            eprintln!(
-                "threads {n}: {diff} of {} values differ from the previous run, first at {first:?}",
-                c.len() * K
-            );
-        }
-        prev = Some(c);
-    }
-}
-
-#[test]
-#[ignore]
-fn probe_speed() {
-    let robot = synth(ROBOT_TAG, 4, 30, 0, 0.0, 21);
-    let human = synth(HUMAN_TAG, 6, 30, 4, 0.3, 22);
-    let norm = robot_norm(&robot);
-    let mut all = robot.clone();
-    all.extend(human.iter().cloned());
-    for hidden in [64, 128] {
-        let cfg = ClassifierConfig {
-            steps: 10,
-            arch: ClassifierArch::Mlp { hidden, blocks: 2 },
-            ..test_cfg(9)
-        };
-        let (clf, _) = Classifier::train(&cfg, &all, &norm, &cosine()).unwrap();
-        for b in [512usize, 4096] {
-            let k: Vec<u16> = (0..b).map(|i| (i % 100) as u16).collect();
-            let x = vec![0.1f32; b * TP * A];
-            let o = vec![0.2f32; b * TO * S];
-            let t = std::time::Instant::now();
-            let reps = 20;
-            for _ in 0..reps {
-                clf.p_robot(&k, &x, &o).unwrap();
+fn measure_arch_and_grid() {
+    use std::time::Instant;
+    let archs = [
+        ("mlp 128x2 (quick default)", ClassifierConfig::quick()),
+        (
+            "unet_down [32,64,128] k5",
+            ClassifierConfig {
+                arch: ClassifierArch::UnetDown {
+                    down_dims: vec![32, 64, 128],
+                    kernel: 5,
+                },
+                ..ClassifierConfig::quick()
+            },
+        ),
+    ];
+    let kc = KstarConfig::default();
+    for d in [0.1f32, 0.2] {
+        for (name, cfg) in &archs {
+            // unet_down takes ~15 min per offset on 2 cores; one offset is enough to compare.
+            if name.starts_with("unet") && d != 0.1 {
+                continue;
             }
-            let dt = t.elapsed().as_secs_f64();
+            let r = run(d, cfg);
+            let t = Instant::now();
+            let c = kstar::curves(&r.clf, &r.human, &r.norm, r.clf.schedule(), &kc).unwrap();
+            let curve_s = t.elapsed().as_secs_f64();
+            let ss = summaries(&c, &REPORT_TAUS);
+            let acc = &r.report.accuracy_by_k;
             eprintln!(
-                "hidden {hidden} batch {b}: {:.0} rows/s",
-                (reps * b) as f64 / dt
+                "offset {d} {name}: {} params, train {:.1} s ({:.0} steps/s, selected step {}), held-out acc k=0/20/40/60/80/99: {:.3}/{:.3}/{:.3}/{:.3}/{:.3}/{:.3}, mean {:.3}; curves {curve_s:.1} s for {} rows",
+                r.report.params,
+                r.report.train_s,
+                r.report.steps_per_s,
+                r.report.selected_step,
+                acc[0],
+                acc[20],
+                acc[40],
+                acc[60],
+                acc[80],
+                acc[99],
+                acc.iter().sum::<f64>() / acc.len() as f64,
+                r.human.len() * K * kc.draws,
             );
+            for s in &ss {
+                eprintln!(
+                    "    τ={}: k* p25/p50/p75 {:?}/{:?}/{:?}, never {:.3}",
+                    s.tau, s.kstar.p25, s.kstar.p50, s.kstar.p75, s.never_share
+                );
+            }
+            if name.starts_with("mlp") {
+                for stride in [5usize, 10, 20] {
+                    let t = Instant::now();
+                    let refined = kstar::kstars_refined(
+                        &r.clf,
+                        &r.human,
+                        &r.norm,
+                        r.clf.schedule(),
+                        &kc,
+                        &REPORT_TAUS,
+                        stride,
+                    )
+                    .unwrap();
+                    let grid_s = t.elapsed().as_secs_f64();
+                    for (ti, &tau) in REPORT_TAUS.iter().enumerate() {
+                        let full = kstars(&c, tau);
+                        let same = full
+                            .iter()
+                            .zip(&refined[ti])
+                            .filter(|(a, b)| a == b)
+                            .count();
+                        let worst = full
+                            .iter()
+                            .zip(&refined[ti])
+                            .map(|(a, b)| match (a, b) {
+                                (Some(a), Some(b)) => (*a as i32 - *b as i32).abs(),
+                                (None, None) => 0,
+                                _ => K as i32,
+                            })
+                            .max()
+                            .unwrap_or(0);
+                        eprintln!(
+                            "    grid stride {stride}, τ={tau}: {grid_s:.1} s (full {curve_s:.1} s), same k* {same}/{}, max |Δk*| {worst}",
+                            full.len()
+                        );
+                    }
+                }
+            }
         }
-        let t = std::time::Instant::now();
-        let c =
-            kstar::curves(&clf, &human, &norm, clf.schedule(), &KstarConfig::default()).unwrap();
-        let dt = t.elapsed().as_secs_f64();
-        eprintln!(
-            "hidden {hidden}: curves {:.0} rows/s ({} rows)",
-            (c.len() * K * 8) as f64 / dt,
-            c.len() * K * 8
-        );
     }
-}
-
-#[test]
-#[ignore]
-fn probe_ops() {
-    use burn::prelude::*;
-    use burn::tensor::activation::mish;
-    let d = Device::flex();
-    let b = 4096;
-    let x = Tensor::<2>::random([b, 140], burn::tensor::Distribution::Normal(0.0, 1.0), &d);
-    let w = Tensor::<2>::random([140, 64], burn::tensor::Distribution::Normal(0.0, 1.0), &d);
-    let h = Tensor::<2>::random([b, 64], burn::tensor::Distribution::Normal(0.0, 1.0), &d);
-    let ln = burn::nn::LayerNormConfig::new(64).init(&d);
-    let lin = burn::nn::LinearConfig::new(64, 64).init(&d);
-    let time = |name: &str, f: &dyn Fn()| {
-        let t = std::time::Instant::now();
-        for _ in 0..20 {
-            f();
-        }
-        eprintln!(
-            "{name}: {:.3} ms",
-            t.elapsed().as_secs_f64() * 1000.0 / 20.0
-        );
-    };
-    time("matmul 4096x140x64", &|| {
-        let _ = x.clone().matmul(w.clone()).into_data();
-    });
-    time("linear 64->64", &|| {
-        let _ = lin.forward(h.clone()).into_data();
-    });
-    time("mish 4096x64", &|| {
-        let _ = mish(h.clone()).into_data();
-    });
-    time("layernorm 4096x64", &|| {
-        let _ = ln.forward(h.clone()).into_data();
-    });
-    time("relu 4096x64", &|| {
-        let _ = burn::tensor::activation::relu(h.clone()).into_data();
-    });
-    time("mul+add 4096x64", &|| {
-        let _ = (h.clone() * h.clone() + h.clone()).into_data();
-    });
-    time("narrow+cat", &|| {
-        let _ = Tensor::cat(vec![h.clone().narrow(1, 0, 32), h.clone()], 1).into_data();
-    });
-    let k = Tensor::<1>::random([b], burn::tensor::Distribution::Uniform(0.0, 99.0), &d);
-    time("sin/cos 4096x32", &|| {
-        let e = k.clone().unsqueeze_dim::<2>(1) * Tensor::<2>::ones([1, 32], &d);
-        let _ = Tensor::cat(vec![e.clone().sin(), e.cos()], 1).into_data();
-    });
 }

@@ -104,12 +104,15 @@ pub enum ClassifierArch {
 /// Every knob of a classifier run.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ClassifierConfig {
-    /// Network and size. Default: MLP 128 wide, 2 blocks (measured against `unet_down` in the
-    /// kstar tests' report: same accuracy curve on shifted chunks at a fraction of the time).
+    /// Network and size. Default: MLP 128 wide, 2 blocks. Measured against `unet_down`
+    /// [32, 64, 128] on the kstar tests' shifted set (offset 0.1, 1500 steps at batch 256):
+    /// the same held-out accuracy curve (mean over k 0.618 vs 0.614) and median k* (66 vs 65
+    /// at τ = 0.45), but 13 s vs 586 s to train and 5.6 s vs 252 s for 640 k k*-curve rows.
     pub arch: ClassifierArch,
     /// Sinusoidal step-embedding width (even, ≥ 4).
     pub step_embed_dim: usize,
-    /// Optimizer steps. 1500 at batch 256 trains in ≈ 10 s on one core for the default MLP.
+    /// Optimizer steps. 1500 at batch 256 trains the default MLP in 10–13 s (115–160 steps/s,
+    /// one thread, on a loaded 2-core machine).
     pub steps: u64,
     /// Batch size B, even: every batch holds B/2 robot and B/2 human windows (drawn with
     /// replacement, since robot data is typically 20× smaller).
@@ -998,13 +1001,8 @@ impl Classifier {
             .map_err(|e| XdiffError::data("classifier.output", format!("{e:?}")))
     }
 
-    /// P(robot) on a grid: for each window `i` of `data`, each `k` of `ks` and each draw
-    /// `m < draws`, the chunk (and the obs, if `noise_state`) noised to k with noise from
-    /// [`pair_stream`]`(seed, domain, i, k)`. Returns `[N, |ks|, M]`, i-major.
-    ///
-    /// Work is split into fixed groups of `⌊batch / M⌋` (window, k) pairs, taken in turn by
-    /// `rayon::current_num_threads()` workers (see [`solo_threads`]); a group's rows do not
-    /// depend on the thread count, so neither does the result.
+    /// P(robot) on a grid: every window of `data` at every `k` of `ks`, `[N, |ks|, M]`,
+    /// i-major (see [`Self::p_pairs`]).
     pub(crate) fn p_grid(
         &self,
         data: &Normalized,
@@ -1014,11 +1012,30 @@ impl Classifier {
         domain: u64,
         batch: usize,
     ) -> Result<Vec<f32>> {
-        let s = self.shape;
-        let (nc, no) = (s.chunk_len(), s.cond_dim);
         let pairs: Vec<(usize, usize)> = (0..data.n)
             .flat_map(|i| ks.iter().map(move |&k| (i, k)))
             .collect();
+        self.p_pairs(data, &pairs, draws, seed, domain, batch)
+    }
+
+    /// P(robot) for each (window `i` of `data`, step `k`) pair and each draw `m < draws`: the
+    /// chunk (and the obs, if `noise_state`) noised to k with noise from
+    /// [`pair_stream`]`(seed, domain, i, k)`. Returns `[|pairs|, M]`.
+    ///
+    /// Work is split into fixed groups of `⌊batch / M⌋` pairs, taken in turn by
+    /// `rayon::current_num_threads()` workers (see [`solo_threads`]); a group's rows do not
+    /// depend on the thread count, so neither does the result.
+    pub(crate) fn p_pairs(
+        &self,
+        data: &Normalized,
+        pairs: &[(usize, usize)],
+        draws: usize,
+        seed: u64,
+        domain: u64,
+        batch: usize,
+    ) -> Result<Vec<f32>> {
+        let s = self.shape;
+        let (nc, no) = (s.chunk_len(), s.cond_dim);
         let per = (batch / draws).max(1);
         let groups: Vec<&[(usize, usize)]> = pairs.chunks(per).collect();
         let next = std::sync::atomic::AtomicUsize::new(0);

@@ -8,6 +8,11 @@
 //! human sample approaches 0.5 from below and never crosses it (notes/kstar_threshold.md), so
 //! the paper's literal 0.5 admits only by chance. Curves are kept so that the summaries at
 //! every τ of [`REPORT_TAUS`] cost one pass over them, not another classifier run.
+//!
+//! All K steps are evaluated: a coarse grid with refinement ([`kstars_refined`]) was measured
+//! and does not give the same k* (its doc has the numbers). Cost: N × K × M classifier rows,
+//! ≈ 116 k rows/s for the default MLP on 2 loaded cores (640 k rows in 5.5 s), so 10 k human
+//! windows take ≈ 70 s.
 
 use serde::{Deserialize, Serialize};
 
@@ -131,10 +136,110 @@ pub fn curves_at(
         .collect())
 }
 
+/// k* at each of `taus` from a coarse k-grid with refinement: the curve is evaluated at
+/// `k = 0, stride, 2·stride, …` and `K − 1`; where the coarse curve crosses τ for good between
+/// grid points `g_{j−1} < g_j`, every k in between is evaluated too. Returns `[|taus|][N]`.
+///
+/// **Approximate; k* for gating comes from [`curves`].** It is exact (same noise as
+/// [`curves`]) only when the curve does not dip below τ strictly between two grid points
+/// above the crossing, and learned curves near τ do dip: measured on the kstar tests'
+/// shifted sets (offsets 0.1 and 0.2, default MLP), stride 10 gave the full-curve k* for only
+/// 45–49 % of samples at τ = 0.45 (max |Δk*| 62–77) for a 3.6–4× speed-up, so the grid
+/// was not adopted. Kept to reproduce that measurement (`measure_arch_and_grid`). Cost per
+/// window ≈ `K / stride + |taus| · (stride − 1)` rows × M instead of K × M.
+pub fn kstars_refined(
+    classifier: &Classifier,
+    human_windows: &[Window],
+    norm: &ObsActNormalizer,
+    schedule: &NoiseSchedule,
+    cfg: &KstarConfig,
+    taus: &[f32],
+    stride: usize,
+) -> Result<Vec<Vec<Option<u16>>>> {
+    let kn = schedule.len();
+    if stride == 0 || stride >= kn {
+        return Err(XdiffError::config(
+            "kstar.stride",
+            format!("must be in 1..{kn}, got {stride}"),
+        ));
+    }
+    let mut grid: Vec<usize> = (0..kn).step_by(stride).collect();
+    if grid.last() != Some(&(kn - 1)) {
+        grid.push(kn - 1);
+    }
+    let coarse = curves_at(classifier, human_windows, norm, schedule, cfg, &grid)?;
+    // Per τ and window: None (never), Some(Ok(k)) (settled on the grid) or Some(Err(j)) (the
+    // crossing lies in (grid[j−1], grid[j]]).
+    let coarse_k: Vec<Vec<Option<Result<u16, usize>>>> = taus
+        .iter()
+        .map(|&t| {
+            coarse
+                .iter()
+                .map(|c| {
+                    kstar_from_curve(c, t).map(|j| match j as usize {
+                        0 => Ok(0),
+                        j if grid[j] == grid[j - 1] + 1 => Ok(grid[j] as u16),
+                        j => Err(j),
+                    })
+                })
+                .collect()
+        })
+        .collect();
+    let mut pairs: Vec<(usize, usize)> = Vec::new();
+    for i in 0..human_windows.len() {
+        let mut ks: Vec<usize> = coarse_k
+            .iter()
+            .filter_map(|per| match per[i] {
+                Some(Err(j)) => Some(grid[j - 1] + 1..grid[j]),
+                _ => None,
+            })
+            .flatten()
+            .collect();
+        ks.sort_unstable();
+        ks.dedup();
+        pairs.extend(ks.into_iter().map(|k| (i, k)));
+    }
+    let refs: Vec<&Window> = human_windows.iter().collect();
+    let data = normalize(&refs, norm);
+    let m = cfg.draws;
+    let fine = classifier.p_pairs(&data, &pairs, m, cfg.seed, DOMAIN_CURVE, cfg.batch)?;
+    let mut value: std::collections::HashMap<(usize, usize), f32> =
+        std::collections::HashMap::with_capacity(pairs.len());
+    for (p, d) in pairs.iter().zip(fine.chunks(m)) {
+        value.insert(
+            *p,
+            (d.iter().map(|&v| v as f64).sum::<f64>() / m as f64) as f32,
+        );
+    }
+    Ok(taus
+        .iter()
+        .zip(&coarse_k)
+        .map(|(&t, per)| {
+            per.iter()
+                .enumerate()
+                .map(|(i, c)| match *c {
+                    None => None,
+                    Some(Ok(k)) => Some(k),
+                    Some(Err(j)) => {
+                        // Walk down from grid[j] (≥ τ) while the fine values stay ≥ τ.
+                        let mut k = grid[j];
+                        while k > grid[j - 1] + 1 && value.get(&(i, k - 1)).is_some_and(|&p| p >= t)
+                        {
+                            k -= 1;
+                        }
+                        Some(k as u16)
+                    }
+                })
+                .collect()
+        })
+        .collect())
+}
+
 /// The smallest k from which `curve` stays ≥ `tau` for every larger k; `None` if its last
 /// value is below `tau` (never admitted) or the curve is empty. NaN counts as below.
 pub fn kstar_from_curve(curve: &[f32], tau: f32) -> Option<u16> {
-    match curve.iter().rposition(|&p| !(p >= tau)) {
+    // `p < tau || p.is_nan()`: NaN is "not passing".
+    match curve.iter().rposition(|&p| p < tau || p.is_nan()) {
         None if curve.is_empty() => None,
         None => Some(0),
         Some(last_below) if last_below + 1 < curve.len() => Some((last_below + 1) as u16),
