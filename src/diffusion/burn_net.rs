@@ -521,7 +521,7 @@ impl BurnDenoiser<Unet1d> {
     /// A U-Net denoiser with weights drawn from `seed`.
     pub fn new_unet(cfg: &UnetConfig, shape: NetShape, seed: u64) -> Self {
         Self::from_model(
-            with_seeded_init(seed, |d| Unet1d::new(cfg, &shape, d)),
+            with_seeded_init(seed, |d| init_now(Unet1d::new(cfg, &shape, d))),
             shape,
         )
     }
