@@ -456,3 +456,27 @@ fn measure_arch_and_grid() {
         }
     }
 }
+
+#[test]
+fn diverging_training_is_a_typed_error_and_bad_values_name_the_window() {
+    let robot = synth(ROBOT_TAG, 3, 10, 0, 0.0, 1);
+    let human = synth(HUMAN_TAG, 3, 10, 3, 0.5, 2);
+    let norm = robot_norm(&robot);
+    let mut all = robot.clone();
+    all.extend(human);
+    // An absurd learning rate blows the weights up within a few steps.
+    let cfg = ClassifierConfig {
+        lr: 1e30,
+        steps: 50,
+        ..test_cfg(0)
+    };
+    match Classifier::train(&cfg, &all, &norm, &cosine()) {
+        Err(XdiffError::NonFinite { step, .. }) => assert!(step >= 1 && step <= 50),
+        other => panic!("expected NonFinite, got {:?}", other.err()),
+    }
+    all[4].actions[3] = f32::NAN;
+    let e = Classifier::train(&test_cfg(0), &all, &norm, &cosine())
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("windows[4]"), "{e}");
+}
