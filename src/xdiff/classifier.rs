@@ -634,9 +634,11 @@ fn spread<T: Copy>(v: &[T], max: usize) -> Vec<T> {
 /// its packing and work split from the thread count. No bit change from that was observed here,
 /// but nothing promises there is none; where rayon sees one thread, every product is computed
 /// the same way whatever `RAYON_NUM_THREADS` says, by construction. Parallelism comes from
-/// independent batches on separate threads instead (≈ 2× on 2 cores for the k* curves, where
-/// gemm's own threading gains ≈ 1.1×, notes/ml_framework.md). Plain threads (not rayon
-/// workers) wait by blocking, so a caller inside a rayon pool cannot re-enter.
+/// independent batches on separate threads instead (gemm's own threading gained only ≈ 1.1×
+/// in notes/ml_framework.md; the gain of this split is unmeasured: on the shared machine,
+/// at load ≈ 4.5 on 2 cores, `cargo bench --bench kstar -- curves` took 722 ms with 1 thread
+/// and 734 ms with 2). Plain threads (not rayon workers) wait by blocking, so a caller inside
+/// a rayon pool cannot re-enter.
 ///
 /// What *does* change bits is the batch composition: a row's P(robot) can differ in the last
 /// ulp with the batch size (gemm's kernels depend on the row count), so the k* `batch` knob is

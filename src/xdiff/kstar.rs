@@ -11,8 +11,8 @@
 //!
 //! All K steps are evaluated: a coarse grid with refinement ([`kstars_refined`]) was measured
 //! and does not give the same k* (its doc has the numbers). Cost: N × K × M classifier rows,
-//! ≈ 116 k rows/s for the default MLP on 2 loaded cores (640 k rows in 5.5 s), so 10 k human
-//! windows take ≈ 70 s.
+//! ≈ 110 k rows/s for the default MLP on the shared 2-core machine (`cargo bench --bench
+//! kstar`: 80 k rows at A = 10, C = 60 in 734 ms), so 10 k human windows take ≈ 75 s.
 
 use serde::{Deserialize, Serialize};
 
