@@ -471,7 +471,7 @@ fn diverging_training_is_a_typed_error_and_bad_values_name_the_window() {
         ..test_cfg(0)
     };
     match Classifier::train(&cfg, &all, &norm, &cosine()) {
-        Err(XdiffError::NonFinite { step, .. }) => assert!(step >= 1 && step <= 50),
+        Err(XdiffError::NonFinite { step, .. }) => assert!((1..=50).contains(&step)),
         other => panic!("expected NonFinite, got {:?}", other.err()),
     }
     all[4].actions[3] = f32::NAN;
