@@ -347,6 +347,16 @@ fn missing_embodiment_is_a_typed_error() {
         }
         other => panic!("expected MissingEmbodiment(robot), got {:?}", other.err()),
     }
+    // Configs round-trip through JSON; missing fields take the quick defaults.
+    let back: ClassifierConfig =
+        serde_json::from_str(&serde_json::to_string(&cfg).unwrap()).unwrap();
+    assert_eq!(back, cfg);
+    let partial: ClassifierConfig = serde_json::from_str(
+        r#"{"arch": {"type": "unet_down", "down_dims": [32, 64], "kernel": 5}}"#,
+    )
+    .unwrap();
+    assert_eq!(partial.steps, ClassifierConfig::quick().steps);
+    assert!(matches!(partial.arch, ClassifierArch::UnetDown { .. }));
     // A bad knob names its field.
     let mut all = robot.clone();
     all.extend(human);

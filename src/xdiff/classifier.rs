@@ -101,8 +101,9 @@ pub enum ClassifierArch {
     },
 }
 
-/// Every knob of a classifier run.
+/// Every knob of a classifier run. Missing fields deserialize to [`Self::quick`]'s values.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct ClassifierConfig {
     /// Network and size. Default: MLP 128 wide, 2 blocks. Measured against `unet_down`
     /// [32, 64, 128] on the kstar tests' shifted set (offset 0.1, 1500 steps at batch 256):

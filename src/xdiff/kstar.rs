@@ -22,8 +22,9 @@ use crate::diffusion::{NoiseSchedule, ObsActNormalizer, Window};
 /// The thresholds studies report k* at (DESIGN §5).
 pub const REPORT_TAUS: [f32; 3] = [0.5, 0.45, 0.4];
 
-/// Knobs of the k* computation.
+/// Knobs of the k* computation. Missing fields deserialize to the defaults.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct KstarConfig {
     /// ε of τ = 0.5 − ε, in [0, 0.5). 0.05 as in Ambient Diffusion Omni.
     pub tau_eps: f32,
