@@ -236,6 +236,8 @@ pub struct MethodReport {
 }
 
 /// A trained method, ready for rollouts.
+// One actor lives per evaluation, so the size difference of the variants costs nothing.
+#[allow(clippy::large_enum_variant)]
 pub enum TrainedActor {
     One(Policy),
     /// Demo-diffusion: `high` runs the reverse steps `t ≥ switch_k`, `low` the rest.
