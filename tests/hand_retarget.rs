@@ -24,12 +24,9 @@ fn a_known_pinch_retargets_to_its_grasp_point_width_and_top_down_frame() {
     let truth = HandKeypoints::from_model(&spec, &wrist, &q);
     let (thumb, index) = (truth.thumb_tip(), truth.index_tip());
     let want_pos = (thumb + index) / 2.0;
-    // Width 0 is the fully closed pinch, whose tip keypoints are still 4.3 cm apart.
-    let closed = Retargeter::new(&spec).closed_tips();
-    assert!((0.035..0.05).contains(&closed), "closed pinch {closed}");
-    let want_width = (thumb - index).norm() - closed;
+    let want_width = (thumb - index).norm();
     assert!(
-        want_width > 0.005 && want_width < MAX_WIDTH,
+        want_width > 0.02 && want_width < MAX_WIDTH,
         "pinch width {want_width}"
     );
 

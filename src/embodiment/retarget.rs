@@ -3,10 +3,7 @@
 //! - position = midpoint of the thumb tip and the index tip;
 //! - orientation = Kabsch fit of the hand frame (canonical palm keypoints → observed ones),
 //!   turned into the grasp frame by one fixed rotation;
-//! - width = thumb–index tip distance less that of the hand's fully closed pinch, clamped to
-//!   [0, 0.08]: the tip keypoints lie on the finger axes, so a closed pinch still reads 4.3 cm.
-//!   Without that calibration a human's closed grip would read 4 cm where the Panda's reads 0,
-//!   and a classifier would tell the bodies apart at g = 0 from the width alone.
+//! - width = thumb–index tip distance, clamped to [0, 0.08].
 //!
 //! Grasp frame, in hand-frame axes (x distal, y ulnar, z palmar): `z_g = z` (the approach: out
 //! of the palm), `y_g = x` (the opening: thumb-to-index runs distally in a pinch), `x_g = y_g × z_g
@@ -42,30 +39,15 @@ pub fn hand_to_grasp() -> UnitQuaternion<f32> {
 pub struct Retargeter {
     /// Palm keypoints in the hand frame (independent of the finger angles).
     canonical: Vec<Vector3<f32>>,
-    /// Thumb–index tip distance of the fully closed pinch (m): width 0.
-    closed: f32,
 }
 
 impl Retargeter {
     pub fn new(spec: &HandSpec) -> Self {
         let kp =
             HandKeypoints::from_model(spec, &Isometry3::identity(), &vec![0.0; spec.num_dofs()]);
-        let closed = spec
-            .synergy_targets("pinch", 1.0)
-            .map(|q| {
-                let c = HandKeypoints::from_model(spec, &Isometry3::identity(), &q);
-                (c.thumb_tip() - c.index_tip()).norm()
-            })
-            .unwrap_or(0.0);
         Self {
             canonical: PALM_KEYPOINTS.iter().map(|&i| kp.0[i]).collect(),
-            closed,
         }
-    }
-
-    /// Thumb–index tip distance that reads as width 0 (the closed pinch), m.
-    pub fn closed_tips(&self) -> f32 {
-        self.closed
     }
 
     /// The hand frame (wrist pose) that best explains the observed palm keypoints.
@@ -87,7 +69,7 @@ impl Retargeter {
     /// Keypoints → unified proprio.
     pub fn retarget(&self, kp: &HandKeypoints) -> Result<Proprio, RetargetError> {
         let g = self.grasp_frame(kp)?;
-        let width = (kp.thumb_tip() - kp.index_tip()).norm() - self.closed;
+        let width = (kp.thumb_tip() - kp.index_tip()).norm();
         Ok(Proprio::new(g.translation.vector, &g.rotation, width))
     }
 }
