@@ -57,6 +57,16 @@ fn refs(v: &[Episode]) -> Vec<&Episode> {
     v.iter().collect()
 }
 
+/// `method::train` on synthetic data with the test config, in memory.
+fn train(
+    m: Method,
+    r: &[Episode],
+    h: &[Episode],
+    kstar: Option<Vec<Option<u16>>>,
+) -> Result<(TrainedActor, method::MethodReport), MethodError> {
+    method::train(m, &refs(r), &refs(h), &cfg(), kstar, "synthetic", 0.5, None, false)
+}
+
 #[test]
 fn x_diffusion_with_every_kstar_zero_is_naive() {
     let (r, h) = (
@@ -109,31 +119,11 @@ fn never_admitted_humans_leave_only_the_robot_windows_counted() {
     );
     let c = cfg();
     let n_h = {
-        let (_, rep) = method::train(
-            Method::Naive,
-            &refs(&r),
-            &refs(&h),
-            &c,
-            None,
-            "synthetic",
-            0.5,
-            None,
-            false,
-        )
+        let (_, rep) = train(Method::Naive, &r, &h, None)
         .unwrap();
         rep.human_windows
     };
-    let (_, rep) = method::train(
-        Method::XDiffusion,
-        &refs(&r),
-        &refs(&h),
-        &c,
-        Some(vec![None; n_h]),
-        "synthetic",
-        0.5,
-        None,
-        false,
-    )
+    let (_, rep) = train(Method::XDiffusion, &r, &h, Some(vec![None; n_h]))
     .unwrap();
     assert_eq!(rep.human_admitted_share, 0.0);
 }
@@ -144,17 +134,7 @@ fn x_diffusion_computes_kstar_when_not_given() {
         episodes(2, Embodiment::Robot, 0),
         episodes(2, Embodiment::Human, 100),
     );
-    let (_, rep) = method::train(
-        Method::XDiffusion,
-        &refs(&r),
-        &refs(&h),
-        &cfg(),
-        None,
-        "synthetic",
-        0.5,
-        None,
-        false,
-    )
+    let (_, rep) = train(Method::XDiffusion, &r, &h, None)
     .unwrap();
     let k = rep.kstar.expect("x-diffusion reports k*");
     assert_eq!(k.kstar.len(), rep.human_windows);
@@ -176,31 +156,11 @@ fn filtered_keeps_only_replay_feasible_human_demos() {
         episodes(2, Embodiment::Robot, 0),
         episodes(4, Embodiment::Human, 100),
     );
-    let (_, rep) = method::train(
-        Method::Filtered,
-        &refs(&r),
-        &refs(&h),
-        &cfg(),
-        None,
-        "synthetic",
-        0.5,
-        None,
-        false,
-    )
+    let (_, rep) = train(Method::Filtered, &r, &h, None)
     .unwrap();
     assert_eq!((rep.human_episodes, rep.human_episodes_used), (4, 2));
     h[1].meta.robot_feasible = None;
-    let err = method::train(
-        Method::Filtered,
-        &refs(&r),
-        &refs(&h),
-        &cfg(),
-        None,
-        "synthetic",
-        0.5,
-        None,
-        false,
-    )
+    let err = train(Method::Filtered, &r, &h, None)
     .err()
     .unwrap();
     assert!(
