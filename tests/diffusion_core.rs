@@ -375,6 +375,7 @@ fn lr_and_ema_schedules_follow_the_reference() {
     let mut c = TrainConfig::quick();
     c.steps = 1000;
     c.warmup_steps = 100;
+    c.lr = 1e-4;
     assert_eq!(c.lr_at(0), 0.0);
     assert!((c.lr_at(50) - 0.5e-4).abs() < 1e-12);
     assert!((c.lr_at(100) - 1e-4).abs() < 1e-12);

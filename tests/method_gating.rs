@@ -64,7 +64,17 @@ fn train(
     h: &[Episode],
     kstar: Option<Vec<Option<u16>>>,
 ) -> Result<(TrainedActor, method::MethodReport), MethodError> {
-    method::train(m, &refs(r), &refs(h), &cfg(), kstar, "synthetic", 0.5, None, false)
+    method::train(
+        m,
+        &refs(r),
+        &refs(h),
+        &cfg(),
+        kstar,
+        "synthetic",
+        0.5,
+        None,
+        false,
+    )
 }
 
 #[test]
@@ -117,14 +127,11 @@ fn never_admitted_humans_leave_only_the_robot_windows_counted() {
         episodes(2, Embodiment::Robot, 0),
         episodes(3, Embodiment::Human, 100),
     );
-    let c = cfg();
     let n_h = {
-        let (_, rep) = train(Method::Naive, &r, &h, None)
-        .unwrap();
+        let (_, rep) = train(Method::Naive, &r, &h, None).unwrap();
         rep.human_windows
     };
-    let (_, rep) = train(Method::XDiffusion, &r, &h, Some(vec![None; n_h]))
-    .unwrap();
+    let (_, rep) = train(Method::XDiffusion, &r, &h, Some(vec![None; n_h])).unwrap();
     assert_eq!(rep.human_admitted_share, 0.0);
 }
 
@@ -134,8 +141,7 @@ fn x_diffusion_computes_kstar_when_not_given() {
         episodes(2, Embodiment::Robot, 0),
         episodes(2, Embodiment::Human, 100),
     );
-    let (_, rep) = train(Method::XDiffusion, &r, &h, None)
-    .unwrap();
+    let (_, rep) = train(Method::XDiffusion, &r, &h, None).unwrap();
     let k = rep.kstar.expect("x-diffusion reports k*");
     assert_eq!(k.kstar.len(), rep.human_windows);
     assert_eq!(k.summary.admitted_by_k.len(), 100);
@@ -156,13 +162,10 @@ fn filtered_keeps_only_replay_feasible_human_demos() {
         episodes(2, Embodiment::Robot, 0),
         episodes(4, Embodiment::Human, 100),
     );
-    let (_, rep) = train(Method::Filtered, &r, &h, None)
-    .unwrap();
+    let (_, rep) = train(Method::Filtered, &r, &h, None).unwrap();
     assert_eq!((rep.human_episodes, rep.human_episodes_used), (4, 2));
     h[1].meta.robot_feasible = None;
-    let err = train(Method::Filtered, &r, &h, None)
-    .err()
-    .unwrap();
+    let err = train(Method::Filtered, &r, &h, None).err().unwrap();
     assert!(
         matches!(err, MethodError::NotReplayed { seed: 101 }),
         "{err}"

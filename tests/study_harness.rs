@@ -384,7 +384,7 @@ fn cache_under_contention_computes_once_per_key() {
 fn config_errors_name_the_file_and_the_field() {
     let text = StudyConfig::embedded_text("quick").expect("embedded");
     let cases = [
-        ("lr = 1e-4", "lr = -1.0", "train.lr"),
+        ("lr = 1e-3", "lr = -1.0", "train.lr"),
         ("rollouts = 30", "rollouts = 0", "eval.rollouts"),
         ("gaps = [0.0, 0.5, 1.0]", "gaps = [0.0, 1.5]", "gaps[1]"),
         ("\"serve-egg\",", "\"serve-eggs\",", "tasks[1]"),
