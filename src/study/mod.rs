@@ -217,6 +217,12 @@ pub trait CellRunner: Sync {
         cfg: &StudyConfig,
         ctx: &CellContext,
     ) -> Result<CellOutcome, StudyError>;
+
+    /// Refuses, before any cell runs, a configuration this runner cannot carry out (a method
+    /// it does not implement, say), so a long study never dies half-way on it.
+    fn check(&self, _cfg: &StudyConfig) -> Result<(), StudyError> {
+        Ok(())
+    }
 }
 
 /// A deterministic subset of the grid, for job arrays. The grid's (task, gap, seed) groups
@@ -421,6 +427,7 @@ pub fn run_study(
     opts: &RunOptions,
 ) -> Result<StudyResults, StudyError> {
     cfg.validate("study configuration")?;
+    runner.check(cfg)?;
     let out = &opts.out;
     mkdir(&out.join("cells"))?;
     write_config(out, cfg)?;

@@ -270,7 +270,36 @@ fn actor_with_sampler(actor: TrainedActor, mc: &MethodConfig) -> TrainedActor {
     }
 }
 
+/// Methods the runner can train; the others are named in DESIGN §5 but not built yet.
+pub fn implemented(m: Method) -> bool {
+    !matches!(m, Method::PointPolicy | Method::MotionTracks)
+}
+
 impl CellRunner for XdiffRunner {
+    fn check(&self, cfg: &StudyConfig) -> Result<(), StudyError> {
+        let mut missing = Vec::new();
+        for name in &cfg.methods {
+            let m: Method = name.parse().map_err(StudyError::runner)?;
+            if !implemented(m) {
+                missing.push(m.name());
+            }
+        }
+        if missing.is_empty() {
+            return Ok(());
+        }
+        let keep: Vec<&str> = cfg
+            .methods
+            .iter()
+            .map(String::as_str)
+            .filter(|m| !missing.contains(m))
+            .collect();
+        Err(StudyError::runner(format!(
+            "methods {} are not implemented yet; nothing was run. Run the others with --methods {}",
+            missing.join(", "),
+            keep.join(",")
+        )))
+    }
+
     fn run(
         &self,
         cell: &Cell,
@@ -301,5 +330,22 @@ impl CellRunner for XdiffRunner {
         let (_, human) = self.demos(cell, cfg, ctx, true)?;
         out.replay_feasible_share = feasible_share(&human);
         Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unbuilt_methods_are_refused_before_any_cell_runs() {
+        let r = XdiffRunner::default();
+        assert!(r.check(&StudyConfig::quick()).is_ok());
+        let err = r.check(&StudyConfig::paper()).unwrap_err().to_string();
+        assert!(
+            err.contains("point-policy") && err.contains("motion-tracks"),
+            "{err}"
+        );
+        assert!(err.contains("--methods robot-only,naive,filtered,demo-diffusion,x-diffusion"));
     }
 }
