@@ -17,10 +17,15 @@ pub fn episode_data(rec: &Recording) -> EpisodeData {
             .iter()
             .map(|o| o.proprio.to_vec().to_vec())
             .collect(),
-        tag: match rec.embodiment {
-            Embodiment::Robot => ROBOT_TAG,
-            Embodiment::Human => HUMAN_TAG,
-        },
+        tag: tag(rec.embodiment),
+    }
+}
+
+/// The trainer tag of an embodiment.
+pub fn tag(e: Embodiment) -> u32 {
+    match e {
+        Embodiment::Robot => ROBOT_TAG,
+        Embodiment::Human => HUMAN_TAG,
     }
 }
 
@@ -29,9 +34,6 @@ pub fn from_episode(ep: &crate::data::Episode) -> EpisodeData {
     EpisodeData {
         states: ep.steps.iter().map(|s| s.state_vec()).collect(),
         actions: ep.steps.iter().map(|s| s.action.to_vec()).collect(),
-        tag: match ep.meta.embodiment {
-            Embodiment::Robot => ROBOT_TAG,
-            Embodiment::Human => HUMAN_TAG,
-        },
+        tag: tag(ep.meta.embodiment),
     }
 }

@@ -235,15 +235,9 @@ impl XdiffRunner {
     }
 }
 
-/// Share of the replayed human demos that succeeded on the Panda.
+/// Share of the replayed human demos that succeeded on the Panda (as `xdiff inspect` has it).
 fn feasible_share(human: &Dataset) -> Option<f64> {
-    let replayed: Vec<bool> = human
-        .episodes
-        .iter()
-        .filter_map(|e| e.meta.robot_feasible)
-        .collect();
-    (!replayed.is_empty())
-        .then(|| replayed.iter().filter(|f| **f).count() as f64 / replayed.len() as f64)
+    crate::data::DatasetSummary::new(human).robot_feasible_share
 }
 
 /// The policy as the study evaluates it: the config's sampler on every network.

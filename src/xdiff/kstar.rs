@@ -278,21 +278,8 @@ pub struct KstarSummary {
     pub admitted_by_k: Vec<f64>,
 }
 
-/// Linear-interpolated quantile of sorted values (numpy `linear`).
-fn quantile(sorted: &[f64], q: f64) -> Option<f64> {
-    let n = sorted.len();
-    if n == 0 {
-        return None;
-    }
-    let pos = q * (n - 1) as f64;
-    let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
-    Some(sorted[lo] + (sorted[hi] - sorted[lo]) * (pos - lo as f64))
-}
-
 /// Summarizes `kstars` at `tau` over `k_steps` (= K) steps.
 pub fn summarize(kstars: &[Option<u16>], tau: f32, k_steps: usize) -> KstarSummary {
-    let mut crossed: Vec<f64> = kstars.iter().flatten().map(|&k| k as f64).collect();
-    crossed.sort_by(f64::total_cmp);
     let n = kstars.len();
     let mut hist = vec![0usize; k_steps];
     for &k in kstars.iter().flatten() {
@@ -308,22 +295,20 @@ pub fn summarize(kstars: &[Option<u16>], tau: f32, k_steps: usize) -> KstarSumma
             if n == 0 { 0.0 } else { acc as f64 / n as f64 }
         })
         .collect();
-    let q = |p| quantile(&crossed, p);
+    // The quantiles and never-share are the dataset summary's (`xdiff inspect`), so a stored
+    // k* reads the same in both places.
+    let d = crate::data::KstarSummary::from_samples(kstars.iter().copied());
     KstarSummary {
         tau,
         samples: n,
-        kstar: Quantiles {
-            p10: q(0.10),
-            p25: q(0.25),
-            p50: q(0.50),
-            p75: q(0.75),
-            p90: q(0.90),
-        },
-        never_share: if n == 0 {
-            0.0
-        } else {
-            (n - crossed.len()) as f64 / n as f64
-        },
+        kstar: d.as_ref().map_or_else(Quantiles::default, |d| Quantiles {
+            p10: d.p10,
+            p25: d.p25,
+            p50: d.p50,
+            p75: d.p75,
+            p90: d.p90,
+        }),
+        never_share: d.map_or(0.0, |d| d.never_share),
         admitted_by_k,
     }
 }
