@@ -68,10 +68,10 @@ pub const GRIP_SHUT_BELOW: f64 = 0.03;
 /// An action's width is the *observed* finger separation of the next step, and a held object
 /// keeps the fingers at its own width: commanding that width exactly leaves the force-limited
 /// finger motor with no error to squeeze with, so a replay of the robot expert's own serve-egg
-/// demos (held at 4.1 cm) dropped the egg in 10 of 10 seeds. A human pinch reads wider still
-/// (tip keypoints lie on the finger axes: 5.1 cm on the 4.4 cm egg, 4.3 cm fully closed). The
-/// rescaling maps both below the object's width, so the motor squeezes, as the robot expert's
-/// own width-0 target does.
+/// demos (held at 4.1 cm) dropped the egg in 10 of 10 seeds. A human pinch reads a little wider
+/// (the free gap between the finger capsules: 4.7 cm on the 4.4 cm egg, 0 closed on nothing).
+/// The rescaling maps both below the object's width, so the motor squeezes, as the robot
+/// expert's own width-0 target does.
 pub fn grip_command(width: f64) -> f64 {
     let open = crate::embodiment::proprio::MAX_WIDTH as f64;
     (open * (width - GRIP_SHUT_BELOW) / (open - GRIP_SHUT_BELOW)).clamp(0.0, open)

@@ -15,6 +15,30 @@ fn top_down(p: [f32; 3]) -> Isometry3<f32> {
     Isometry3::from_parts(Translation3::new(p[0], p[1], p[2]), palm_rest_rotation())
 }
 
+/// Smallest distance between the colliders of the thumb's last body and of the index's last
+/// two bodies.
+fn free_gap(sim: &Sim, hand: &Hand) -> f32 {
+    let w = &sim.world;
+    let cols = |finger: usize, last: usize| -> Vec<rapier3d::prelude::ColliderHandle> {
+        let b = hand.finger_bodies(finger);
+        b[b.len() - last..]
+            .iter()
+            .flat_map(|&h| w.bodies[h].colliders().to_vec())
+            .collect()
+    };
+    let mut best = f32::INFINITY;
+    for t in cols(0, 1) {
+        for i in cols(1, 2) {
+            let (a, b) = (&w.colliders[t], &w.colliders[i]);
+            let d = parry3d::query::distance(a.position(), a.shape(), b.position(), b.shape())
+                .unwrap()
+                .distance;
+            best = best.min(d);
+        }
+    }
+    best
+}
+
 #[test]
 fn a_known_pinch_retargets_to_its_grasp_point_width_and_top_down_frame() {
     let spec = HandSpec::default();
@@ -24,14 +48,17 @@ fn a_known_pinch_retargets_to_its_grasp_point_width_and_top_down_frame() {
     let truth = HandKeypoints::from_model(&spec, &wrist, &q);
     let (thumb, index) = (truth.thumb_tip(), truth.index_tip());
     let want_pos = (thumb + index) / 2.0;
-    let want_width = (thumb - index).norm();
+
+    let mut sim = Sim::new(SimConfig::default());
+    let hand = Hand::build(&mut sim, &spec, &wrist, Some(&q)).unwrap();
+    // The width is the free gap between the finger surfaces, as the Panda's is between its
+    // pads. Ground truth: rapier's own colliders of the thumb's distal phalanx and the index's
+    // middle and distal phalanges, measured by parry (the retargeter sees keypoints only).
+    let want_width = free_gap(&sim, &hand);
     assert!(
         want_width > 0.02 && want_width < MAX_WIDTH,
         "pinch width {want_width}"
     );
-
-    let mut sim = Sim::new(SimConfig::default());
-    let hand = Hand::build(&mut sim, &spec, &wrist, Some(&q)).unwrap();
     let kp = HandKeypoints::from_sim(&hand, &sim);
     let p = Retargeter::new(&spec).retarget(&kp).unwrap();
     let pos_err = (p.position() - want_pos).norm();

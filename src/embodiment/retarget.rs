@@ -3,7 +3,17 @@
 //! - position = midpoint of the thumb tip and the index tip;
 //! - orientation = Kabsch fit of the hand frame (canonical palm keypoints → observed ones),
 //!   turned into the grasp frame by one fixed rotation;
-//! - width = thumb–index tip distance, clamped to [0, 0.08].
+//! - width = the free gap between the thumb and the index finger, clamped to [0, 0.08].
+//!
+//! Why a gap and not the tip distance: the Panda's width is the gap between its two pads, and
+//! one representation must mean the same for both bodies. Tip keypoints lie on the finger axes
+//! at the very ends, so their distance read 4.2 cm for a pinch closed on nothing (the thumb
+//! slides past the index; the Panda reads 0 there) and 5.1 cm on a 4.4 cm egg. That constant
+//! offset alone let the k* classifier tell the bodies apart at g = 0 (held-out accuracy 1.00 at
+//! k = 0, median k* 93 on push-plate; 0.96 and 72 with the width blanked in both bodies:
+//! `cargo run --release --example dev_g0_probe`). The gap is measured between the capsules the
+//! hand spec gives the thumb's distal phalanx and the index's middle and distal phalanges, built
+//! on the keypoints alone (what a hand-pose estimator reports) with the spec's radii.
 //!
 //! Grasp frame, in hand-frame axes (x distal, y ulnar, z palmar): `z_g = z` (the approach: out
 //! of the palm), `y_g = x` (the opening: thumb-to-index runs distally in a pinch), `x_g = y_g × z_g
@@ -14,7 +24,7 @@
 use crate::embodiment::hand::HandSpec;
 use crate::embodiment::keypoints::{HandKeypoints, PALM_KEYPOINTS};
 use crate::embodiment::proprio::Proprio;
-use crate::geometry::{KabschError, kabsch};
+use crate::geometry::{KabschError, kabsch, vec_to_glam};
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 
 /// Why keypoints could not be retargeted.
@@ -39,6 +49,30 @@ pub fn hand_to_grasp() -> UnitQuaternion<f32> {
 pub struct Retargeter {
     /// Palm keypoints in the hand frame (independent of the finger angles).
     canonical: Vec<Vector3<f32>>,
+    /// Capsule radii (m): the thumb's distal phalanx, the index's middle and distal phalanges.
+    radii: [f32; 3],
+}
+
+/// Radius of the last link of finger `name` that has a body, `back` links before the tip.
+fn phalanx_radius(spec: &HandSpec, name: &str, back: usize) -> f32 {
+    spec.fingers
+        .iter()
+        .find(|f| f.name == name)
+        .and_then(|f| f.joints.iter().rev().filter(|j| j.length > 0.0).nth(back))
+        .map_or(0.0, |j| j.radius)
+}
+
+/// A capsule between keypoints `a` and `b` of radius `r`; `rounded_tip`: `b` is the
+/// fingertip, which the phalanx reaches with its rounded end, so the segment stops `r` short.
+fn phalanx(a: Vector3<f32>, b: Vector3<f32>, r: f32, rounded_tip: bool) -> parry3d::shape::Capsule {
+    let d = b - a;
+    let len = d.norm();
+    let end = if rounded_tip && len > r {
+        b - d * (r / len)
+    } else {
+        b
+    };
+    parry3d::shape::Capsule::new(vec_to_glam(&a), vec_to_glam(&end), r)
 }
 
 impl Retargeter {
@@ -47,7 +81,31 @@ impl Retargeter {
             HandKeypoints::from_model(spec, &Isometry3::identity(), &vec![0.0; spec.num_dofs()]);
         Self {
             canonical: PALM_KEYPOINTS.iter().map(|&i| kp.0[i]).collect(),
+            radii: [
+                phalanx_radius(spec, "thumb", 0),
+                phalanx_radius(spec, "index", 1),
+                phalanx_radius(spec, "index", 0),
+            ],
         }
+    }
+
+    /// The free gap (m) between the thumb's distal phalanx and the index's middle and distal
+    /// phalanges: 0 when they touch or overlap, the object's width when they hold one.
+    pub fn pinch_gap(&self, kp: &HandKeypoints) -> f32 {
+        let k = &kp.0;
+        let [rt, rm, rd] = self.radii;
+        let thumb = phalanx(k[3], k[4], rt, true);
+        let index = [
+            phalanx(k[6], k[7], rm, false),
+            phalanx(k[7], k[8], rd, true),
+        ];
+        let id = parry3d::math::Pose::IDENTITY;
+        index
+            .iter()
+            .map(|c| {
+                parry3d::query::distance(&id, &thumb, &id, c).map_or(f32::INFINITY, |d| d.distance)
+            })
+            .fold(f32::INFINITY, f32::min)
     }
 
     /// The hand frame (wrist pose) that best explains the observed palm keypoints.
@@ -69,7 +127,10 @@ impl Retargeter {
     /// Keypoints → unified proprio.
     pub fn retarget(&self, kp: &HandKeypoints) -> Result<Proprio, RetargetError> {
         let g = self.grasp_frame(kp)?;
-        let width = (kp.thumb_tip() - kp.index_tip()).norm();
-        Ok(Proprio::new(g.translation.vector, &g.rotation, width))
+        Ok(Proprio::new(
+            g.translation.vector,
+            &g.rotation,
+            self.pinch_gap(kp),
+        ))
     }
 }
