@@ -187,9 +187,20 @@ fn full_run_writes_every_output() {
     assert_eq!(r.cells.len(), 48);
     assert!(r.missing.is_empty());
     assert_eq!(r.ran, 48);
-    for f in ["results.json", "results.csv", "config.toml", "report.md"] {
+    for f in [
+        "results.json",
+        "results.csv",
+        "config.toml",
+        "report.md",
+        "timing.json",
+    ] {
         assert!(out.join(f).is_file(), "{f} missing");
     }
+    // The run's own timing report: wall time, cells, threads, memory; beside the results.
+    let timing: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("timing.json")).unwrap()).unwrap();
+    assert_eq!(timing["cells_run"], serde_json::json!(48));
+    assert!(timing["wall_s"].as_f64().is_some_and(|w| w > 0.0));
     for f in [
         "success_vs_gap.svg",
         "kstar_vs_gap.svg",
@@ -228,6 +239,8 @@ fn full_run_writes_every_output() {
         "## 1. Success rate at g = 0.5",
         "Claim 5",
         "k\\* at τ = 0.45 (trained)",
+        "| evaluation (rollouts) |",
+        "Last run: ",
     ] {
         assert!(report.contains(needle), "report lacks {needle:?}");
     }

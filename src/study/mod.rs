@@ -426,6 +426,7 @@ pub fn run_study(
     runner: &(impl CellRunner + ?Sized),
     opts: &RunOptions,
 ) -> Result<StudyResults, StudyError> {
+    let started = Instant::now();
     cfg.validate("study configuration")?;
     runner.check(cfg)?;
     let out = &opts.out;
@@ -561,6 +562,19 @@ pub fn run_study(
     });
     overall.finish_and_clear();
 
+    let timing = results::RunTiming {
+        wall_s: started.elapsed().as_secs_f64(),
+        cells_run: done.load(Ordering::SeqCst),
+        cells_resumed: resumed,
+        threads: match &pool {
+            Some(p) => p.current_num_threads(),
+            None => rayon::current_num_threads(),
+        },
+        parallel_cells: workers,
+        peak_rss_mb: results::RunTiming::peak_rss_mb(),
+    };
+    let json = serde_json::to_string_pretty(&timing).expect("timing always serializes") + "\n";
+    write_atomic(out.join(results::RunTiming::FILE), json.as_bytes())?;
     let mut results = results::rebuild_outputs(out, cfg)?;
     results.ran = done.load(Ordering::SeqCst);
     results.resumed = resumed;

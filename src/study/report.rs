@@ -824,10 +824,41 @@ pub fn report_md(s: &Summary, missing: &[super::Cell], plots: &[PlotFile]) -> St
         "## Compute\n\n{:.0} s of cell time in total (data + training + evaluation, summed over cells; wall time is lower when cells run in parallel).\n",
         s.compute_s
     );
+    r.push_str(&compute_table(s));
     // Markdown would read the '*' of k* as emphasis.
     let mut r = r.replace("k*", "k\\*");
     let _ = writeln!(r, "## Configuration\n\n```toml\n{}```", cfg.to_toml());
     r
+}
+
+/// Where the time went: per stage, the training speed, and the last run's wall time and memory.
+fn compute_table(s: &Summary) -> String {
+    let mut t = String::from("| stage | seconds (summed over cells) |\n|---|---|\n");
+    for (stage, secs) in &s.stage_s {
+        let _ = writeln!(t, "| {stage} | {secs:.0} |");
+    }
+    t.push('\n');
+    if let Some(v) = s.train_steps_per_s {
+        let _ = writeln!(
+            t,
+            "Policy training ran at {v:.0} optimizer steps/s per cell.\n"
+        );
+    }
+    if let Some(run) = &s.run {
+        let _ = writeln!(
+            t,
+            "Last run: {:.0} s wall ({:.1} min) for {} cells run and {} resumed, {} threads, {} cells at once, peak memory {}.\n",
+            run.wall_s,
+            run.wall_s / 60.0,
+            run.cells_run,
+            run.cells_resumed,
+            run.threads,
+            run.parallel_cells,
+            run.peak_rss_mb
+                .map_or("unknown".to_string(), |m| format!("{m:.0} MB"))
+        );
+    }
+    t
 }
 
 fn table_row(row: &[Option<&Pooled>]) -> String {

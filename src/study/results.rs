@@ -9,7 +9,7 @@ use super::cache::CacheStats;
 use super::{Cell, CellOutcome, StudyConfig, StudyError, cell_path, config_hash, grid, read_cell};
 use crate::eval::wilson95;
 use crate::fsutil::write_atomic;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -213,7 +213,8 @@ pub fn rebuild_outputs(out: &Path, cfg: &StudyConfig) -> Result<StudyResults, St
     let text = serde_json::to_string_pretty(&json).expect("results always serialize") + "\n";
     write_atomic(out.join("results.json"), text.as_bytes())?;
     write_atomic(out.join("results.csv"), results_csv(&res.cells).as_bytes())?;
-    let summary = Summary::new(cfg, &res.cells);
+    let mut summary = Summary::new(cfg, &res.cells);
+    summary.run = RunTiming::load(out);
     let plots_dir = out.join("plots");
     std::fs::create_dir_all(&plots_dir).map_err(|e| StudyError::Io {
         path: plots_dir.clone(),
@@ -341,7 +342,46 @@ pub struct Summary {
     pub per_gap: Vec<Vec<GapSummary>>,
     /// Sum of per-cell train and eval seconds.
     pub compute_s: f64,
+    /// Seconds per stage summed over cells, in pipeline order (`data`, `classifier + k*`,
+    /// `policy training`, `evaluation`), from the cells' timing fields.
+    pub stage_s: Vec<(&'static str, f64)>,
+    /// Policy optimizer steps per second of training, over all cells that report both.
+    pub train_steps_per_s: Option<f64>,
+    /// The last run's own timing (`timing.json`), if the directory has one.
+    pub run: Option<RunTiming>,
     pub cells: usize,
+}
+
+/// What one `run_study` call took: written to `timing.json` beside the results, never into
+/// `results.json` (which must not depend on the machine).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct RunTiming {
+    /// Wall time of the run (s), resumed cells costing nothing.
+    pub wall_s: f64,
+    pub cells_run: usize,
+    pub cells_resumed: usize,
+    /// rayon threads and cells at once.
+    pub threads: usize,
+    pub parallel_cells: usize,
+    /// Peak resident memory of the process (MB; Linux `VmHWM`), if known.
+    pub peak_rss_mb: Option<f64>,
+}
+
+impl RunTiming {
+    pub const FILE: &'static str = "timing.json";
+
+    /// Peak resident set size of this process in MB, from `/proc/self/status` (Linux).
+    pub fn peak_rss_mb() -> Option<f64> {
+        let status = std::fs::read_to_string("/proc/self/status").ok()?;
+        let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+        let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+        Some(kb / 1024.0)
+    }
+
+    fn load(out: &Path) -> Option<Self> {
+        let text = std::fs::read_to_string(out.join(Self::FILE)).ok()?;
+        serde_json::from_str(&text).ok()
+    }
 }
 
 /// The method whose cells carry the k* statistics the report prefers.
@@ -521,11 +561,41 @@ impl Summary {
             success.push(s_t);
             per_gap.push(g_t);
         }
+        let extra_sum = |key: &str| -> f64 {
+            cells
+                .iter()
+                .filter_map(|(_, o)| o.extra.get(key).and_then(serde_json::Value::as_f64))
+                .sum()
+        };
+        let fit_s = extra_sum("fit_s");
+        let steps: f64 = cells
+            .iter()
+            .filter(|(_, o)| o.extra.get("fit_s").is_some_and(|v| v.is_f64()))
+            .filter_map(|(_, o)| {
+                o.extra
+                    .get("train_steps")
+                    .and_then(serde_json::Value::as_f64)
+            })
+            .sum();
         Self {
             config: cfg.clone(),
             success,
             per_gap,
             compute_s: cells.iter().map(|(_, o)| o.train_s + o.eval_s).sum(),
+            stage_s: vec![
+                ("data (demos + replays)", extra_sum("data_s")),
+                (
+                    "classifier + k*",
+                    extra_sum("classifier_s") + extra_sum("kstar_s"),
+                ),
+                ("policy training", fit_s),
+                (
+                    "evaluation (rollouts)",
+                    cells.iter().map(|(_, o)| o.eval_s).sum(),
+                ),
+            ],
+            train_steps_per_s: (fit_s > 0.0).then(|| steps / fit_s),
+            run: None,
             cells: cells.len(),
         }
     }

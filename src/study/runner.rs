@@ -152,6 +152,7 @@ impl XdiffRunner {
         let m: Method = cell.method.parse().map_err(StudyError::runner)?;
         let t = task::by_name(&cell.task).map_err(StudyError::runner)?;
         let (robot, human) = self.demos(cell, cfg, ctx, m.uses_human())?;
+        let data_s = started.elapsed().as_secs_f64();
         let feasible_share = feasible_share(&human);
         let mc = method_config(cfg, cell.seed)?;
         let r: Vec<_> = robot.episodes.iter().collect();
@@ -227,6 +228,8 @@ impl XdiffRunner {
                 "human_admitted_share": report.human_admitted_share,
                 "final_loss": report.final_loss,
                 "train_steps": report.train_steps,
+                "data_s": data_s,
+                "fit_s": report.train_s,
                 "classifier_s": kstar.as_ref().map(|k| k.classifier_s),
                 "kstar_s": kstar.as_ref().map(|k| k.kstar_s),
                 "non_finite_actions": ev.non_finite_actions,
