@@ -56,9 +56,14 @@ pub trait ChunkActor {
     fn horizons(&self) -> Horizons;
     /// Network shape (cond and chunk sizes).
     fn shape(&self) -> NetShape;
-    /// Raw observation stacks `[B, T_o·S]` and initial noise `[B, T_p·A]` → absolute raw
-    /// action chunks `[B, T_p, A]`.
+    /// Raw observation stacks `[B, T_o·S]` and initial noise `[B, noise_len()]` → absolute
+    /// raw action chunks `[B, T_p, A]`.
     fn chunks(&self, obs: &[f32], noise: Vec<f32>, b: usize) -> crate::diffusion::Result<Vec<f32>>;
+    /// Initial noise values per observation stack. The network's own chunk, which differs
+    /// from `shape().chunk_len()` when it denoises in another space (the keypoint baselines).
+    fn noise_len(&self) -> usize {
+        self.shape().chunk_len()
+    }
 }
 
 impl ChunkActor for Policy {
@@ -129,7 +134,8 @@ pub fn evaluate(
             .collect();
         if !need.is_empty() {
             let mut cond = Vec::with_capacity(need.len() * shape.cond_dim);
-            let mut x = Vec::with_capacity(need.len() * shape.chunk_len());
+            let noise_len = policy.noise_len();
+            let mut x = Vec::with_capacity(need.len() * noise_len);
             for &i in &need {
                 let l = &live[i];
                 for k in 0..h.t_o {
@@ -139,7 +145,7 @@ pub fn evaluate(
                 }
                 let mut r =
                     rand_chacha::ChaCha8Rng::seed_from_u64(l.seed ^ (l.replans << 40) ^ 0x5eed);
-                x.extend((0..shape.chunk_len()).map(|_| {
+                x.extend((0..noise_len).map(|_| {
                     let v: f32 = StandardNormal.sample(&mut r);
                     v
                 }));

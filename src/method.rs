@@ -9,6 +9,8 @@
 //! | filtered       | every k       | every k, only replay-feasible demos   |
 //! | x-diffusion    | every k       | k ≥ k\* (classifier), never if none   |
 //! | demo-diffusion | robot policy  | a human policy runs the high-noise steps |
+//! | point-policy   | every k       | every k, in 3D keypoint space ([`crate::keyspace`]) |
+//! | motion-tracks  | every k       | every k, in 2-camera pixel-track space             |
 
 use std::path::Path;
 use std::str::FromStr;
@@ -22,6 +24,7 @@ use crate::diffusion::{
     Trainer, Window,
 };
 use crate::eval::ChunkActor;
+use crate::keyspace::{Codec, KeyspaceActor, KeyspaceError, Representation};
 use crate::policy_data::from_episode;
 use crate::xdiff::classifier::{Classifier, ClassifierConfig, XdiffError};
 use crate::xdiff::kstar::{self, KstarConfig, KstarSummary};
@@ -66,6 +69,15 @@ impl Method {
     /// Does the method learn from human demonstrations?
     pub fn uses_human(self) -> bool {
         self != Method::RobotOnly
+    }
+
+    /// The keypoint space the method trains in, if not the unified one.
+    pub fn representation(self) -> Option<Representation> {
+        match self {
+            Method::PointPolicy => Some(Representation::Points),
+            Method::MotionTracks => Some(Representation::Tracks),
+            _ => None,
+        }
     }
 }
 
@@ -112,6 +124,8 @@ pub enum MethodError {
     Diffusion(#[from] DiffusionError),
     #[error(transparent)]
     Xdiff(#[from] XdiffError),
+    #[error(transparent)]
+    Keyspace(#[from] KeyspaceError),
 }
 
 pub type Result<T> = std::result::Result<T, MethodError>;
@@ -246,6 +260,8 @@ pub enum TrainedActor {
         low: Box<Policy>,
         switch_k: u16,
     },
+    /// Point-policy and motion-tracks: a policy in keypoint space behind the unified interface.
+    Keyspace(Box<KeyspaceActor>),
 }
 
 impl TrainedActor {
@@ -254,6 +270,7 @@ impl TrainedActor {
         match self {
             Self::One(p) => p,
             Self::Chained { low, .. } => low,
+            Self::Keyspace(k) => k.policy(),
         }
     }
 }
@@ -263,11 +280,21 @@ impl ChunkActor for TrainedActor {
         self.last().horizons()
     }
     fn shape(&self) -> NetShape {
-        self.last().shape()
+        match self {
+            Self::Keyspace(k) => k.shape(),
+            _ => self.last().shape(),
+        }
+    }
+    fn noise_len(&self) -> usize {
+        match self {
+            Self::Keyspace(k) => k.noise_len(),
+            _ => self.shape().chunk_len(),
+        }
     }
     fn chunks(&self, obs: &[f32], noise: Vec<f32>, b: usize) -> diffusion::Result<Vec<f32>> {
         match self {
             Self::One(p) => p.chunks(obs, noise, b),
+            Self::Keyspace(k) => k.chunks(obs, noise, b),
             Self::Chained {
                 high,
                 low,
@@ -298,6 +325,10 @@ pub struct MethodMeta {
     pub gap: f32,
     /// Demo-diffusion only: weights in `high/` and `low/`.
     pub switch_k: Option<u16>,
+    /// Point-policy and motion-tracks: the keypoint space the weights are in (absent in files
+    /// of the unified methods).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub representation: Option<Representation>,
     pub report: MethodReport,
 }
 
@@ -313,13 +344,16 @@ impl TrainedActor {
             path: path.display().to_string(),
             problem: e.to_string(),
         })?;
-        let actor = match meta.switch_k {
-            None => Self::One(Policy::load(dir)?),
-            Some(switch_k) => Self::Chained {
+        let actor = match (meta.switch_k, meta.representation) {
+            (Some(switch_k), _) => Self::Chained {
                 high: Box::new(Policy::load(&dir.join("high"))?),
                 low: Box::new(Policy::load(&dir.join("low"))?),
                 switch_k,
             },
+            (None, Some(repr)) => {
+                Self::Keyspace(Box::new(KeyspaceActor::new(Policy::load(dir)?, repr)?))
+            }
+            (None, None) => Self::One(Policy::load(dir)?),
         };
         Ok((actor, meta))
     }
@@ -328,6 +362,15 @@ impl TrainedActor {
 /// Windows of a set of episodes (all one embodiment).
 fn windows_of(cfg: &TrainConfig, eps: &[&Episode]) -> Result<Vec<Window>> {
     let data: Vec<_> = eps.iter().map(|e| from_episode(e)).collect();
+    Ok(cfg.windows(&data)?)
+}
+
+/// Windows of a set of episodes in a keypoint space (`cfg` already in that space).
+fn keyspace_windows_of(cfg: &TrainConfig, codec: &Codec, eps: &[&Episode]) -> Result<Vec<Window>> {
+    let data = eps
+        .iter()
+        .map(|e| codec.episode_data(e))
+        .collect::<std::result::Result<Vec<_>, _>>()?;
     Ok(cfg.windows(&data)?)
 }
 
@@ -366,7 +409,11 @@ pub fn train(
         });
     }
     let t0 = Instant::now();
-    let tc = &cfg.train;
+    // The keypoint baselines train the same trainer on keypoint windows, with the settings
+    // translated to that space (`Representation::train_config`).
+    let repr = method.representation();
+    let tc_owned = repr.map(|r| r.train_config(&cfg.train));
+    let tc = tc_owned.as_ref().unwrap_or(&cfg.train);
     let used: Vec<&Episode> = match method {
         Method::RobotOnly => Vec::new(),
         Method::Filtered => {
@@ -380,13 +427,18 @@ pub fn train(
             }
             v
         }
-        Method::PointPolicy | Method::MotionTracks => {
-            return Err(MethodError::NotImplemented(method));
-        }
         _ => human.to_vec(),
     };
-    let rw = windows_of(tc, robot)?;
-    let hw = windows_of(tc, &used)?;
+    let (rw, hw) = match repr {
+        Some(r) => {
+            let codec = Codec::new(r);
+            (
+                keyspace_windows_of(tc, &codec, robot)?,
+                keyspace_windows_of(tc, &codec, &used)?,
+            )
+        }
+        None => (windows_of(tc, robot)?, windows_of(tc, &used)?),
+    };
     // One normalizer over every window the method sees, so that chained policies (and the
     // classifier) read chunks the same way.
     let all: Vec<Window> = rw.iter().chain(&hw).cloned().collect();
@@ -465,7 +517,12 @@ pub fn train(
                 windows: all,
                 k_min,
             };
-            (TrainedActor::One(fit(set, out, &mut report)?), None)
+            let policy = fit(set, out, &mut report)?;
+            let actor = match repr {
+                Some(r) => TrainedActor::Keyspace(Box::new(KeyspaceActor::new(policy, r)?)),
+                None => TrainedActor::One(policy),
+            };
+            (actor, None)
         }
     };
     report.train_s = t0.elapsed().as_secs_f64();
@@ -475,6 +532,7 @@ pub fn train(
             task: task.to_string(),
             gap,
             switch_k,
+            representation: repr,
             report: report.clone(),
         };
         let json = serde_json::to_vec_pretty(&meta).expect("method meta serializes");

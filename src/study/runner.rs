@@ -261,12 +261,17 @@ fn actor_with_sampler(actor: TrainedActor, mc: &MethodConfig) -> TrainedActor {
                 switch_k,
             }
         }
+        TrainedActor::Keyspace(mut k) => {
+            k.policy_mut().set_sampler(s);
+            TrainedActor::Keyspace(k)
+        }
     }
 }
 
-/// Methods the runner can train; the others are named in DESIGN §5 but not built yet.
+/// Methods the runner can train: all of DESIGN §5 since the keypoint baselines landed. The
+/// check stays so that a method added to [`Method`] before its trainer is refused up front.
 pub fn implemented(m: Method) -> bool {
-    !matches!(m, Method::PointPolicy | Method::MotionTracks)
+    Method::ALL.contains(&m)
 }
 
 impl CellRunner for XdiffRunner {
@@ -332,14 +337,11 @@ mod tests {
     use super::*;
 
     #[test]
-    fn unbuilt_methods_are_refused_before_any_cell_runs() {
+    fn the_paper_profile_runs_all_seven_methods() {
         let r = XdiffRunner::default();
         assert!(r.check(&StudyConfig::quick()).is_ok());
-        let err = r.check(&StudyConfig::paper()).unwrap_err().to_string();
-        assert!(
-            err.contains("point-policy") && err.contains("motion-tracks"),
-            "{err}"
-        );
-        assert!(err.contains("--methods robot-only,naive,filtered,demo-diffusion,x-diffusion"));
+        let paper = StudyConfig::paper();
+        assert_eq!(paper.methods.len(), Method::ALL.len());
+        assert!(r.check(&paper).map_err(|e| e.to_string()).is_ok());
     }
 }
