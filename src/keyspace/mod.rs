@@ -62,6 +62,8 @@ pub enum KeyspaceError {
     },
     #[error("triangulating track {track:?}: {reason}")]
     Triangulation { track: [f32; 4], reason: String },
+    #[error("{field} has a non-finite value")]
+    NonFinite { field: &'static str },
     #[error("{field}: {found} values, expected {expected}")]
     Shape {
         field: &'static str,
@@ -199,12 +201,7 @@ impl Codec {
             return Err(KeyspaceError::EmptyEpisode { seed });
         }
         let bodies: Vec<[Vector3<f32>; BODY_POINTS]> = match ep.meta.embodiment {
-            Embodiment::Robot => ep
-                .steps
-                .iter()
-                .map(|s| robot_set(&s.proprio))
-                .chain(ep.steps.last().map(|s| robot_set(&s.action)))
-                .collect(),
+            Embodiment::Robot => ep.steps.iter().map(|s| robot_set(&s.proprio)).collect(),
             Embodiment::Human => {
                 let raw = ep
                     .steps
@@ -270,10 +267,8 @@ impl Codec {
         }
         let mut out = Vec::with_capacity(obs.len() / s * self.state_dim(task_points));
         for frame in obs.chunks(s) {
-            let p = Proprio::from_slice(&frame[..PROPRIO_DIM]).ok_or(KeyspaceError::Shape {
-                field: "unified observation proprio (non-finite)",
-                found: PROPRIO_DIM,
-                expected: "10 finite values".into(),
+            let p = Proprio::from_slice(&frame[..PROPRIO_DIM]).ok_or(KeyspaceError::NonFinite {
+                field: "unified observation proprio",
             })?;
             let task: Vec<[f32; 3]> = frame[PROPRIO_DIM..]
                 .chunks(3)
