@@ -69,6 +69,6 @@ fn actions(bencher: Bencher, tracks: bool) {
         divan::black_box(&acts)
             .chunks(b)
             .map(|a| c.action_to_proprio(a).expect("inverts"))
-            .count()
+            .collect::<Vec<_>>()
     });
 }
