@@ -112,8 +112,6 @@ pub enum MethodError {
         "filtered needs the robot_feasible label of every human episode; episode {seed} was never replayed (generate with replay)"
     )]
     NotReplayed { seed: u64 },
-    #[error("{0} is not implemented yet")]
-    NotImplemented(Method),
     #[error(
         "demo-diffusion switch {0} must be in (0, 1): the share of reverse steps the human policy runs"
     )]

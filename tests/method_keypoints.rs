@@ -13,6 +13,7 @@ use xdiffusion::diffusion::{DenoiserConfig, MlpConfig, TrainConfig};
 use xdiffusion::embodiment::Proprio;
 use xdiffusion::embodiment::hand::HandSpec;
 use xdiffusion::embodiment::panda::PandaModel;
+use xdiffusion::embodiment::proprio::MAX_WIDTH;
 use xdiffusion::embodiment::retarget::Retargeter;
 use xdiffusion::eval::{ChunkActor, FIRST_TEST_SEED, evaluate};
 use xdiffusion::generate::{DemoSpec, demos};
@@ -101,16 +102,18 @@ fn human_demo_round_trips_and_keeps_the_body_difference() {
         for (p, q) in set.iter().zip(tracks.decode(&enc).unwrap()) {
             assert!((p - q).norm() <= 1e-4, "step {t}: {p:?} vs {q:?}");
         }
-        // Kabsch of the hand set: the grasp point and the opening are the retargeting's
-        // (DESIGN §3); the rotation is the hand's own, off the retargeted frame by the body
-        // difference.
+        // Kabsch of the hand set: the grasp point is the retargeting's (DESIGN §3); the
+        // opening is the hand's own tip distance (the retargeting's width is the free gap
+        // between the finger surfaces), and the rotation is the hand's own, off the retargeted
+        // frame: the body difference stays in the keypoints, as in Point Policy.
         let hk = xdiffusion::embodiment::keypoints::HandKeypoints(std::array::from_fn(|i| {
             Vector3::from(kp[i])
         }));
         let want = retarget.retarget(&hk).unwrap();
         let got = points::to_proprio(&set).unwrap();
         assert!(max_diff(&got.pos, &want.pos) <= 1e-4, "step {t}");
-        assert!((got.width - want.width).abs() <= 1e-4, "step {t}");
+        let tips = (Vector3::from(kp[4]) - Vector3::from(kp[8])).norm();
+        assert!((got.width - tips.min(MAX_WIDTH)).abs() <= 1e-4, "step {t}");
         // The roles, in the retargeted grasp frame: the hand and hand-side points behind the
         // grasp point (−z), the hand-side point on +x of the hand point. (The tips' side is
         // not asserted: the simulated thumb tip passes the index tip when the hand closes.)
