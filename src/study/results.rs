@@ -340,7 +340,7 @@ pub struct Summary {
     pub config: StudyConfig,
     pub success: Vec<Vec<Vec<Option<Pooled>>>>,
     pub per_gap: Vec<Vec<GapSummary>>,
-    /// Sum of per-cell train and eval seconds.
+    /// Sum of per-cell train and eval seconds (a shared outcome counted once).
     pub compute_s: f64,
     /// Seconds per stage summed over cells, in pipeline order (`data`, `classifier + k*`,
     /// `policy training`, `evaluation`), from the cells' timing fields.
@@ -561,38 +561,46 @@ impl Summary {
             success.push(s_t);
             per_gap.push(g_t);
         }
-        let extra_sum = |key: &str| -> f64 {
+        // A cell whose outcome another cell computed (robot-only across gaps) repeats that
+        // cell's training and evaluation times; only its own data time counts.
+        let shared = serde_json::Value::Bool(true);
+        let own = |o: &CellOutcome| o.extra.get("shared_outcome") != Some(&shared);
+        let field = |o: &CellOutcome, key: &str| o.extra.get(key).and_then(|v| v.as_f64());
+        let extra_sum = |key: &str, all: bool| -> f64 {
             cells
                 .iter()
-                .filter_map(|(_, o)| o.extra.get(key).and_then(serde_json::Value::as_f64))
+                .filter(|(_, o)| all || own(o))
+                .filter_map(|(_, o)| field(o, key))
                 .sum()
         };
-        let fit_s = extra_sum("fit_s");
+        let fit_s = extra_sum("fit_s", false);
         let steps: f64 = cells
             .iter()
-            .filter(|(_, o)| o.extra.get("fit_s").is_some_and(|v| v.is_f64()))
-            .filter_map(|(_, o)| {
-                o.extra
-                    .get("train_steps")
-                    .and_then(serde_json::Value::as_f64)
-            })
+            .filter(|(_, o)| own(o) && field(o, "fit_s").is_some())
+            .filter_map(|(_, o)| field(o, "train_steps"))
+            .sum();
+        let eval_s: f64 = cells
+            .iter()
+            .filter(|(_, o)| own(o))
+            .map(|(_, o)| o.eval_s)
             .sum();
         Self {
             config: cfg.clone(),
             success,
             per_gap,
-            compute_s: cells.iter().map(|(_, o)| o.train_s + o.eval_s).sum(),
+            compute_s: cells
+                .iter()
+                .filter(|(_, o)| own(o))
+                .map(|(_, o)| o.train_s + o.eval_s)
+                .sum(),
             stage_s: vec![
-                ("data (demos + replays)", extra_sum("data_s")),
+                ("data (demos + replays)", extra_sum("data_s", true)),
                 (
                     "classifier + k*",
-                    extra_sum("classifier_s") + extra_sum("kstar_s"),
+                    extra_sum("classifier_s", false) + extra_sum("kstar_s", false),
                 ),
                 ("policy training", fit_s),
-                (
-                    "evaluation (rollouts)",
-                    cells.iter().map(|(_, o)| o.eval_s).sum(),
-                ),
+                ("evaluation (rollouts)", eval_s),
             ],
             train_steps_per_s: (fit_s > 0.0).then(|| steps / fit_s),
             run: None,

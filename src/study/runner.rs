@@ -325,11 +325,23 @@ impl CellRunner for XdiffRunner {
             gap: 0.0,
             ..cell.clone()
         };
+        let mut computed = false;
         let bytes = ctx.cached(&key, "robot-only-outcome", || {
+            computed = true;
             serde_json::to_vec(&self.run_uncached(&gap0, cfg, ctx)?).map_err(StudyError::runner)
         })?;
         let mut out: CellOutcome = serde_json::from_slice(&bytes).map_err(StudyError::runner)?;
+        // The timing report counts the one training and evaluation once, not once per gap:
+        // other cells carry the same times, marked as shared.
+        out.extra["shared_outcome"] = (!computed).into();
+        let t_data = Instant::now();
         let (_, human) = self.demos(cell, cfg, ctx, true)?;
+        let own = if computed {
+            out.extra["data_s"].as_f64().unwrap_or(0.0)
+        } else {
+            0.0
+        };
+        out.extra["data_s"] = (own + t_data.elapsed().as_secs_f64()).into();
         out.replay_feasible_share = feasible_share(&human);
         Ok(out)
     }
