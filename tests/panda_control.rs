@@ -5,6 +5,7 @@ mod common;
 use common::LimitMonitor;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use std::sync::Arc;
+use xdiffusion::embodiment::panda::limits::OPERATING_TCP_SPEED;
 use xdiffusion::embodiment::panda::{
     CartesianController, CartesianTarget, ControllerConfig, Panda, PandaModel,
 };
@@ -88,7 +89,14 @@ fn tracks_a_cartesian_circle_of_10_cm_at_0_2_m_per_s_within_5_mm_rms() {
 
 #[test]
 fn a_target_needing_twice_the_velocity_limit_is_followed_at_the_limit() {
-    let (mut sim, panda, mut ctrl) = setup();
+    let (mut sim, panda, _) = setup();
+    // The joint limit alone: the operating TCP speed cap would bind first (the swing moves
+    // the TCP at ≈ 1 m/s), so it is lifted to leave the hardware limits.
+    let config = ControllerConfig {
+        tcp_speed_limit: f64::INFINITY,
+        ..Default::default()
+    };
+    let mut ctrl = CartesianController::new(&panda, &sim, config);
     let mut mon = LimitMonitor::default();
     // Swing the TCP about the base axis at twice what joint 1's 2.175 rad/s allows: each 0.1 s
     // target is 0.435 rad further round.
@@ -170,4 +178,58 @@ fn a_wrist_rotation_past_joint_7_range_stops_at_the_limit() {
         );
     }
     assert!(hit_limit, "the wrist should have reached a position limit");
+}
+
+#[test]
+fn a_far_target_is_followed_at_the_operating_tcp_speed_limit_and_not_overshot() {
+    // A target 0.4 m away, sent at once (a policy's or a fast human's jump): the TCP runs at
+    // the operating limit, measured at physics rate, and brakes onto the target. Before the
+    // braking gain the capped reference arrived at full speed, overshot by 2.5 cm under the
+    // joint acceleration limits and swung back at 0.33 m/s, above the limit.
+    let (mut sim, panda, mut ctrl) = setup();
+    let mut mon = LimitMonitor::default();
+    let start = panda.tcp_pose(&sim);
+    let mut goal = start;
+    goal.translation.vector += Vector3::new(0.1, 0.3, -0.25).normalize() * 0.4;
+    let dt = sim.dt() as f64;
+    let (mut prev, mut peak, mut limited, mut overshoot) =
+        (start.translation.vector, 0.0f64, false, 0.0f64);
+    let dir = (goal.translation.vector - start.translation.vector).normalize();
+    for _ in 0..30 {
+        ctrl.run_control_step(
+            &panda,
+            &mut sim,
+            CartesianTarget {
+                tcp: goal,
+                width: 0.08,
+            },
+            |s, c| {
+                mon.check(&panda, s);
+                let p = panda.tcp_pose(s).translation.vector;
+                peak = peak.max((p - prev).norm() / dt);
+                prev = p;
+                limited |= c.status().tcp_speed_limited;
+                overshoot = overshoot.max((p - goal.translation.vector).dot(&dir));
+            },
+        );
+    }
+    let err = (panda.tcp_pose(&sim).translation.vector - goal.translation.vector).norm();
+    println!(
+        "0.4 m jump: peak TCP speed {peak:.3} m/s (limit {OPERATING_TCP_SPEED}), overshoot \
+         {:.1} mm, final error {:.2} mm",
+        overshoot * 1e3,
+        err * 1e3
+    );
+    assert!(limited, "the TCP speed limit should have bound");
+    assert!(peak <= 1.02 * OPERATING_TCP_SPEED, "TCP peak {peak:.3} m/s");
+    assert!(
+        peak >= 0.8 * OPERATING_TCP_SPEED,
+        "TCP peak only {peak:.3} m/s"
+    );
+    assert!(
+        overshoot < 0.005,
+        "overshot the target by {:.1} mm",
+        overshoot * 1e3
+    );
+    assert!(err < 0.002, "ended {:.1} mm from the target", err * 1e3);
 }

@@ -287,7 +287,7 @@ fn run(cli: Cli) -> Result<i32> {
                 println!("{v}");
             } else {
                 println!(
-                    "scripted Panda pick: 0.1 kg, 5 cm box; lift 0.2 m; carry 0.3 m at 0.3 m/s"
+                    "scripted Panda pick: 0.1 kg, 5 cm box; lift 0.2 m; carry 0.3 m at 0.13 m/s"
                 );
                 println!("  success            {}", r.success);
                 println!("  slip in grasp      {:.2} mm", r.slip_mm);

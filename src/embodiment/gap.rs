@@ -66,9 +66,14 @@ pub enum GapError {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SpeedGap {
-    /// Human peak wrist speed ÷ the peak speed the Panda controller achieves on the same path
-    /// (ratio, range [1, 6]). 1 = the human moves within the robot's limits; 3 is the issue-3
-    /// speed test; 4 at g = 1 makes a ≈ 1 m/s human reach against a ≈ 0.25 m/s cautious Panda.
+    /// How much faster than the robot's plan the human moves (ratio, range [1, 6]): every
+    /// free-space move `ratio`× faster, moves in contact √ratio× (humans slow down near
+    /// things). The robot plans at ≤ 0.25 m/s, inside the Panda controller's 0.3 m/s operating
+    /// TCP limit (`panda::limits::OPERATING_TCP_SPEED`), so on a reach planned at that limit
+    /// the human's peak wrist speed is `ratio`× what the Panda follows when it replays the
+    /// path: 0.90 m/s against ≤ 0.30 m/s at 3, measured at physics rate in
+    /// `tests/hand_speed_gap.rs`. 1 = the human moves as the robot does; 4 at g = 1 turns the
+    /// robot's 0.25 m/s moves into 1 m/s human reaches, the top of human reaching speeds.
     pub ratio: f32,
 }
 

@@ -11,7 +11,8 @@ use rapier3d::prelude::*;
 use serde::Serialize;
 use std::sync::Arc;
 
-/// The pick scenario. Defaults: a 0.1 kg, 5 cm box; lift 0.2 m; carry 0.3 m at 0.3 m/s.
+/// The pick scenario. Defaults: a 0.1 kg, 5 cm box; lift 0.2 m; carry 0.3 m at 0.13 m/s
+/// (a 0.24 m/s peak, inside the controller's 0.27 m/s reference cap, like every plan speed).
 #[derive(Clone, Debug)]
 pub struct PickConfig {
     pub box_size: f64,
@@ -34,7 +35,7 @@ impl Default for PickConfig {
             start_xy: [0.5, -0.15],
             lift: 0.2,
             carry: 0.3,
-            carry_speed: 0.3,
+            carry_speed: 0.13,
             sim: SimConfig::default(),
         }
     }
@@ -100,19 +101,19 @@ pub fn run_pick(cfg: &PickConfig) -> PickReport {
     let place_y = y + cfg.carry;
     let carry_peak = crate::trajectory::MIN_JERK_PEAK_RATIO * cfg.carry_speed;
     let waypoints = [
-        Waypoint::new(at(x, y, hover), 0.08, 0.5),
+        Waypoint::new(at(x, y, hover), 0.08, 0.25),
         Waypoint::new(at(x, y, grasp_z), 0.08, 0.2).dwell(0.2),
         // Close: the target is fully shut; the force-limited motor stalls on the box.
         Waypoint::new(at(x, y, grasp_z), 0.0, 0.2)
             .min_duration(0.8)
             .dwell(0.3),
-        Waypoint::new(at(x, y, grasp_z + cfg.lift), 0.0, 0.4),
+        Waypoint::new(at(x, y, grasp_z + cfg.lift), 0.0, 0.25),
         Waypoint::new(at(x, place_y, grasp_z + cfg.lift), 0.0, carry_peak),
-        Waypoint::new(at(x, place_y, grasp_z + 0.002), 0.0, 0.3).dwell(0.2),
+        Waypoint::new(at(x, place_y, grasp_z + 0.002), 0.0, 0.25).dwell(0.2),
         Waypoint::new(at(x, place_y, grasp_z + 0.002), 0.08, 0.2)
             .min_duration(0.8)
             .dwell(0.2),
-        Waypoint::new(at(x, place_y, hover), 0.08, 0.4),
+        Waypoint::new(at(x, place_y, hover), 0.08, 0.25),
     ];
     let start = panda.tcp_pose(&sim);
     let script = Script::new(start, 0.08, &waypoints);

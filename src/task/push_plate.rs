@@ -90,12 +90,14 @@ impl Task for PushPlate {
         let behind = plate - dir * back + jitter(rng);
         let end = self.target() - dir * (self.radius + 0.009);
         let lift = |v: Vector3<f64>, z: f64| Vector3::new(v.x, v.y, z);
+        // Free moves at 0.25 m/s: inside the controller's 0.27 m/s reference cap, so the robot
+        // demo is never speed-limited (the human's speed gap is measured against that cap).
         vec![
-            Waypoint::new(facing(lift(behind, 0.12), dir), 0.0, 0.5).min_duration(0.8),
+            Waypoint::new(facing(lift(behind, 0.12), dir), 0.0, 0.25).min_duration(0.8),
             Waypoint::new(facing(lift(behind, z_push), dir), 0.0, 0.25).dwell(0.1),
             Waypoint::new(facing(lift(end, z_push), dir), 0.0, speed).dwell(0.2),
             Waypoint::new(facing(lift(end - dir * 0.04, z_push), dir), 0.0, 0.2),
-            Waypoint::new(facing(lift(end - dir * 0.04, 0.12), dir), 0.0, 0.3),
+            Waypoint::new(facing(lift(end - dir * 0.04, 0.12), dir), 0.0, 0.25),
         ]
     }
 
@@ -132,11 +134,11 @@ impl Task for PushPlate {
             flat_hand_move(&spec, c, dir, 0.004 + up, speed, dwell, contact)
         };
         vec![
-            wp(c0, 0.12, 0.5, 0.0, false),
+            wp(c0, 0.12, 0.25, 0.0, false),
             wp(c0, 0.0, 0.25, 0.1, true),
             wp(c1, 0.0, self.p.push_speed, 0.2, true),
             wp(c1 - dir * 0.04, 0.0, 0.2, 0.0, true),
-            wp(c1 - dir * 0.04, 0.12, 0.3, 0.0, false),
+            wp(c1 - dir * 0.04, 0.12, 0.25, 0.0, false),
         ]
     }
 }

@@ -3,13 +3,14 @@
 //! Each 10 Hz target starts a segment that is interpolated at physics rate (linear in position,
 //! slerp in rotation), as a teleoperation interface does. Every physics step runs one
 //! damped-least-squares differential-IK step with a null-space posture term on the *reference*
-//! configuration, then enforces the joint velocity, acceleration and position limits on it
-//! before it reaches the motors. A target the arm cannot reach is reported, never faked: the
+//! configuration, then enforces the operating TCP speed limit and the joint velocity,
+//! acceleration and position limits on it before it reaches the motors. A target the arm cannot reach is reported, never faked: the
 //! arm moves as far as its limits allow and `status().reachable` says so.
 
 use super::kinematics::{IkOptions, Q, pose_error};
 use super::limits::{
     CARTESIAN_ANGULAR_SPEED, CARTESIAN_SPEED, FINGER_STROKE, GRIPPER_SPEED, N_JOINTS,
+    OPERATING_TCP_SPEED,
 };
 use super::model::PandaModel;
 use super::robot::Panda;
@@ -34,6 +35,22 @@ pub struct ControllerConfig {
     pub velocity_margin: f64,
     /// Distance kept from each position limit (rad).
     pub position_margin: f64,
+    /// Operating TCP speed limit (m/s, > 0; `f64::INFINITY` leaves only the hardware limits).
+    /// Default [`OPERATING_TCP_SPEED`]: a lab Panda runs capped far below its 1.7 m/s hardware
+    /// limit, and this cap is what a fast human demonstrator outpaces (DESIGN §4). The same
+    /// controller serves robot experts, replays of human demos and policy rollouts, so all
+    /// three meet the same cap.
+    pub tcp_speed_limit: f64,
+    /// Fraction of `tcp_speed_limit` the reference may use, for the same reason as
+    /// `velocity_margin`: the *measured* TCP speed must stay within the limit.
+    pub tcp_speed_margin: f64,
+    /// Deceleration (m/s²) with which the reference closes a large position error. Beyond
+    /// 2a/kp² (4.4 mm) the position feedback gain falls to √(2a/|e|), the speed from which the
+    /// reference can still stop at the target. Without it, a reference that lags a fast
+    /// target (speed-capped) arrives at the cap, cannot brake at the gain's 30/s within the
+    /// joint acceleration limits, overshoots by 2.5 cm and swings back (measured on a human
+    /// reach replay). 2 m/s² stays below what joint 2's 7.5 rad/s² gives at half a metre.
+    pub approach_decel: f64,
 }
 
 impl Default for ControllerConfig {
@@ -46,6 +63,9 @@ impl Default for ControllerConfig {
             null_gain: 1.0,
             velocity_margin: 0.98,
             position_margin: 0.01,
+            tcp_speed_limit: OPERATING_TCP_SPEED,
+            tcp_speed_margin: 0.9,
+            approach_decel: 2.0,
         }
     }
 }
@@ -59,8 +79,12 @@ pub struct ControlStatus {
     pub pos_error: f64,
     /// Measured TCP orientation error to the interpolated target (rad).
     pub rot_error: f64,
-    /// A joint velocity limit scaled the reference this step.
+    /// A speed limit scaled the reference this step: a joint velocity limit or the operating
+    /// TCP speed limit (`tcp_speed_limited` tells which). Both make the arm lag its target.
     pub velocity_limited: bool,
+    /// The operating TCP speed limit ([`ControllerConfig::tcp_speed_limit`]) scaled the
+    /// reference this step.
+    pub tcp_speed_limited: bool,
     /// An acceleration limit clipped the reference this step.
     pub acceleration_limited: bool,
     /// A position limit (or its braking distance) clipped the reference this step.
@@ -178,8 +202,14 @@ impl CartesianController {
         let (x_ref, j) = model.chain.jacobian(&self.q_ref);
         let e = pose_error(&x_d, &x_ref);
         let mut v = v_ff;
+        let e_pos = e.fixed_rows::<3>(0).norm();
+        let kp_pos = if e_pos > 0.0 && cfg.approach_decel > 0.0 {
+            cfg.kp_pos.min((2.0 * cfg.approach_decel / e_pos).sqrt())
+        } else {
+            cfg.kp_pos
+        };
         for k in 0..3 {
-            v[k] += cfg.kp_pos * e[k];
+            v[k] += kp_pos * e[k];
             v[k + 3] += cfg.kp_rot * e[k + 3];
         }
         cap_norm(&mut v, 0, CARTESIAN_SPEED);
@@ -198,14 +228,27 @@ impl CartesianController {
             dq = jpinv * v + n * pull;
         }
 
-        // Velocity: scale the whole step so the direction of motion is kept.
-        let mut status_v = false;
-        let scale = (0..N_JOINTS)
+        // Speed: scale the whole step so the direction of motion is kept, by the tightest of
+        // the joint velocity limits and the TCP speed limit (J_v dq is the TCP's linear
+        // velocity at the reference).
+        let jv = j.fixed_rows::<3>(0).into_owned();
+        let tcp_cap = cfg.tcp_speed_margin * cfg.tcp_speed_limit;
+        let tcp_scale = |dq: &SVector<f64, N_JOINTS>| {
+            if tcp_cap.is_finite() && tcp_cap > 0.0 {
+                (jv * dq).norm() / tcp_cap
+            } else {
+                0.0
+            }
+        };
+        let joint_scale = (0..N_JOINTS)
             .map(|i| dq[i].abs() / (cfg.velocity_margin * lim.velocity[i]))
-            .fold(1.0, f64::max);
+            .fold(0.0, f64::max);
+        let s_tcp = tcp_scale(&dq);
+        let mut status_tcp = s_tcp > 1.0;
+        let mut status_v = joint_scale > 1.0 || status_tcp;
+        let scale = joint_scale.max(s_tcp);
         if scale > 1.0 {
             dq /= scale;
-            status_v = true;
         }
         let (mut status_a, mut status_p) = (false, false);
         for i in 0..N_JOINTS {
@@ -226,6 +269,22 @@ impl CartesianController {
                 dq[i] = dq[i].clamp(a_lo, a_hi);
                 status_a = true;
             }
+        }
+        // The per-joint clamps keep each joint between its new and its previous velocity, which
+        // can still add up to a TCP speed above the cap (a box is not a ball). The cap wins: it
+        // is the safety limit. Slowing every joint by the same factor cannot break the position
+        // limits; it may ask a joint to brake harder than its acceleration limit for a step.
+        let s_tcp = tcp_scale(&dq);
+        if s_tcp > 1.0 {
+            dq /= s_tcp;
+            status_tcp = true;
+            status_v = true;
+        }
+        for i in 0..N_JOINTS {
+            let (lo, hi) = (
+                lim.lower[i] + cfg.position_margin,
+                lim.upper[i] - cfg.position_margin,
+            );
             self.qd_ref[i] = dq[i];
             self.q_ref[i] = (self.q_ref[i] + dq[i] * dt).clamp(lo, hi);
         }
@@ -248,6 +307,7 @@ impl CartesianController {
         self.status.pos_error = err.fixed_rows::<3>(0).norm();
         self.status.rot_error = err.fixed_rows::<3>(3).norm();
         self.status.velocity_limited = status_v;
+        self.status.tcp_speed_limited = status_tcp;
         self.status.acceleration_limited = status_a;
         self.status.position_limited = status_p;
     }

@@ -13,9 +13,20 @@ pub const N_JOINTS: usize = 7;
 /// Joint acceleration limits (rad/s²), joints 1–7. The datasheet values.
 pub const ACCEL_LIMITS: [f64; N_JOINTS] = [15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0];
 
-/// Cartesian TCP speed limits of the Panda: translation (m/s) and rotation (rad/s).
+/// Cartesian TCP speed limits of the Panda hardware: translation (m/s) and rotation (rad/s).
+/// Franka's datasheet values; at lab operating speeds they never bind (see
+/// [`OPERATING_TCP_SPEED`]).
 pub const CARTESIAN_SPEED: f64 = 1.7;
 pub const CARTESIAN_ANGULAR_SPEED: f64 = 2.5;
+
+/// Operating TCP speed limit (m/s): what the Cartesian controller lets the TCP do by default.
+///
+/// A teleoperated or policy-driven Panda in a lab runs capped well below the 1.7 m/s hardware
+/// limit ([`CARTESIAN_SPEED`]), and its joint limits alone would allow over 1 m/s (1.13 m/s
+/// measured on a retargeted human reach). This cap is the robot's side of the speed gap
+/// (DESIGN §4): a human reaching at 0.9–1 m/s outpaces it 3–4×, while the robot experts plan
+/// at ≤ 0.25 m/s and so are never limit-bound.
+pub const OPERATING_TCP_SPEED: f64 = 0.3;
 
 /// Gripper limits: each finger's stroke, and the opening speed of the whole gripper.
 pub const FINGER_STROKE: f64 = 0.04;
