@@ -201,9 +201,22 @@ fn an_egg_that_is_not_a_capsule_is_a_typed_error_naming_the_field() {
 
 #[test]
 fn a_zero_carry_speed_is_a_typed_error_naming_the_field() {
-    let text = embedded_scene("serve-egg")
+    let text: String = embedded_scene("serve-egg")
         .expect("registered")
-        .replace("carry = 0.35", "carry = 0.0");
+        .lines()
+        .map(|l| {
+            if l.starts_with("carry = ") {
+                "carry = 0.0"
+            } else {
+                l
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    assert!(
+        text.contains("carry = 0.0"),
+        "the scene sets task.speeds.carry"
+    );
     let err = xdiffusion::task::from_scene_text("serve-egg", &text, "my-egg.toml")
         .err()
         .expect("rejected")
