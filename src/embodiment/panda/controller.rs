@@ -4,8 +4,9 @@
 //! slerp in rotation), as a teleoperation interface does. Every physics step runs one
 //! damped-least-squares differential-IK step with a null-space posture term on the *reference*
 //! configuration, then enforces the operating TCP speed limit and the joint velocity,
-//! acceleration and position limits on it before it reaches the motors. A target the arm cannot reach is reported, never faked: the
-//! arm moves as far as its limits allow and `status().reachable` says so.
+//! acceleration and position limits on it before it reaches the motors. A target the arm
+//! cannot reach is reported, never faked: the arm moves as far as its limits allow and
+//! `status().reachable` says so.
 
 use super::kinematics::{IkOptions, Q, pose_error};
 use super::limits::{
@@ -42,7 +43,9 @@ pub struct ControllerConfig {
     /// three meet the same cap.
     pub tcp_speed_limit: f64,
     /// Fraction of `tcp_speed_limit` the reference may use, for the same reason as
-    /// `velocity_margin`: the *measured* TCP speed must stay within the limit.
+    /// `velocity_margin`: the *measured* TCP speed must stay within the limit. The motors
+    /// overshoot a reference that ramps up to the cap by up to 7 % (0.279 → 0.299 m/s measured
+    /// at 0.93 on human reach replays), hence 0.9.
     pub tcp_speed_margin: f64,
     /// Deceleration (m/s²) with which the reference closes a large position error. Beyond
     /// 2a/kp² (4.4 mm) the position feedback gain falls to √(2a/|e|), the speed from which the
