@@ -113,7 +113,11 @@ fn the_expert_carries_the_egg_through_the_air_in_a_contact_grasp() {
             .map(|o| o.keypoints[0][2])
             .fold(0.0f32, f32::max);
         assert!(top > 0.09, "seed {seed}: egg peak height {top}");
-        // While it was up there, the gripper was closed on it: the width is the egg's diameter.
+        // While it was up there, the gripper was closed on it: the width is the egg's
+        // diameter (4.4 cm), less what the force-limited pads sink into the soft contact. That
+        // was 3.6 mm when the carry ran at 0.35 m/s and is 4.35 mm (seed 0) since the robot
+        // plans stay under the Panda's 0.3 m/s operating limit (a longer squeeze before the
+        // lift); 5 mm bounds it. A gripper closed past the egg would read near 0.
         let up = r
             .observations
             .iter()
@@ -121,7 +125,7 @@ fn the_expert_carries_the_egg_through_the_air_in_a_contact_grasp() {
             .expect("lifted");
         let w = up.proprio.width;
         assert!(
-            (0.040..0.046).contains(&w),
+            (0.039..0.046).contains(&w),
             "seed {seed}: width {w} while carrying"
         );
     }
