@@ -25,7 +25,8 @@ pub fn frames(sim: &Sim, bodies: &NamedBodies) -> Vec<FramePose> {
         .collect()
 }
 
-/// Draw primitives for every collider of the named bodies, in each body's frame.
+/// Draw primitives for every collider of the named bodies, in each body's frame. Convex hulls
+/// are drawn as [`convex_stand_in`]s.
 pub fn primitives(
     sim: &Sim,
     bodies: &NamedBodies,
@@ -69,6 +70,10 @@ pub fn primitives(
                         std::f32::consts::FRAC_PI_2,
                     ))),
                 ),
+                TypedShape::ConvexPolyhedron(hull) => {
+                    let (shape, centre) = convex_stand_in(hull.points());
+                    (shape, Some(Pose::from_translation(centre)))
+                }
                 _ => continue,
             };
             let p = match fix {
@@ -86,6 +91,44 @@ pub fn primitives(
         }
     }
     out
+}
+
+/// A drawable stand-in for a convex hull (Foxglove's well-known primitives have no hull), and
+/// its centre in the collider's frame.
+///
+/// A right prism about local z (the scene files' `prism` shapes: the bottle's and the mug's
+/// bodies, the mug's base) becomes a cylinder of the same height and cross-section area, so
+/// that it looks as big as it weighs; any other hull becomes its bounding box.
+pub fn convex_stand_in(points: &[Vector]) -> (Shape, Vector) {
+    let (mut lo, mut hi) = (Vector::splat(f32::INFINITY), Vector::splat(f32::NEG_INFINITY));
+    for p in points {
+        lo = lo.min(*p);
+        hi = hi.max(*p);
+    }
+    let centre = (lo + hi) * 0.5;
+    let half = (hi - lo) * 0.5;
+    let radial = |p: &Vector| (p.x - centre.x).hypot(p.y - centre.y);
+    let r = points.first().map(radial).unwrap_or(0.0);
+    let on_two_levels = points
+        .iter()
+        .all(|p| (p.z - lo.z).abs() < 1e-6 || (p.z - hi.z).abs() < 1e-6);
+    let round = points.iter().all(|p| (radial(p) - r).abs() <= 1e-4 * r.max(1e-3));
+    let sides = points.len() / 2;
+    if on_two_levels && round && sides >= 3 && points.len() % 2 == 0 {
+        // Area of a regular n-gon of circumradius r, as a circle's.
+        let n = sides as f32;
+        let area = 0.5 * n * r * r * (2.0 * std::f32::consts::PI / n).sin();
+        let shape = Shape::Cylinder {
+            radius: (area / std::f32::consts::PI).sqrt(),
+            half_height: half.z,
+        };
+        (shape, centre)
+    } else {
+        let shape = Shape::Box {
+            half_extents: half.to_array(),
+        };
+        (shape, centre)
+    }
 }
 
 impl Recording {
