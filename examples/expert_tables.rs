@@ -39,12 +39,20 @@ fn args() -> Result<Args, String> {
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
         let value = it.next().ok_or(format!("{flag} needs a value"))?;
-        let count = || value.parse::<u64>().map_err(|e| format!("{flag} {value}: {e}"));
+        let count = || {
+            value
+                .parse::<u64>()
+                .map_err(|e| format!("{flag} {value}: {e}"))
+        };
         match flag.as_str() {
             "--tasks" => a.tasks = value.split(',').map(str::to_string).collect(),
             "--robot" => a.robot = count()?,
             "--human" => a.human = count()?,
-            _ => return Err(format!("unknown flag {flag}; flags: --tasks, --robot, --human")),
+            _ => {
+                return Err(format!(
+                    "unknown flag {flag}; flags: --tasks, --robot, --human"
+                ));
+            }
         }
     }
     Ok(a)
@@ -137,7 +145,13 @@ fn main() {
         println!("|---|---|---|---|");
         for t in &tasks {
             let (e, r) = robot_row(t.as_ref(), &model, a.robot);
-            println!("| {} | {} | {} | {} |", t.name(), e.cell(), r.cell(), r.why());
+            println!(
+                "| {} | {} | {} | {} |",
+                t.name(),
+                e.cell(),
+                r.cell(),
+                r.why()
+            );
         }
     }
     if a.human > 0 {

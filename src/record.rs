@@ -100,7 +100,10 @@ pub fn primitives(
 /// bodies, the mug's base) becomes a cylinder of the same height and cross-section area, so
 /// that it looks as big as it weighs; any other hull becomes its bounding box.
 pub fn convex_stand_in(points: &[Vector]) -> (Shape, Vector) {
-    let (mut lo, mut hi) = (Vector::splat(f32::INFINITY), Vector::splat(f32::NEG_INFINITY));
+    let (mut lo, mut hi) = (
+        Vector::splat(f32::INFINITY),
+        Vector::splat(f32::NEG_INFINITY),
+    );
     for p in points {
         lo = lo.min(*p);
         hi = hi.max(*p);
@@ -112,7 +115,9 @@ pub fn convex_stand_in(points: &[Vector]) -> (Shape, Vector) {
     let on_two_levels = points
         .iter()
         .all(|p| (p.z - lo.z).abs() < 1e-6 || (p.z - hi.z).abs() < 1e-6);
-    let round = points.iter().all(|p| (radial(p) - r).abs() <= 1e-4 * r.max(1e-3));
+    let round = points
+        .iter()
+        .all(|p| (radial(p) - r).abs() <= 1e-4 * r.max(1e-3));
     let sides = points.len() / 2;
     if on_two_levels && round && sides >= 3 && points.len() % 2 == 0 {
         // Area of a regular n-gon of circumradius r, as a circle's.

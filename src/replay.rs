@@ -60,35 +60,36 @@ pub struct ReplayOutcome {
 }
 
 /// The widest finger separation (m) at which something is held: the Panda across the bottle's
-/// corners reads 6.3–6.4 cm, a human pinch on the mug's walls 6.4–6.5 cm.
-pub const GRIP_HELD_MAX: f64 = 0.068;
+/// corners reads 6.3–6.4 cm, a human pinch on the mug's 6 cm walls 7.2–7.3 cm.
+pub const GRIP_HELD_MAX: f64 = 0.074;
 
 /// The finger-separation error (m) at which the gripper motor reaches its force limit:
 /// 2 · `GRIPPER_FORCE` / `FINGER_KP` (20 N at 2000 N/m per finger).
 pub const GRIP_SQUEEZE: f64 = 0.02;
 
-/// Action widths at or below this (m) command a fully shut gripper; see [`grip_command`].
-pub const GRIP_SHUT_BELOW: f64 = {
-    let open = crate::embodiment::proprio::MAX_WIDTH as f64;
-    open - (open - GRIP_HELD_MAX) * open / (open - GRIP_HELD_MAX + GRIP_SQUEEZE)
-};
-
-/// The gripper command for an action's width (m): the width rescaled so that the stroke's open
-/// end stays open, every held width up to [`GRIP_HELD_MAX`] commands at least [`GRIP_SQUEEZE`]
-/// less (the full grip force), and widths at or below [`GRIP_SHUT_BELOW`] shut it.
+/// The gripper command for an action's width (m): [`GRIP_SQUEEZE`] less than the width up to
+/// [`GRIP_HELD_MAX`] (the full grip force on anything held), then linear up to the open end,
+/// which stays open.
 ///
 /// An action's width is the *observed* finger separation of the next step, and a held object
 /// keeps the fingers at its own width: commanding that width exactly leaves the force-limited
 /// finger motor with no error to squeeze with. The robot expert itself commands a shut gripper
-/// (the full 20 N); a replay of its own serve-egg demos at the held width dropped the egg in 10
-/// of 10 seeds, and a gentler rescaling (shut below 3 cm, 13–14 N on the bottle and the mug)
-/// still let the bottle slip out on the lift and the mug re-seat in the hand: the robot's own
-/// bottle-upright demos replayed 5/10, mug-on-rack 2/10. A human pinch reads wider still (tip
-/// keypoints lie on the finger axes: 5.1 cm on the 4.4 cm egg, 4.3 cm fully closed); the map
-/// puts it below the object's width too, so the motor squeezes as the robot expert's does.
+/// (the full 20 N). A replay of its own serve-egg demos at the held width dropped the egg in 10
+/// of 10 seeds; a rescaling that shut the gripper below 3 cm squeezed the bottle and the mug
+/// with only 13–14 N, and the bottle slipped out on the lift (the robot's own bottle demos
+/// replayed 5/10, 19/20 with this map). A human pinch reads wider still (tip keypoints lie on
+/// the finger axes: 5.1 cm on the 4.4 cm egg, 7.2 cm on the 6 cm mug); it squeezes too. A
+/// constant offset, not a steeper scale, keeps a release that opens 2 cm past the held width
+/// (the human's) opening the jaw past the object.
 pub fn grip_command(width: f64) -> f64 {
     let open = crate::embodiment::proprio::MAX_WIDTH as f64;
-    (open * (width - GRIP_SHUT_BELOW) / (open - GRIP_SHUT_BELOW)).clamp(0.0, open)
+    let w = width.clamp(0.0, open);
+    if w <= GRIP_HELD_MAX {
+        (w - GRIP_SQUEEZE).max(0.0)
+    } else {
+        let lo = GRIP_HELD_MAX - GRIP_SQUEEZE;
+        lo + (open - lo) * (w - GRIP_HELD_MAX) / (open - GRIP_HELD_MAX)
+    }
 }
 
 /// The Cartesian target of an action (a proprio vector).

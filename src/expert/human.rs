@@ -440,6 +440,34 @@ pub fn grip(spec: &HandSpec, plan: &[HumanWaypoint], width: f64) -> Vec<HumanWay
     out
 }
 
+/// Thumb–index tip distance (m) beyond an object's width when a pinch stalls on it: the tip
+/// keypoints lie on the capsule axes of the finger pads, which touch with their sides (measured
+/// 51–52 mm on the 44 mm egg).
+pub const PINCH_TIP_MARGIN: f64 = 0.008;
+
+/// The hand turned by a half turn about the grasp's approach axis (thumb on the far side): the
+/// same pinch line for a person, a 180° swing of the Panda's joint 7. With probability
+/// `wrist_offset_deg / 180°` of `gap`, drawn from `rng`; every waypoint is marked not
+/// rollable either way, because a roll of a pinch across flat walls or a long axis grasps the
+/// object across its corners or its length.
+pub fn half_turned(
+    plan: Vec<HumanWaypoint>,
+    gap: &Gap,
+    rng: &mut dyn rand::RngCore,
+) -> Vec<HumanWaypoint> {
+    let turn = rng.random_bool((gap.grasp.wrist_offset_deg as f64 / 180.0).clamp(0.0, 1.0));
+    let half = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI);
+    plan.into_iter()
+        .map(|mut w| {
+            if turn {
+                w.grasp.rotation *= half;
+            }
+            w.rollable = false;
+            w
+        })
+        .collect()
+}
+
 /// How much wider than the held object (m) a release opens the thumb and index tips.
 pub const RELEASE_CLEARANCE: f64 = 0.02;
 

@@ -9,9 +9,11 @@ use super::scene::{Scene, SceneError, iso};
 use super::{SceneInstance, Task, object_pose, support};
 use crate::embodiment::panda::PandaModel;
 use crate::expert::Waypoint;
+use crate::expert::human::{HumanWaypoint, half_turned, mimic};
 use crate::expert::moves::{GraspMoves, backed_off, jitter, path_margin, shifted, top_down_at_yaw};
 use crate::sim::Sim;
 use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
+use rand::Rng;
 use serde::Deserialize;
 use std::f64::consts::{FRAC_PI_2, PI};
 
@@ -102,11 +104,38 @@ impl Task for BottleUpright {
         // The two grasps across the bottle differ by a half turn of the wrist; after the 90°
         // turn one of them may need joint 7 or 6 past its limit. Keep the one with more margin.
         [false, true]
-            .map(|flip| self.plan_with(&start, noise, flip))
+            .map(|flip| self.plan_with(&start, noise, flip, true))
             .into_iter()
             .max_by(|a, b| a.1.total_cmp(&b.1))
             .map(|(plan, _)| plan)
             .unwrap_or_default()
+    }
+
+    /// Humans flip the bottle upright in one turn of the wrist wherever its neck points: with
+    /// probability `gap.grasp.side_share` the hand skips the robot's in-air yaw (which only
+    /// serves the Panda's joint 6) and turns the bottle about the finger axis straight away,
+    /// so the hand ends pointing outwards, backwards or across the body, where the Panda's
+    /// wrist cannot follow; the speed knob makes the flip fast. Either way the wrist may be
+    /// half-turned ([`half_turned`]).
+    fn human_variant(
+        &self,
+        inst: &SceneInstance,
+        gap: &crate::embodiment::gap::Gap,
+        rng: &mut dyn rand::RngCore,
+        plan: Vec<HumanWaypoint>,
+    ) -> Vec<HumanWaypoint> {
+        let plan = if rng.random_bool(gap.grasp.side_share.clamp(0.0, 1.0) as f64) {
+            let start = iso(&inst.start.objects["bottle"]);
+            let mut noise = jitter(rng, self.p.grasp.jitter);
+            noise.z = 0.0;
+            let flip = rng.random_bool(0.5);
+            mimic(&self.plan_with(&start, noise, flip, false).0)
+        } else {
+            plan
+        };
+        // Not aimed with [`grip`]: the bottle turns in the pinch, and the re-aimed holds
+        // (placed for a still object) failed 6 of 10 demos at g = 0, the plain pinch 2.
+        half_turned(plan, gap, rng)
     }
 }
 
@@ -118,6 +147,7 @@ impl BottleUpright {
         start: &Isometry3<f64>,
         noise: Vector3<f64>,
         flip: bool,
+        yaw_in_air: bool,
     ) -> (Vec<Waypoint>, f64) {
         let p = &self.p;
         let g = &p.grasp;
@@ -137,7 +167,11 @@ impl BottleUpright {
         let radial = at.y.atan2(at.x);
         let off = wrap(neck_yaw - radial);
         let side = p.side_yaw_deg.to_radians();
-        let dyaw = if off >= 0.0 { side - off } else { -side - off };
+        let dyaw = match (yaw_in_air, off >= 0.0) {
+            (false, _) => 0.0,
+            (true, true) => side - off,
+            (true, false) => -side - off,
+        };
         let lifted = g.lifted(&grasp);
         let high = Isometry3::from_parts(
             Translation3::new(lifted.translation.x, lifted.translation.y, p.turn_height),

@@ -5,12 +5,16 @@
 //! with the handle hole on the peg axis just before the tip; `insert` by sliding the hole
 //! along the peg; `hang` by lowering the top bar onto the peg; release and rise.
 
-use super::scene::{Scene, SceneError, iso};
+use super::scene::{Geometry, Scene, SceneError, iso};
 use super::{SceneInstance, Task, object_pose, support};
+use crate::embodiment::hand::HandSpec;
 use crate::expert::Waypoint;
+use crate::expert::human::{HumanWaypoint, PINCH_TIP_MARGIN, grip, half_turned, mimic};
 use crate::expert::moves::{GraspMoves, jitter, nearest_grasp_yaw, top_down_at_yaw};
 use crate::sim::{Sim, groups};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, Rotation3};
+use rand::Rng;
 use serde::Deserialize;
 
 #[derive(Deserialize)]
@@ -30,12 +34,15 @@ struct Params {
     carry_speed: f64,
     insert_speed: f64,
     carry_time: f64,
+    side_grasp_height: f64,
     grasp: GraspMoves,
 }
 
 pub struct MugOnRack {
     scene: Scene,
     p: Params,
+    /// Distance between the outer faces of the mug's ±x walls (m): what a pinch closes on.
+    wall_width: f64,
 }
 
 impl MugOnRack {
@@ -64,7 +71,31 @@ impl MugOnRack {
                 problem: "the peg needs a length: peg_to must differ from peg_from".into(),
             });
         }
-        Ok(Self { scene, p })
+        let mug = scene.object("mug", file, "mug-on-rack needs a mug")?;
+        // The outer face of the +x wall: the largest x reached by any axis-aligned wall box.
+        let wall_width = 2.0
+            * mug
+                .shapes
+                .iter()
+                .filter_map(|s| match s.geometry {
+                    Geometry::Box { half_extents } if s.pose.rpy == [0.0; 3] => {
+                        Some(s.pose.pos[0] + half_extents[0])
+                    }
+                    _ => None,
+                })
+                .fold(0.0, f64::max);
+        if wall_width <= 0.0 {
+            return Err(SceneError::Invalid {
+                file: file.into(),
+                field: "objects.mug.shapes".into(),
+                problem: "needs an unrotated box wall on +x (the pinch closes on it)".into(),
+            });
+        }
+        Ok(Self {
+            scene,
+            p,
+            wall_width,
+        })
     }
 
     /// Whether the peg passes through the handle hole: the point of the peg axis nearest the
@@ -105,21 +136,73 @@ impl Task for MugOnRack {
 
     fn robot_plan(&self, inst: &SceneInstance, rng: &mut dyn rand::RngCore) -> Vec<Waypoint> {
         let p = &self.p;
-        let g = &p.grasp;
         let mug0 = iso(&inst.start.objects["mug"]);
-        let rack = iso(&inst.start.objects["rack"]);
-
         // Grasp: fingers across the mug's x walls, i.e. TCP y along mug x.
         let mug_yaw = (mug0.rotation * Vector3::x())
             .y
             .atan2((mug0.rotation * Vector3::x()).x);
         let at = (mug0 * Point3::new(0.0, 0.0, p.grasp_height)).coords;
-        let mut noise = jitter(rng, g.jitter);
+        let mut noise = jitter(rng, p.grasp.jitter);
         noise.z = 0.0;
         let grasp = top_down_at_yaw(
             at + noise,
             nearest_grasp_yaw(mug_yaw + std::f64::consts::FRAC_PI_2),
         );
+        self.plan_from_grasp(inst, &grasp)
+    }
+
+    /// Humans also take the mug from the side: with probability `gap.grasp.side_share` a pinch
+    /// turned on its side (palm vertical, thumb below the index) closes across the mug's x
+    /// walls at `side_grasp_height`, the hand coming in horizontally from the side opposite
+    /// the handle, and it carries, inserts and hangs the mug that way. The retargeted grasp
+    /// frame then approaches horizontally a few centimetres over the table, where the Panda's
+    /// hand would lie on its side in the table. Either way the wrist may be half-turned (thumb
+    /// on the far side, past joint 7 for many starts; [`half_turned`]), and the pinch is aimed
+    /// where its fingers stall on the walls ([`grip`]).
+    fn human_variant(
+        &self,
+        inst: &SceneInstance,
+        gap: &crate::embodiment::gap::Gap,
+        rng: &mut dyn rand::RngCore,
+        plan: Vec<HumanWaypoint>,
+    ) -> Vec<HumanWaypoint> {
+        let plan = if rng.random_bool(gap.grasp.side_share.clamp(0.0, 1.0) as f64) {
+            mimic(&self.plan_from_grasp(inst, &self.side_grasp(inst)))
+        } else {
+            plan
+        };
+        let plan = half_turned(plan, gap, rng);
+        grip(
+            &HandSpec::default(),
+            &plan,
+            self.wall_width + PINCH_TIP_MARGIN,
+        )
+    }
+}
+
+impl MugOnRack {
+    /// The side grasp of [`Task::human_variant`]: grasp frame x down, y along mug −x (the jaw
+    /// line across the x walls), z (the approach) along mug +y, towards the handle.
+    fn side_grasp(&self, inst: &SceneInstance) -> Isometry3<f64> {
+        let mug0 = iso(&inst.start.objects["mug"]);
+        let x = -Vector3::z();
+        let y = -(mug0.rotation * Vector3::x());
+        let z = x.cross(&y);
+        let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(
+            Matrix3::from_columns(&[x, y, z]),
+        ));
+        let at = mug0 * Point3::new(0.0, 0.0, self.p.side_grasp_height);
+        Isometry3::from_parts(Translation3::from(at.coords), rot)
+    }
+
+    /// The plan from a grasp of the mug at its start: grasp and lift, carry to the peg tip,
+    /// insert, hang, release. The mug keeps its pose in the hand from the grasp on.
+    fn plan_from_grasp(&self, inst: &SceneInstance, grasp: &Isometry3<f64>) -> Vec<Waypoint> {
+        let p = &self.p;
+        let g = &p.grasp;
+        let grasp = *grasp;
+        let mug0 = iso(&inst.start.objects["mug"]);
+        let rack = iso(&inst.start.objects["rack"]);
         // The operator sees where the mug sits in the hand: keep that relation for the rest.
         let in_hand = mug0.inverse() * grasp;
         let mut plan = g.grasp_and_lift(&grasp);
