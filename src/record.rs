@@ -119,7 +119,7 @@ pub fn convex_stand_in(points: &[Vector]) -> (Shape, Vector) {
         .iter()
         .all(|p| (radial(p) - r).abs() <= 1e-4 * r.max(1e-3));
     let sides = points.len() / 2;
-    if on_two_levels && round && sides >= 3 && points.len() % 2 == 0 {
+    if on_two_levels && round && sides >= 3 && points.len().is_multiple_of(2) {
         // Area of a regular n-gon of circumradius r, as a circle's.
         let n = sides as f32;
         let area = 0.5 * n * r * r * (2.0 * std::f32::consts::PI / n).sin();
