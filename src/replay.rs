@@ -191,7 +191,11 @@ pub fn replay_actions(
         prev = p;
         closed_on_nothing |= target.width < 0.02 && scene.panda.width(&scene.sim) < 0.003;
     }
-    let feasible = task.success(&scene.sim, &scene.inst);
+    // A replay whose targets the arm could not reach did not execute the demo, whatever the
+    // scene ends in: with a firm grip, the Panda's flailing attempt at a human side grasp of
+    // the egg (81 unreachable steps) once still left the egg on the plate.
+    let success = task.success(&scene.sim, &scene.inst);
+    let feasible = success && unreachable == 0;
     let failure = if feasible {
         None
     } else if unreachable > 0 {
