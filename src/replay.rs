@@ -59,22 +59,37 @@ pub struct ReplayOutcome {
     pub peak_tcp_speed: f64,
 }
 
-/// Action widths at or below this (m) command a fully shut gripper; see [`grip_command`].
-pub const GRIP_SHUT_BELOW: f64 = 0.03;
+/// The widest finger separation (m) at which something is held: the Panda across the bottle's
+/// corners reads 6.3–6.4 cm, a human pinch on the mug's 6 cm walls 7.2–7.3 cm.
+pub const GRIP_HELD_MAX: f64 = 0.074;
 
-/// The gripper command for an action's width (m): the width rescaled so that the stroke's open
-/// end stays open and widths at or below [`GRIP_SHUT_BELOW`] shut it.
+/// The finger-separation error (m) at which the gripper motor reaches its force limit:
+/// 2 · `GRIPPER_FORCE` / `FINGER_KP` (20 N at 2000 N/m per finger).
+pub const GRIP_SQUEEZE: f64 = 0.02;
+
+/// The gripper command for an action's width (m): [`GRIP_SQUEEZE`] less than the width up to
+/// [`GRIP_HELD_MAX`] (the full grip force on anything held), then linear up to the open end,
+/// which stays open.
 ///
 /// An action's width is the *observed* finger separation of the next step, and a held object
 /// keeps the fingers at its own width: commanding that width exactly leaves the force-limited
-/// finger motor with no error to squeeze with, so a replay of the robot expert's own serve-egg
-/// demos (held at 4.1 cm) dropped the egg in 10 of 10 seeds. A human pinch reads a little wider
-/// (the free gap between the finger capsules: 4.7 cm on the 4.4 cm egg, 0 closed on nothing).
-/// The rescaling maps both below the object's width, so the motor squeezes, as the robot
-/// expert's own width-0 target does.
+/// finger motor with no error to squeeze with. The robot expert itself commands a shut gripper
+/// (the full 20 N). A replay of its own serve-egg demos at the held width dropped the egg in 10
+/// of 10 seeds; a rescaling that shut the gripper below 3 cm squeezed the bottle and the mug
+/// with only 13–14 N, and the bottle slipped out on the lift (the robot's own bottle demos
+/// replayed 5/10, 19/20 with this map). A human pinch reads a little wider (the free gap
+/// between the finger capsules: 4.7 cm on the 4.4 cm egg); it squeezes too. A constant offset,
+/// not a steeper scale, keeps a release that opens 2 cm past the held width (the human's)
+/// opening the jaw past the object.
 pub fn grip_command(width: f64) -> f64 {
     let open = crate::embodiment::proprio::MAX_WIDTH as f64;
-    (open * (width - GRIP_SHUT_BELOW) / (open - GRIP_SHUT_BELOW)).clamp(0.0, open)
+    let w = width.clamp(0.0, open);
+    if w <= GRIP_HELD_MAX {
+        (w - GRIP_SQUEEZE).max(0.0)
+    } else {
+        let lo = GRIP_HELD_MAX - GRIP_SQUEEZE;
+        lo + (open - lo) * (w - GRIP_HELD_MAX) / (open - GRIP_HELD_MAX)
+    }
 }
 
 /// The Cartesian target of an action (a proprio vector).
@@ -176,7 +191,11 @@ pub fn replay_actions(
         prev = p;
         closed_on_nothing |= target.width < 0.02 && scene.panda.width(&scene.sim) < 0.003;
     }
-    let feasible = task.success(&scene.sim, &scene.inst);
+    // A replay whose targets the arm could not reach did not execute the demo, whatever the
+    // scene ends in: with a firm grip, the Panda's flailing attempt at a human side grasp of
+    // the egg (81 unreachable steps) once still left the egg on the plate.
+    let success = task.success(&scene.sim, &scene.inst);
+    let feasible = success && unreachable == 0;
     let failure = if feasible {
         None
     } else if unreachable > 0 {
