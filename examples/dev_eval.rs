@@ -1,3 +1,4 @@
+//! Developer tool: `dev_eval <task> <ckpt dir> <ddim steps> [rollouts]` (env XD_TA, XD_EVAL_SEED).
 use std::sync::Arc;
 use xdiffusion::diffusion::{Policy, SamplerConfig, SamplerKind};
 use xdiffusion::embodiment::panda::PandaModel;
@@ -20,12 +21,15 @@ fn main() {
         Arc::new(PandaModel::embedded()),
         &policy,
         n,
-        100_000,
+        std::env::var("XD_EVAL_SEED")
+            .map(|v| v.parse().unwrap())
+            .unwrap_or(xdiffusion::eval::FIRST_TEST_SEED),
         None,
     )
     .unwrap();
     println!(
-        "DDIM-{steps}: success {:.2} ci {:?} ({:.1}s)",
+        "{}: DDIM-{steps}: success {:.2} ci {:?} over {n} ({:.1}s)",
+        args[2],
         r.success_rate,
         r.ci95,
         t.elapsed().as_secs_f64()

@@ -79,9 +79,9 @@ pub struct TrainConfig {
     pub prediction: Prediction,
     /// Optimizer steps in total (the cosine LR decays to 0 at this step).
     pub steps: u64,
-    /// Batch size B (128 by default).
+    /// Batch size B (`paper` 128, `quick` 64).
     pub batch_size: usize,
-    /// Peak learning rate (1e-4, Chi et al.).
+    /// Peak learning rate (Chi et al.'s 1e-4 in `paper`, 1e-3 in `quick`).
     pub lr: f64,
     /// AdamW (β1, β2) = (0.95, 0.999).
     pub betas: (f64, f64),
@@ -117,6 +117,9 @@ impl TrainConfig {
     pub fn profile(p: Profile) -> Self {
         let base = Self {
             net: DenoiserConfig::Mlp(MlpConfig::default()),
+            // Cosine, measured (README): quick MLP on push-plate, 50 demos, 100 test rollouts,
+            // 78 % against linear(1e-4, 0.02)'s 61 %; it also reaches ᾱ_K ≈ 0 so every k* can be
+            // gated, which linear (ᾱ_K ≈ 0.36) cannot.
             schedule: BetaSchedule::SquaredcosCapV2,
             horizons: Horizons::default(),
             action_frame: ActionFrame::default(),
@@ -143,7 +146,15 @@ impl TrainConfig {
             sampler: SamplerConfig::default(),
         };
         match p {
-            Profile::Quick => base,
+            // T_a 6 instead of Chi's 8: on validation seeds (200000–200099, disjoint from the
+            // test seeds) the quick MLP scored T_a 5/6/7/8 = 81/90/74/82 % (README).
+            Profile::Quick => Self {
+                horizons: Horizons {
+                    t_a: 6,
+                    ..Horizons::default()
+                },
+                ..base
+            },
             Profile::Paper => Self {
                 net: DenoiserConfig::Unet(UnetConfig::default()),
                 steps: 20_000,
