@@ -613,7 +613,8 @@ fn batched_policy_matches_per_sample_calls() {
     for (a, b) in batch[..n].iter().zip(&single) {
         assert!((a - b).abs() < 1e-5, "{a} vs {b}");
     }
-    assert_eq!(p.executable(&batch[..n]).len(), 8 * 3);
+    // T_a actions of A = 3 each (the profile's T_a, not a pinned 8).
+    assert_eq!(p.executable(&batch[..n]).len(), p.horizons().t_a * 3);
     assert!(p.predict(&obs[..5], 0).is_err());
 }
 
