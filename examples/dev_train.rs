@@ -72,15 +72,15 @@ fn main() {
     if let Some(lr) = env("XD_LR") {
         cfg.lr = lr;
     }
-    if let Some(h) = env::<usize>("XD_HIDDEN") {
-        if let DenoiserConfig::Mlp(m) = &mut cfg.net {
-            m.hidden = h;
-        }
+    if let Some(h) = env::<usize>("XD_HIDDEN")
+        && let DenoiserConfig::Mlp(m) = &mut cfg.net
+    {
+        m.hidden = h;
     }
-    if let Some(b) = env::<usize>("XD_BLOCKS") {
-        if let DenoiserConfig::Mlp(m) = &mut cfg.net {
-            m.blocks = b;
-        }
+    if let Some(b) = env::<usize>("XD_BLOCKS")
+        && let DenoiserConfig::Mlp(m) = &mut cfg.net
+    {
+        m.blocks = b;
     }
     if let Ok(d) = std::env::var("XD_UNET") {
         cfg.net = DenoiserConfig::Unet(UnetConfig {
