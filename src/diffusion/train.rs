@@ -21,7 +21,6 @@ use serde::{Deserialize, Serialize};
 use super::checkpoint::{self, CheckpointMeta};
 use super::denoiser::{
     Denoiser, DenoiserConfig, MlpConfig, NetShape, Prediction, StepHyper, StepStats, TrainBatch,
-    UnetConfig,
 };
 use super::normalize::ObsActNormalizer;
 use super::sampler::SamplerConfig;
@@ -46,15 +45,18 @@ pub enum GateSampling {
     Off,
 }
 
-/// Named presets (`--quick` vs the full study). The denoiser and step counts are provisional:
-/// DESIGN §5 asks to pick them from success-vs-time on real tasks, which needs the task
-/// episodes; on synthetic data only the cost is known (quick ≈ 2.5 min on 2 loaded cores).
+/// Named presets (`--quick` vs the full study). Both default to the residual MLP, chosen from
+/// success against training time (README, "MLP vs U-Net"; robot-only, 50 demos, 1 thread on
+/// the loaded 2-core machine): the MLP reaches 84 % (push-plate) and 100 % (close-drawer) in
+/// 3–4.5 min, the [64, 128, 256] U-Net 0–26 % after 2–7 min. The U-Net stays available
+/// (`--denoiser unet`, `DenoiserConfig::Unet`); the reference's 20 000 U-Net steps would take
+/// 6–10 h per policy here.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Profile {
-    /// Minutes on 2 cores: residual MLP, 3000 steps.
+    /// Minutes on 2 cores: residual MLP 256 × 3, 3000 steps at batch 64, T_a 6.
     Quick,
-    /// The full profile: the U-Net, 20 000 steps (hours on 2 cores at ~0.8–2.5 s/step).
+    /// The full profile: the same MLP, 20 000 steps at batch 128 (not yet measured end to end).
     Paper,
 }
 
@@ -121,7 +123,12 @@ impl TrainConfig {
             // 78 % against linear(1e-4, 0.02)'s 61 %; it also reaches ᾱ_K ≈ 0 so every k* can be
             // gated, which linear (ᾱ_K ≈ 0.36) cannot.
             schedule: BetaSchedule::SquaredcosCapV2,
-            horizons: Horizons::default(),
+            // T_a 6 instead of Chi's 8: on validation seeds (200000–200099, disjoint from the
+            // test seeds) the quick MLP scored T_a 5/6/7/8 = 81/90/74/82 % (README).
+            horizons: Horizons {
+                t_a: 6,
+                ..Horizons::default()
+            },
             action_frame: ActionFrame::default(),
             identity_dims: rot6_dims(),
             // Measured on push-plate, 50 robot demos, MLP 256×3, 3000 steps (README, "What
@@ -146,20 +153,11 @@ impl TrainConfig {
             sampler: SamplerConfig::default(),
         };
         match p {
-            // T_a 6 instead of Chi's 8: on validation seeds (200000–200099, disjoint from the
-            // test seeds) the quick MLP scored T_a 5/6/7/8 = 81/90/74/82 % (README).
-            Profile::Quick => Self {
-                horizons: Horizons {
-                    t_a: 6,
-                    ..Horizons::default()
-                },
-                ..base
-            },
+            Profile::Quick => base,
+            // Chi's 1e-4 was for the U-Net; the MLP's measured rate is the quick one (1e-3).
             Profile::Paper => Self {
-                net: DenoiserConfig::Unet(UnetConfig::default()),
                 steps: 20_000,
                 batch_size: 128,
-                lr: 1e-4,
                 warmup_steps: 500,
                 checkpoint_every: 2000,
                 ..base
