@@ -152,6 +152,7 @@ impl XdiffRunner {
         let m: Method = cell.method.parse().map_err(StudyError::runner)?;
         let t = task::by_name(&cell.task).map_err(StudyError::runner)?;
         let (robot, human) = self.demos(cell, cfg, ctx, m.uses_human())?;
+        let data_s = started.elapsed().as_secs_f64();
         let feasible_share = feasible_share(&human);
         let mc = method_config(cfg, cell.seed)?;
         let r: Vec<_> = robot.episodes.iter().collect();
@@ -227,6 +228,8 @@ impl XdiffRunner {
                 "human_admitted_share": report.human_admitted_share,
                 "final_loss": report.final_loss,
                 "train_steps": report.train_steps,
+                "data_s": data_s,
+                "fit_s": report.train_s,
                 "classifier_s": kstar.as_ref().map(|k| k.classifier_s),
                 "kstar_s": kstar.as_ref().map(|k| k.kstar_s),
                 "non_finite_actions": ev.non_finite_actions,
@@ -261,12 +264,17 @@ fn actor_with_sampler(actor: TrainedActor, mc: &MethodConfig) -> TrainedActor {
                 switch_k,
             }
         }
+        TrainedActor::Keyspace(mut k) => {
+            k.policy_mut().set_sampler(s);
+            TrainedActor::Keyspace(k)
+        }
     }
 }
 
-/// Methods the runner can train; the others are named in DESIGN §5 but not built yet.
+/// Methods the runner can train: all of DESIGN §5 since the keypoint baselines landed. The
+/// check stays so that a method added to [`Method`] before its trainer is refused up front.
 pub fn implemented(m: Method) -> bool {
-    !matches!(m, Method::PointPolicy | Method::MotionTracks)
+    Method::ALL.contains(&m)
 }
 
 impl CellRunner for XdiffRunner {
@@ -317,11 +325,23 @@ impl CellRunner for XdiffRunner {
             gap: 0.0,
             ..cell.clone()
         };
+        let mut computed = false;
         let bytes = ctx.cached(&key, "robot-only-outcome", || {
+            computed = true;
             serde_json::to_vec(&self.run_uncached(&gap0, cfg, ctx)?).map_err(StudyError::runner)
         })?;
         let mut out: CellOutcome = serde_json::from_slice(&bytes).map_err(StudyError::runner)?;
+        // The timing report counts the one training and evaluation once, not once per gap:
+        // other cells carry the same times, marked as shared.
+        out.extra["shared_outcome"] = (!computed).into();
+        let t_data = Instant::now();
         let (_, human) = self.demos(cell, cfg, ctx, true)?;
+        let own = if computed {
+            out.extra["data_s"].as_f64().unwrap_or(0.0)
+        } else {
+            0.0
+        };
+        out.extra["data_s"] = (own + t_data.elapsed().as_secs_f64()).into();
         out.replay_feasible_share = feasible_share(&human);
         Ok(out)
     }
@@ -332,14 +352,11 @@ mod tests {
     use super::*;
 
     #[test]
-    fn unbuilt_methods_are_refused_before_any_cell_runs() {
+    fn the_paper_profile_runs_all_seven_methods() {
         let r = XdiffRunner::default();
         assert!(r.check(&StudyConfig::quick()).is_ok());
-        let err = r.check(&StudyConfig::paper()).unwrap_err().to_string();
-        assert!(
-            err.contains("point-policy") && err.contains("motion-tracks"),
-            "{err}"
-        );
-        assert!(err.contains("--methods robot-only,naive,filtered,demo-diffusion,x-diffusion"));
+        let paper = StudyConfig::paper();
+        assert_eq!(paper.methods.len(), Method::ALL.len());
+        assert!(r.check(&paper).map_err(|e| e.to_string()).is_ok());
     }
 }
