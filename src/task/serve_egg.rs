@@ -220,7 +220,14 @@ impl Task for ServeEgg {
             wp(at, 0.0, s.vertical, 0.0, 0.2, true),
             wp(at, 1.0, s.vertical, 0.8, 0.3, true),
             wp(hover(at), 1.0, s.vertical, 0.0, 0.0, false),
-            wp(hover(place), 1.0, s.carry, 0.6, 0.0, false),
+            wp(
+                hover(place),
+                1.0,
+                s.carry.max(SIDE_CARRY_SPEED),
+                0.6,
+                0.0,
+                false,
+            ),
             wp(place, 1.0, s.vertical, 0.0, 0.2, true),
             wp(place, 0.0, s.vertical, 0.8, 0.2, true),
             // Up off the egg first: backing out along the approach drags it with the fingers.
@@ -255,6 +262,11 @@ const SETTLE_DWELL: f64 = 0.8;
 
 /// Height of a side grasp's grasp point above the egg's centre (m): air under the thumb.
 const SIDE_GRASP_LIFT: f64 = 0.004;
+/// Peak speed (m/s) of a side-grasp carry: a human's, not the cautious Panda's 0.22. The egg
+/// between two side-on pads creeps under rapier's soft friction, and at 0.22 m/s the longer
+/// carry let seed 2's egg slip out of the hand; 0.35 is the robot plan's carry speed from
+/// before the Panda's 0.3 m/s operating limit.
+const SIDE_CARRY_SPEED: f64 = 0.35;
 /// How far a side grasp rises off the placed egg before it backs away (m).
 const SIDE_LIFT_OFF: f64 = 0.05;
 /// How far back along the approach a side grasp starts and ends (m).
