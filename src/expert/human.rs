@@ -440,6 +440,12 @@ pub fn grip(spec: &HandSpec, plan: &[HumanWaypoint], width: f64) -> Vec<HumanWay
     out
 }
 
+/// Does this demo use the task's own human variant (side grasp, flat hand, …) instead of the
+/// robot-like mimic? Drawn once per demo with probability `gap.grasp.side_share`.
+pub fn takes_variant(gap: &Gap, rng: &mut dyn rand::RngCore) -> bool {
+    rng.random_bool(gap.grasp.side_share.clamp(0.0, 1.0) as f64)
+}
+
 /// Thumb–index tip distance (m) beyond an object's width when a pinch stalls on it: the tip
 /// keypoints lie on the capsule axes of the finger pads, which touch with their sides (measured
 /// 51–52 mm on the 44 mm egg).

@@ -9,7 +9,7 @@ use super::scene::{Scene, SceneError, iso};
 use super::{SceneInstance, Task, object_pose, support};
 use crate::embodiment::panda::PandaModel;
 use crate::expert::Waypoint;
-use crate::expert::human::{HumanWaypoint, half_turned, mimic};
+use crate::expert::human::{HumanWaypoint, half_turned, mimic, takes_variant};
 use crate::expert::moves::{GraspMoves, backed_off, jitter, path_margin, shifted, top_down_at_yaw};
 use crate::sim::Sim;
 use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
@@ -124,7 +124,7 @@ impl Task for BottleUpright {
         rng: &mut dyn rand::RngCore,
         plan: Vec<HumanWaypoint>,
     ) -> Vec<HumanWaypoint> {
-        let plan = if rng.random_bool(gap.grasp.side_share.clamp(0.0, 1.0) as f64) {
+        let plan = if takes_variant(gap, rng) {
             let start = iso(&inst.start.objects["bottle"]);
             let mut noise = jitter(rng, self.p.grasp.jitter);
             noise.z = 0.0;

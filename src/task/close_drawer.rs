@@ -4,7 +4,7 @@ use super::scene::{Scene, SceneError, iso};
 use super::{SceneInstance, Task, object_pose};
 use crate::embodiment::hand::HandSpec;
 use crate::expert::Waypoint;
-use crate::expert::human::{HumanWaypoint, flat_hand_move};
+use crate::expert::human::{HumanWaypoint, flat_hand_move, takes_variant};
 use crate::expert::tabletop::{FINGER_HALF_DEPTH, Push, PushTiming};
 use crate::sim::Sim;
 use nalgebra::{Point3, Vector3};
@@ -145,7 +145,7 @@ impl Task for CloseDrawer {
         rng: &mut dyn rand::RngCore,
         plan: Vec<HumanWaypoint>,
     ) -> Vec<HumanWaypoint> {
-        if !rng.random_bool(gap.grasp.side_share.clamp(0.0, 1.0) as f64) {
+        if !takes_variant(gap, rng) {
             return plan;
         }
         let spec = HandSpec::default();

@@ -9,12 +9,13 @@ use super::scene::{Geometry, Scene, SceneError, iso};
 use super::{SceneInstance, Task, object_pose, support};
 use crate::embodiment::hand::HandSpec;
 use crate::expert::Waypoint;
-use crate::expert::human::{HumanWaypoint, PINCH_TIP_MARGIN, grip, half_turned, mimic};
+use crate::expert::human::{
+    HumanWaypoint, PINCH_TIP_MARGIN, grip, half_turned, mimic, takes_variant,
+};
 use crate::expert::moves::{GraspMoves, jitter, nearest_grasp_yaw, top_down_at_yaw};
 use crate::sim::{Sim, groups};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use nalgebra::{Matrix3, Rotation3};
-use rand::Rng;
 use serde::Deserialize;
 
 #[derive(Deserialize)]
@@ -166,7 +167,7 @@ impl Task for MugOnRack {
         rng: &mut dyn rand::RngCore,
         plan: Vec<HumanWaypoint>,
     ) -> Vec<HumanWaypoint> {
-        let plan = if rng.random_bool(gap.grasp.side_share.clamp(0.0, 1.0) as f64) {
+        let plan = if takes_variant(gap, rng) {
             mimic(&self.plan_from_grasp(inst, &self.side_grasp(inst)))
         } else {
             plan

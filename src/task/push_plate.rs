@@ -2,7 +2,7 @@
 
 use super::{SceneInstance, Task, object_pose, scene::Scene, scene::SceneError};
 use crate::expert::Waypoint;
-use crate::expert::human::{HumanWaypoint, flat_hand_move};
+use crate::expert::human::{HumanWaypoint, flat_hand_move, takes_variant};
 use crate::expert::moves::top_down_at_yaw;
 use crate::sim::Sim;
 use nalgebra::{Isometry3, Vector3};
@@ -111,8 +111,7 @@ impl Task for PushPlate {
         rng: &mut dyn rand::RngCore,
         plan: Vec<HumanWaypoint>,
     ) -> Vec<HumanWaypoint> {
-        use rand::Rng;
-        if !rng.random_bool(gap.grasp.side_share.clamp(0.0, 1.0) as f64) {
+        if !takes_variant(gap, rng) {
             return plan
                 .into_iter()
                 .map(|w| HumanWaypoint {

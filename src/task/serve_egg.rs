@@ -4,7 +4,7 @@ use super::scene::{Geometry, Scene, SceneError};
 use super::{SceneInstance, Task, contact, object_pose};
 use crate::embodiment::hand::{HandSpec, Synergy};
 use crate::expert::Waypoint;
-use crate::expert::human::{HumanWaypoint, grip};
+use crate::expert::human::{HumanWaypoint, PINCH_TIP_MARGIN, grip, takes_variant};
 use crate::expert::moves::{nearest_grasp_yaw, top_down_at_yaw};
 use crate::expert::tabletop::{PickPlace, PickPlaceSpeeds};
 use crate::sim::Sim;
@@ -24,11 +24,6 @@ struct Params {
     speed_jitter: f64,
     speeds: PickPlaceSpeeds,
 }
-
-/// Thumb–index tip distance (m) beyond the egg's width when a pinch stalls on it: the tip
-/// keypoints lie on the capsule axes of the finger pads, which touch with their sides (measured
-/// 51–52 mm on the 44 mm egg).
-const PINCH_TIP_MARGIN: f64 = 0.008;
 
 pub struct ServeEgg {
     scene: Scene,
@@ -158,7 +153,7 @@ impl Task for ServeEgg {
     ) -> Vec<HumanWaypoint> {
         let spec = HandSpec::default();
         let width = 2.0 * self.egg_radius + PINCH_TIP_MARGIN;
-        if !rng.random_bool(gap.grasp.side_share.clamp(0.0, 1.0) as f64) {
+        if !takes_variant(gap, rng) {
             // A pinch across the egg's waist works either way round, so the gap's wrist
             // rotation shows as a hand turned by a half turn (thumb on the far side) in a
             // share `wrist_offset_deg / 180°` of the serves, not as a roll that would pinch
