@@ -142,6 +142,35 @@ pub struct MethodConfig {
     pub kstar: KstarConfig,
     /// X-diffusion: further thresholds at which k\* is summarized (not trained on).
     pub report_taus: Vec<f32>,
+    /// Which windows the min–max normalizer is fitted on.
+    pub norm_source: NormSource,
+}
+
+/// The windows the action/state normalizer is fitted on. The normalizer maps the data to the
+/// sampler's clip range [−1, 1]; human chunks at a wide gap (3× faster, longer reaches) widen
+/// the range when they are included, and the robot's own chunks then use a fraction of it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NormSource {
+    /// Every window the method trains on (robot and human).
+    #[default]
+    All,
+    /// The robot windows only: the deployed body's range; human values beyond it fall outside
+    /// [−1, 1] in training, and the sampler's clip keeps outputs in the robot's range.
+    Robot,
+}
+
+impl NormSource {
+    /// The normalizer of `robot` and `human` windows under this choice.
+    fn fit(self, tc: &TrainConfig, robot: &[Window], human: &[Window]) -> Result<ObsActNormalizer> {
+        match self {
+            NormSource::Robot if !robot.is_empty() => Ok(tc.fit_normalizer(robot)?),
+            _ => {
+                let all: Vec<Window> = robot.iter().chain(human).cloned().collect();
+                Ok(tc.fit_normalizer(&all)?)
+            }
+        }
+    }
 }
 
 impl MethodConfig {
@@ -159,6 +188,7 @@ impl MethodConfig {
                 ..KstarConfig::default()
             },
             report_taus: vec![0.5, 0.45, 0.4],
+            norm_source: NormSource::All,
         }
     }
 }
@@ -196,8 +226,7 @@ pub fn kstar_for(
     }
     let rw = windows_of(&cfg.train, robot)?;
     let hw = windows_of(&cfg.train, human)?;
-    let all: Vec<Window> = rw.iter().chain(&hw).cloned().collect();
-    let norm = cfg.train.fit_normalizer(&all)?;
+    let norm = cfg.norm_source.fit(&cfg.train, &rw, &hw)?;
     let r = compute_kstar(cfg, &rw, &hw, &norm)?;
     Ok((r, hw.iter().map(|w| (w.episode, w.current)).collect()))
 }
@@ -243,6 +272,9 @@ pub struct MethodReport {
     pub final_loss: f32,
     pub train_steps: u64,
     pub train_s: f64,
+    /// Share of the policy's batch slots that held robot windows (the last policy fitted).
+    #[serde(default)]
+    pub robot_slot_share: f64,
     /// X-diffusion only.
     pub kstar: Option<KstarReport>,
 }
@@ -439,8 +471,7 @@ pub fn train(
     };
     // One normalizer over every window the method sees, so that chained policies (and the
     // classifier) read chunks the same way.
-    let all: Vec<Window> = rw.iter().chain(&hw).cloned().collect();
-    let norm = tc.fit_normalizer(&all)?;
+    let norm = cfg.norm_source.fit(tc, &rw, &hw)?;
     let k = diffusion::K as u16;
     let mut kreport = None;
     let human_gate: Vec<Option<u16>> = match method {
@@ -484,6 +515,7 @@ pub fn train(
         let mut tr = Trainer::new(tc.clone(), &set, norm.clone())?;
         let r = tr.train(dir, progress)?;
         report.final_loss = r.final_loss;
+        report.robot_slot_share = r.robot_slot_share;
         report.train_steps += r.steps;
         Ok(tr.into_policy())
     };
@@ -508,13 +540,7 @@ pub fn train(
             )
         }
         _ => {
-            let k_min: Vec<Option<u16>> = std::iter::repeat_n(Some(0), rw.len())
-                .chain(human_gate)
-                .collect();
-            let set = TrainSet {
-                windows: all,
-                k_min,
-            };
+            let set = TrainSet::cotrain(rw, hw, human_gate);
             let policy = fit(set, out, &mut report)?;
             let actor = match repr {
                 Some(r) => TrainedActor::Keyspace(Box::new(KeyspaceActor::new(policy, r)?)),

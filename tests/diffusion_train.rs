@@ -382,6 +382,7 @@ fn never_admitted_samples_give_no_gradient() {
     let mut mixed = TrainSet::ungated(robot.clone());
     mixed.windows.extend(human.iter().cloned());
     mixed.k_min.extend(human.iter().map(|_| None));
+    mixed.robot.extend(human.iter().map(|_| false));
     let run = |set: &TrainSet, gate| {
         let mut t = Trainer::new(
             TrainConfig {
@@ -411,6 +412,7 @@ fn never_admitted_samples_give_no_gradient() {
     let none = TrainSet {
         windows: human.clone(),
         k_min: vec![None; human.len()],
+        robot: vec![false; human.len()],
     };
     assert!(Trainer::new(cfg(small_mlp(), 5), &none, norm.clone()).is_err());
 }
@@ -421,6 +423,7 @@ fn masked_gate_counts_only_k_at_or_above_kmin() {
     let w = make_windows(&eps, Horizons::default()).unwrap();
     let set = TrainSet {
         k_min: vec![Some(75); w.len()],
+        robot: vec![true; w.len()],
         windows: w,
     };
     let mut c = cfg(small_mlp(), 20);
@@ -708,4 +711,83 @@ fn quick_profile_train_time() {
         r.final_loss
     );
     assert!(r.final_loss < r.losses[0]);
+}
+
+#[test]
+fn robot_share_fixes_the_robot_slots_of_every_batch() {
+    // One robot episode beside two human ones: a proportional batch is ~1/3 robot. Human
+    // windows are never admitted and the gate is Masked, so exactly the robot slots count.
+    let (eps, norm) = data(3);
+    let h = Horizons::default();
+    let robot = make_windows(&eps[..1], h).unwrap();
+    let human = make_windows(&eps[1..], h).unwrap();
+    let mixed = TrainSet::cotrain(robot.clone(), human.clone(), vec![None; human.len()]);
+    let run = |set: &TrainSet, share| {
+        let c = TrainConfig {
+            gate: GateSampling::Masked,
+            robot_share: share,
+            ..cfg(small_mlp(), 10)
+        };
+        let mut t = Trainer::new(c, set, norm.clone()).unwrap();
+        let r = t.train(None, false).unwrap();
+        (weights_bytes(&t), r.counted_share)
+    };
+    let (_, quarter) = run(&mixed, Some(0.25));
+    assert_eq!(quarter, 0.25, "4 of 16 slots per batch are robot");
+    let (_, half) = run(&mixed, Some(0.5));
+    assert_eq!(half, 0.5);
+    let (_, prop) = run(&mixed, None);
+    assert!(prop > 0.2 && prop < 0.45, "proportional share {prop}");
+    // A one-body set ignores the share: the same draws, the same weights.
+    let robot_only = TrainSet::ungated(robot);
+    assert_eq!(run(&robot_only, Some(0.5)).0, run(&robot_only, None).0);
+    // Out-of-range shares are config errors naming the field.
+    for bad in [0.0, 1.0, f64::NAN] {
+        let c = TrainConfig {
+            robot_share: Some(bad),
+            ..cfg(small_mlp(), 1)
+        };
+        let e = Trainer::new(c, &mixed, norm.clone())
+            .err()
+            .expect("rejected");
+        assert!(e.to_string().contains("robot_share"), "{e}");
+    }
+}
+
+#[test]
+fn admissible_gate_draws_windows_in_proportion_to_their_admitted_share() {
+    // Human windows with k* = 75 are admitted at a quarter of the k: each takes a quarter of
+    // a robot window's slots (and every slot counts).
+    let (eps, norm) = data(3);
+    let h = Horizons::default();
+    let robot = make_windows(&eps[..1], h).unwrap();
+    let human = make_windows(&eps[1..], h).unwrap();
+    let (n_r, n_h) = (robot.len() as f64, human.len() as f64);
+    let set = TrainSet::cotrain(robot, human.clone(), vec![Some(75); human.len()]);
+    let run = |share| {
+        let c = TrainConfig {
+            robot_share: share,
+            batch_size: 64,
+            ..cfg(small_mlp(), 40)
+        };
+        let mut t = Trainer::new(c, &set, norm.clone()).unwrap();
+        t.train(None, false).unwrap()
+    };
+    let prop = run(None);
+    assert_eq!(prop.counted_share, 1.0, "no slot is masked");
+    let expect = n_r / (n_r + 0.25 * n_h);
+    assert!(
+        (prop.robot_slot_share - expect).abs() < 0.04,
+        "robot slots {} vs {expect}",
+        prop.robot_slot_share
+    );
+    // Balanced: robot 0.5 against human 0.5 · 0.25 of the objective.
+    let bal = run(Some(0.5));
+    assert!(
+        (bal.robot_slot_share - 0.8).abs() < 0.04,
+        "robot slots {}",
+        bal.robot_slot_share
+    );
+    // Same seed, same draws.
+    assert_eq!(run(Some(0.5)).losses, bal.losses);
 }

@@ -32,10 +32,13 @@ use super::{DiffusionError, K, Result};
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum GateSampling {
-    /// Draw k ∈ [k_min, K) and weight the sample by `(K − k_min)/K`. Default: no batch slot is
-    /// wasted on a masked (sample, k) pair, and the weight makes the expected per-sample
-    /// contribution `Σ_{k ≥ k_min} ℓ_k / K`, the same as [`Self::Masked`], so the paper's
-    /// objective is kept while the gradient has lower variance. `None` samples are never drawn.
+    /// Draw a window with probability ∝ its admitted share `(K − k_min)/K` (within its body's
+    /// share of the batch, see [`TrainConfig::robot_share`]), then k ∈ [k_min, K), weight 1.
+    /// The expected loss is [`Self::Masked`]'s, but no batch slot goes to a masked (sample, k)
+    /// pair: a human window with k\* = 95 takes 1/20 of a robot window's slots instead of a
+    /// full slot at 1/20 weight, so at a wide gap the robot data keeps (nearly) the whole
+    /// batch, as in robot-only, and at g = 0 (k\* ≈ 0) the draw is naive co-training's.
+    /// `None` samples are never drawn.
     #[default]
     Admissible,
     /// The paper's literal form: draw k ∈ [0, K) for everyone and set `w = 1[k ≥ k_min]`;
@@ -101,6 +104,16 @@ pub struct TrainConfig {
     pub ema_max: f64,
     /// How gated samples are drawn.
     pub gate: GateSampling,
+    /// Share of each batch drawn from the robot windows when a set mixes both bodies (`None`:
+    /// in proportion to the window counts). Five robot demos are ~10 % of the windows beside
+    /// 40–100 human ones, so a proportional batch gives the robot data a tenth of the updates
+    /// robot-only gives it; balanced sampling (0.5) is the co-training convention (the
+    /// X-Diffusion classifier's third-party code samples 50/50). A set of one body ignores it.
+    /// Under the [`GateSampling::Admissible`] gate it is the share of the *unmasked* objective:
+    /// the human part is scaled by its mean admitted share (so at k\* ≈ K the robot data keeps
+    /// nearly every slot).
+    #[serde(default)]
+    pub robot_share: Option<f64>,
     /// Seed of the weights, batch order, k and noise.
     pub seed: u64,
     /// Write a checkpoint every this many steps (0 = only at the end) when a directory is given.
@@ -148,6 +161,7 @@ impl TrainConfig {
             ema_power: 0.75,
             ema_max: 0.9999,
             gate: GateSampling::Admissible,
+            robot_share: None,
             seed: 0,
             checkpoint_every: 1000,
             sampler: SamplerConfig::default(),
@@ -206,6 +220,11 @@ impl TrainConfig {
         }
         if !(self.lr > 0.0 && self.lr.is_finite()) {
             return bad("train.lr", format!("must be positive, got {}", self.lr));
+        }
+        if let Some(p) = self.robot_share
+            && !(p > 0.0 && p < 1.0)
+        {
+            return bad("train.robot_share", format!("must be in (0, 1), got {p}"));
         }
         let b_ok = |b: f64| (0.0..1.0).contains(&b);
         if !(b_ok(self.betas.0) && b_ok(self.betas.1)) {
@@ -268,13 +287,36 @@ pub struct TrainSet {
     pub windows: Vec<Window>,
     /// Per window: `Some(k_min)` (robot = 0) or `None` (never admitted).
     pub k_min: Vec<Option<u16>>,
+    /// Per window: whether it is a robot window (what [`TrainConfig::robot_share`] balances).
+    pub robot: Vec<bool>,
 }
 
 impl TrainSet {
     /// Every window supervised at every k (robot data).
     pub fn ungated(windows: Vec<Window>) -> Self {
         let k_min = vec![Some(0); windows.len()];
-        Self { windows, k_min }
+        let robot = vec![true; windows.len()];
+        Self {
+            windows,
+            k_min,
+            robot,
+        }
+    }
+
+    /// Robot windows at every k, then human windows gated by `human_gate` (one per window).
+    pub fn cotrain(robot: Vec<Window>, human: Vec<Window>, human_gate: Vec<Option<u16>>) -> Self {
+        let n_r = robot.len();
+        let k_min = std::iter::repeat_n(Some(0), n_r)
+            .chain(human_gate)
+            .collect();
+        let is_robot = (0..n_r + human.len()).map(|i| i < n_r).collect();
+        let mut windows = robot;
+        windows.extend(human);
+        Self {
+            windows,
+            k_min,
+            robot: is_robot,
+        }
     }
 }
 
@@ -297,6 +339,9 @@ pub struct TrainReport {
     pub admitted_share: f64,
     /// Mean share of batch samples with non-zero weight.
     pub counted_share: f64,
+    /// Mean share of batch slots that held robot windows in this process's run.
+    #[serde(default)]
+    pub robot_slot_share: f64,
 }
 
 /// Draws for one step.
@@ -316,13 +361,100 @@ pub struct Trainer {
     obs: Vec<f32>,
     act: Vec<f32>,
     k_min: Vec<Option<u16>>,
-    /// Indices the batch stream draws from.
-    pool: Vec<usize>,
+    /// Where each batch's windows come from.
+    sampler: BatchSampler,
     step: u64,
     fingerprint: u64,
-    perm_cache: Option<(u64, Vec<usize>)>,
     counted_total: u64,
     drawn_total: u64,
+    /// Per window: a robot window (see [`TrainSet::robot`]).
+    robot: Vec<bool>,
+    /// Robot windows drawn by this process (for [`TrainReport::robot_slot_share`]).
+    robot_drawn: u64,
+}
+
+/// Where a batch's windows come from.
+enum BatchSampler {
+    /// Permutation streams, each filling a fixed number of slots: the whole pool, or with
+    /// `robot_share` and both bodies present, a robot stream with `round(share·B)` slots (at
+    /// least 1) and a human stream with the rest.
+    Streams(Vec<(BatchStream, usize)>),
+    /// Independent draws (with replacement) with probability ∝ `mass`, cumulated in `cum`.
+    Weighted { pool: Vec<usize>, cum: Vec<f64> },
+}
+
+impl BatchSampler {
+    /// A one-body pool with equal masses keeps the single permutation stream, so robot-only
+    /// runs draw exactly what they drew before gating existed.
+    fn new(pool: Vec<usize>, robot: &[bool], k_min: &[Option<u16>], cfg: &TrainConfig) -> Self {
+        let batch = cfg.batch_size;
+        let (r, h): (Vec<usize>, Vec<usize>) = pool.iter().partition(|&&i| robot[i]);
+        if cfg.gate == GateSampling::Admissible {
+            let admitted = |i: usize| k_min[i].map_or(0.0, |m| (K - m as usize) as f64 / K as f64);
+            // The body shares: robot_share of the *unmasked* objective, the human part
+            // scaled by its mean admitted share (never-admitted windows count as 0).
+            let n_h = k_min.len() - robot.iter().filter(|&&b| b).count();
+            let scale = |is_robot: bool| match cfg.robot_share {
+                Some(p) if !r.is_empty() && n_h > 0 => {
+                    if is_robot {
+                        p / r.len() as f64
+                    } else {
+                        (1.0 - p) / n_h as f64
+                    }
+                }
+                _ => 1.0,
+            };
+            let mass: Vec<f64> = pool
+                .iter()
+                .map(|&i| scale(robot[i]) * admitted(i))
+                .collect();
+            if mass.iter().any(|&m| m != mass[0]) {
+                let cum = mass
+                    .iter()
+                    .scan(0.0, |acc, m| {
+                        *acc += m;
+                        Some(*acc)
+                    })
+                    .collect();
+                return Self::Weighted { pool, cum };
+            }
+            return Self::Streams(vec![(BatchStream::new(pool, DOMAIN_PERM), batch)]);
+        }
+        match cfg.robot_share {
+            Some(p) if !r.is_empty() && !h.is_empty() && batch >= 2 => {
+                let b_r = ((p * batch as f64).round() as usize).clamp(1, batch - 1);
+                Self::Streams(vec![
+                    (BatchStream::new(r, DOMAIN_PERM), b_r),
+                    (BatchStream::new(h, DOMAIN_PERM_HUMAN), batch - b_r),
+                ])
+            }
+            _ => Self::Streams(vec![(BatchStream::new(pool, DOMAIN_PERM), batch)]),
+        }
+    }
+
+    /// The window indices of `step`'s batch.
+    fn draw(&mut self, seed: u64, step: u64, batch: usize) -> Vec<usize> {
+        match self {
+            Self::Streams(streams) => {
+                let mut idx = Vec::with_capacity(batch);
+                for (s, b) in streams {
+                    let b = *b as u64;
+                    idx.extend((step * b..(step + 1) * b).map(|pos| s.at(seed, pos)));
+                }
+                idx
+            }
+            Self::Weighted { pool, cum } => {
+                let total = cum.last().copied().unwrap_or(0.0);
+                let mut rng = stream(seed, DOMAIN_WEIGHTED, step);
+                (0..batch)
+                    .map(|_| {
+                        let u = rng.random::<f64>() * total;
+                        pool[cum.partition_point(|&c| c <= u).min(pool.len() - 1)]
+                    })
+                    .collect()
+            }
+        }
+    }
 }
 
 /// A ChaCha8 stream for `(seed, domain, index)`.
@@ -334,6 +466,38 @@ pub(crate) fn stream(seed: u64, domain: u64, index: u64) -> ChaCha8Rng {
 
 const DOMAIN_PERM: u64 = 1;
 const DOMAIN_STEP: u64 = 2;
+const DOMAIN_PERM_HUMAN: u64 = 3;
+const DOMAIN_WEIGHTED: u64 = 4;
+
+/// An endless sequence of seeded permutations of a pool of window indices: position `p` is
+/// item `p mod n` of permutation `p / n`, so any step's draw follows from the step alone
+/// (resume needs no sampler state).
+struct BatchStream {
+    pool: Vec<usize>,
+    domain: u64,
+    cache: Option<(u64, Vec<usize>)>,
+}
+
+impl BatchStream {
+    fn new(pool: Vec<usize>, domain: u64) -> Self {
+        Self {
+            pool,
+            domain,
+            cache: None,
+        }
+    }
+
+    fn at(&mut self, seed: u64, pos: u64) -> usize {
+        let n = self.pool.len() as u64;
+        let (epoch, j) = (pos / n, (pos % n) as usize);
+        if self.cache.as_ref().map(|(e, _)| *e) != Some(epoch) {
+            let mut p = self.pool.clone();
+            p.shuffle(&mut stream(seed, self.domain, epoch));
+            self.cache = Some((epoch, p));
+        }
+        self.cache.as_ref().map_or(0, |(_, p)| p[j])
+    }
+}
 
 impl Trainer {
     /// Validates everything, normalizes the data and initializes the network from `cfg.seed`.
@@ -407,6 +571,17 @@ impl Trainer {
         for g in &set.k_min {
             fp_bytes.extend_from_slice(&g.map(|m| m as i32).unwrap_or(-1).to_le_bytes());
         }
+        if set.robot.len() != set.windows.len() {
+            return Err(DiffusionError::data(
+                "train_set.robot",
+                format!(
+                    "{} body labels for {} windows",
+                    set.robot.len(),
+                    set.windows.len()
+                ),
+            ));
+        }
+        let sampler = BatchSampler::new(pool, &set.robot, &set.k_min, &cfg);
         let den = cfg.net.build(shape, cfg.seed)?;
         Ok(Self {
             fingerprint: super::fnv1a(&fp_bytes),
@@ -418,11 +593,12 @@ impl Trainer {
             obs,
             act,
             k_min: set.k_min.clone(),
-            pool,
+            sampler,
             step: 0,
-            perm_cache: None,
             counted_total: 0,
             drawn_total: 0,
+            robot: set.robot.clone(),
+            robot_drawn: 0,
         })
     }
 
@@ -492,28 +668,9 @@ impl Trainer {
         n as f64 / self.k_min.len() as f64
     }
 
-    fn perm(&mut self, epoch: u64) -> &[usize] {
-        if self.perm_cache.as_ref().map(|(e, _)| *e) != Some(epoch) {
-            let mut p = self.pool.clone();
-            p.shuffle(&mut stream(self.cfg.seed, DOMAIN_PERM, epoch));
-            self.perm_cache = Some((epoch, p));
-        }
-        self.perm_cache
-            .as_ref()
-            .map(|(_, p)| p.as_slice())
-            .unwrap_or(&[])
-    }
-
-    /// The batch indices, steps and weights of `step`: positions `[step·B, (step+1)·B)` of an
-    /// endless sequence of seeded permutations of the pool.
+    /// The batch indices, steps and weights of `step`.
     fn draw(&mut self, step: u64, rng: &mut ChaCha8Rng) -> Draw {
-        let b = self.cfg.batch_size as u64;
-        let n = self.pool.len() as u64;
-        let mut idx = Vec::with_capacity(b as usize);
-        for pos in step * b..(step + 1) * b {
-            let (e, j) = (pos / n, (pos % n) as usize);
-            idx.push(self.perm(e)[j]);
-        }
+        let idx = self.sampler.draw(self.cfg.seed, step, self.cfg.batch_size);
         let mut k = Vec::with_capacity(idx.len());
         let mut w = Vec::with_capacity(idx.len());
         for &i in &idx {
@@ -531,10 +688,10 @@ impl Trainer {
                     )
                 }
                 (GateSampling::Admissible, g) => {
-                    // Only admissible windows are in the pool.
+                    // Only admissible windows are in the pool; the draw already weighted
+                    // them by their admitted share.
                     let m = g.unwrap_or(0);
-                    let kk = rng.random_range(m..K as u16);
-                    (kk, ((K - m as usize) as f64 / K as f64) as f32)
+                    (rng.random_range(m..K as u16), 1.0)
                 }
             };
             k.push(kk);
@@ -584,6 +741,7 @@ impl Trainer {
         self.step += 1;
         self.counted_total += stats.counted as u64;
         self.drawn_total += b as u64;
+        self.robot_drawn += d.idx.iter().filter(|&&i| self.robot[i]).count() as u64;
         Ok(stats)
     }
 
@@ -615,6 +773,7 @@ impl Trainer {
             self.den.num_params()
         ));
         let t0 = Instant::now();
+        let robot_drawn0 = self.robot_drawn;
         let mut losses = Vec::new();
         let mut counted = 0u64;
         let mut ema_loss: Option<f32> = None;
@@ -656,6 +815,8 @@ impl Trainer {
             steps_per_s: ran as f64 / train_s.max(1e-9),
             admitted_share: self.admitted_share(),
             counted_share: counted as f64 / (ran.max(1) * self.cfg.batch_size) as f64,
+            robot_slot_share: (self.robot_drawn - robot_drawn0) as f64
+                / (ran.max(1) * self.cfg.batch_size) as f64,
         })
     }
 

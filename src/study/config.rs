@@ -98,6 +98,14 @@ pub struct TrainKnobs {
     pub lr: f64,
     /// Batch size (≥ 1).
     pub batch_size: usize,
+    /// Share of each co-training batch drawn from robot windows, in (0, 1); absent: in
+    /// proportion to the window counts (`TrainConfig::robot_share`).
+    #[serde(default)]
+    pub robot_share: Option<f64>,
+    /// Windows the normalizer is fitted on: `all` (robot and human) or `robot`
+    /// (`method::NormSource`).
+    #[serde(default)]
+    pub normalize_on: crate::method::NormSource,
 }
 
 /// The embodiment classifier.
@@ -302,6 +310,11 @@ impl StudyConfig {
         }
         if self.train.batch_size == 0 {
             return bad("train.batch_size", "must be ≥ 1".into());
+        }
+        if let Some(p) = self.train.robot_share
+            && !(p > 0.0 && p < 1.0)
+        {
+            return bad("train.robot_share", format!("must be in (0, 1), got {p}"));
         }
         if self.classifier.steps == 0 {
             return bad("classifier.steps", "must be ≥ 1".into());

@@ -53,6 +53,7 @@ pub fn method_config(cfg: &StudyConfig, seed: u64) -> Result<MethodConfig, Study
     tc.steps = t.steps;
     tc.lr = t.lr;
     tc.batch_size = t.batch_size;
+    tc.robot_share = t.robot_share;
     tc.seed = seed;
     tc.checkpoint_every = 0;
     tc.net = match t.denoiser {
@@ -76,6 +77,7 @@ pub fn method_config(cfg: &StudyConfig, seed: u64) -> Result<MethodConfig, Study
         ..tc.sampler
     };
     let mut mc = MethodConfig::new(tc);
+    mc.norm_source = t.normalize_on;
     mc.classifier.steps = cfg.classifier.steps;
     mc.kstar.draws = cfg.classifier.draws;
     mc.kstar.tau_eps = cfg.kstar.tau_eps as f32;
@@ -226,6 +228,7 @@ impl XdiffRunner {
                 "human_windows": report.human_windows,
                 "human_episodes_used": report.human_episodes_used,
                 "human_admitted_share": report.human_admitted_share,
+                "robot_slot_share": report.robot_slot_share,
                 "final_loss": report.final_loss,
                 "train_steps": report.train_steps,
                 "data_s": data_s,
