@@ -570,6 +570,40 @@ mod tests {
     use super::*;
 
     #[test]
+    fn robot_norm_source_maps_robot_windows_into_the_clip_range_and_humans_beyond() {
+        let tc = TrainConfig {
+            identity_dims: Vec::new(),
+            ..TrainConfig::quick()
+        };
+        let h = tc.horizons;
+        // One state dim, one action dim; robot actions in [0, 1], human ones in [0, 3].
+        let window = |scale: f32| Window {
+            obs: vec![0.5 * scale; h.t_o],
+            actions: (0..h.t_p).map(|t| scale * t as f32 / (h.t_p - 1) as f32).collect(),
+            episode: 0,
+            tag: 0,
+            current: 0,
+        };
+        let (robot, human) = (vec![window(1.0)], vec![window(3.0)]);
+        let top = |n: &ObsActNormalizer, w: &Window| {
+            let mut a = w.actions.clone();
+            n.action.normalize(&mut a);
+            a.into_iter().fold(f32::MIN, f32::max)
+        };
+        let by_robot = NormSource::Robot.fit(&tc, &robot, &human).unwrap();
+        assert!((top(&by_robot, &robot[0]) - 1.0).abs() < 1e-5);
+        assert!((top(&by_robot, &human[0]) - 5.0).abs() < 1e-4, "3× the range");
+        let by_all = NormSource::All.fit(&tc, &robot, &human).unwrap();
+        assert!((top(&by_all, &human[0]) - 1.0).abs() < 1e-5);
+        assert!(top(&by_all, &robot[0]) < -0.3, "robot squeezed into a third");
+        // No robot windows (a human-only fit): the robot choice falls back to all.
+        assert_eq!(
+            NormSource::Robot.fit(&tc, &[], &human).unwrap(),
+            tc.fit_normalizer(&human).unwrap()
+        );
+    }
+
+    #[test]
     fn method_names_round_trip() {
         for m in Method::ALL {
             assert_eq!(m.name().parse::<Method>().unwrap(), m);
