@@ -153,10 +153,13 @@ pub struct MethodConfig {
 #[serde(rename_all = "snake_case")]
 pub enum NormSource {
     /// Every window the method trains on (robot and human).
-    #[default]
     All,
-    /// The robot windows only: the deployed body's range; human values beyond it fall outside
-    /// [−1, 1] in training, and the sampler's clip keeps outputs in the robot's range.
+    /// The robot windows only (default): the deployed body's range; human values beyond it
+    /// fall outside [−1, 1] in training, and the sampler's clip keeps outputs in the robot's
+    /// range. Measured on close-drawer at g = 1 (5 robot + 40 human demos, 30 rollouts):
+    /// x-diffusion 0.73 with it against 0.23 with `All` (README, "X-Diffusion and the
+    /// baselines").
+    #[default]
     Robot,
 }
 
@@ -188,7 +191,7 @@ impl MethodConfig {
                 ..KstarConfig::default()
             },
             report_taus: vec![0.5, 0.45, 0.4],
-            norm_source: NormSource::All,
+            norm_source: NormSource::Robot,
         }
     }
 }
@@ -579,7 +582,9 @@ mod tests {
         // One state dim, one action dim; robot actions in [0, 1], human ones in [0, 3].
         let window = |scale: f32| Window {
             obs: vec![0.5 * scale; h.t_o],
-            actions: (0..h.t_p).map(|t| scale * t as f32 / (h.t_p - 1) as f32).collect(),
+            actions: (0..h.t_p)
+                .map(|t| scale * t as f32 / (h.t_p - 1) as f32)
+                .collect(),
             episode: 0,
             tag: 0,
             current: 0,
@@ -592,10 +597,16 @@ mod tests {
         };
         let by_robot = NormSource::Robot.fit(&tc, &robot, &human).unwrap();
         assert!((top(&by_robot, &robot[0]) - 1.0).abs() < 1e-5);
-        assert!((top(&by_robot, &human[0]) - 5.0).abs() < 1e-4, "3× the range");
+        assert!(
+            (top(&by_robot, &human[0]) - 5.0).abs() < 1e-4,
+            "3× the range"
+        );
         let by_all = NormSource::All.fit(&tc, &robot, &human).unwrap();
         assert!((top(&by_all, &human[0]) - 1.0).abs() < 1e-5);
-        assert!(top(&by_all, &robot[0]) < -0.3, "robot squeezed into a third");
+        assert!(
+            top(&by_all, &robot[0]) < -0.3,
+            "robot squeezed into a third"
+        );
         // No robot windows (a human-only fit): the robot choice falls back to all.
         assert_eq!(
             NormSource::Robot.fit(&tc, &[], &human).unwrap(),

@@ -714,9 +714,10 @@ fn quick_profile_train_time() {
 }
 
 #[test]
-fn robot_share_fixes_the_robot_slots_of_every_batch() {
+fn robot_share_sets_the_robot_share_of_batch_slots() {
     // One robot episode beside two human ones: a proportional batch is ~1/3 robot. Human
     // windows are never admitted and the gate is Masked, so exactly the robot slots count.
+    // Under robot_share p the human mass is (1 − p) whether or not it is admitted.
     let (eps, norm) = data(3);
     let h = Horizons::default();
     let robot = make_windows(&eps[..1], h).unwrap();
@@ -726,16 +727,17 @@ fn robot_share_fixes_the_robot_slots_of_every_batch() {
         let c = TrainConfig {
             gate: GateSampling::Masked,
             robot_share: share,
-            ..cfg(small_mlp(), 10)
+            ..cfg(small_mlp(), 40)
         };
         let mut t = Trainer::new(c, set, norm.clone()).unwrap();
         let r = t.train(None, false).unwrap();
         (weights_bytes(&t), r.counted_share)
     };
+    // 640 draws each: ±0.1 is 5 standard errors.
     let (_, quarter) = run(&mixed, Some(0.25));
-    assert_eq!(quarter, 0.25, "4 of 16 slots per batch are robot");
+    assert!((quarter - 0.25).abs() < 0.1, "share 0.25 gave {quarter}");
     let (_, half) = run(&mixed, Some(0.5));
-    assert_eq!(half, 0.5);
+    assert!((half - 0.5).abs() < 0.1, "share 0.5 gave {half}");
     let (_, prop) = run(&mixed, None);
     assert!(prop > 0.2 && prop < 0.45, "proportional share {prop}");
     // A one-body set ignores the share: the same draws, the same weights.

@@ -161,7 +161,8 @@ impl TrainConfig {
             ema_power: 0.75,
             ema_max: 0.9999,
             gate: GateSampling::Admissible,
-            robot_share: None,
+            // The paper's loss: one expectation over the robot data plus one over the human.
+            robot_share: Some(0.5),
             seed: 0,
             checkpoint_every: 1000,
             sampler: SamplerConfig::default(),
@@ -375,73 +376,66 @@ pub struct Trainer {
 
 /// Where a batch's windows come from.
 enum BatchSampler {
-    /// Permutation streams, each filling a fixed number of slots: the whole pool, or with
-    /// `robot_share` and both bodies present, a robot stream with `round(share·B)` slots (at
-    /// least 1) and a human stream with the rest.
-    Streams(Vec<(BatchStream, usize)>),
-    /// Independent draws (with replacement) with probability ∝ `mass`, cumulated in `cum`.
+    /// One permutation stream over the pool: every window alike (robot-only, or proportional
+    /// batches with nothing gated).
+    Stream(BatchStream),
+    /// Independent draws (with replacement) with probability ∝ a per-window mass, cumulated
+    /// in `cum`.
     Weighted { pool: Vec<usize>, cum: Vec<f64> },
 }
 
 impl BatchSampler {
-    /// A one-body pool with equal masses keeps the single permutation stream, so robot-only
-    /// runs draw exactly what they drew before gating existed.
+    /// A window's mass is its body's scale (with `robot_share` p: p / N_robot or
+    /// (1 − p) / N_human; else 1) times, under the admissible gate, its admitted share
+    /// `(K − k_min)/K`. Equal masses keep the permutation stream, so robot-only runs draw
+    /// exactly what they drew before batches were mixed, and x-diffusion with every k* = 0
+    /// draws what naive draws.
     fn new(pool: Vec<usize>, robot: &[bool], k_min: &[Option<u16>], cfg: &TrainConfig) -> Self {
-        let batch = cfg.batch_size;
-        let (r, h): (Vec<usize>, Vec<usize>) = pool.iter().partition(|&&i| robot[i]);
-        if cfg.gate == GateSampling::Admissible {
-            let admitted = |i: usize| k_min[i].map_or(0.0, |m| (K - m as usize) as f64 / K as f64);
-            // The body shares: robot_share of the *unmasked* objective, the human part
-            // scaled by its mean admitted share (never-admitted windows count as 0).
-            let n_h = k_min.len() - robot.iter().filter(|&&b| b).count();
-            let scale = |is_robot: bool| match cfg.robot_share {
-                Some(p) if !r.is_empty() && n_h > 0 => {
-                    if is_robot {
-                        p / r.len() as f64
-                    } else {
-                        (1.0 - p) / n_h as f64
-                    }
+        let n_r = pool.iter().filter(|&&i| robot[i]).count();
+        let n_h_all = k_min.len() - robot.iter().filter(|&&b| b).count();
+        let n_h_pool = pool.len() - n_r;
+        let scale = |is_robot: bool| match cfg.robot_share {
+            Some(p) if n_r > 0 && n_h_pool > 0 => {
+                if is_robot {
+                    p / n_r as f64
+                } else {
+                    // Over every human window: never-admitted ones count as mass 0.
+                    (1.0 - p) / n_h_all as f64
                 }
-                _ => 1.0,
-            };
-            let mass: Vec<f64> = pool
-                .iter()
-                .map(|&i| scale(robot[i]) * admitted(i))
-                .collect();
-            if mass.iter().any(|&m| m != mass[0]) {
-                let cum = mass
-                    .iter()
-                    .scan(0.0, |acc, m| {
-                        *acc += m;
-                        Some(*acc)
-                    })
-                    .collect();
-                return Self::Weighted { pool, cum };
             }
-            return Self::Streams(vec![(BatchStream::new(pool, DOMAIN_PERM), batch)]);
-        }
-        match cfg.robot_share {
-            Some(p) if !r.is_empty() && !h.is_empty() && batch >= 2 => {
-                let b_r = ((p * batch as f64).round() as usize).clamp(1, batch - 1);
-                Self::Streams(vec![
-                    (BatchStream::new(r, DOMAIN_PERM), b_r),
-                    (BatchStream::new(h, DOMAIN_PERM_HUMAN), batch - b_r),
-                ])
+            _ => 1.0,
+        };
+        let admitted = |i: usize| match cfg.gate {
+            GateSampling::Admissible => {
+                k_min[i].map_or(0.0, |m| (K - m as usize) as f64 / K as f64)
             }
-            _ => Self::Streams(vec![(BatchStream::new(pool, DOMAIN_PERM), batch)]),
+            GateSampling::Masked | GateSampling::Off => 1.0,
+        };
+        let mass: Vec<f64> = pool
+            .iter()
+            .map(|&i| scale(robot[i]) * admitted(i))
+            .collect();
+        if mass.iter().all(|&m| m == mass[0]) {
+            return Self::Stream(BatchStream::new(pool, DOMAIN_PERM));
         }
+        let cum = mass
+            .iter()
+            .scan(0.0, |acc, m| {
+                *acc += m;
+                Some(*acc)
+            })
+            .collect();
+        Self::Weighted { pool, cum }
     }
 
     /// The window indices of `step`'s batch.
     fn draw(&mut self, seed: u64, step: u64, batch: usize) -> Vec<usize> {
         match self {
-            Self::Streams(streams) => {
-                let mut idx = Vec::with_capacity(batch);
-                for (s, b) in streams {
-                    let b = *b as u64;
-                    idx.extend((step * b..(step + 1) * b).map(|pos| s.at(seed, pos)));
-                }
-                idx
+            Self::Stream(s) => {
+                let b = batch as u64;
+                (step * b..(step + 1) * b)
+                    .map(|pos| s.at(seed, pos))
+                    .collect()
             }
             Self::Weighted { pool, cum } => {
                 let total = cum.last().copied().unwrap_or(0.0);
@@ -466,8 +460,7 @@ pub(crate) fn stream(seed: u64, domain: u64, index: u64) -> ChaCha8Rng {
 
 const DOMAIN_PERM: u64 = 1;
 const DOMAIN_STEP: u64 = 2;
-const DOMAIN_PERM_HUMAN: u64 = 3;
-const DOMAIN_WEIGHTED: u64 = 4;
+const DOMAIN_WEIGHTED: u64 = 3;
 
 /// An endless sequence of seeded permutations of a pool of window indices: position `p` is
 /// item `p mod n` of permutation `p / n`, so any step's draw follows from the step alone

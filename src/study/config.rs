@@ -98,14 +98,35 @@ pub struct TrainKnobs {
     pub lr: f64,
     /// Batch size (≥ 1).
     pub batch_size: usize,
-    /// Share of each co-training batch drawn from robot windows, in (0, 1); absent: in
-    /// proportion to the window counts (`TrainConfig::robot_share`).
+    /// How co-training batches split between the bodies (`TrainConfig::robot_share`).
     #[serde(default)]
-    pub robot_share: Option<f64>,
+    pub batch_mix: BatchMix,
     /// Windows the normalizer is fitted on: `all` (robot and human) or `robot`
     /// (`method::NormSource`).
     #[serde(default)]
     pub normalize_on: crate::method::NormSource,
+}
+
+/// How a co-training batch splits between robot and human windows.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BatchMix {
+    /// Half the (unmasked) objective from each body: the paper's loss, a sum of one
+    /// expectation over the robot data and one over the human data.
+    #[default]
+    Balanced,
+    /// Every window alike, so each body's share follows its window count.
+    Proportional,
+}
+
+impl BatchMix {
+    /// The trainer's `robot_share`.
+    pub fn robot_share(self) -> Option<f64> {
+        match self {
+            BatchMix::Balanced => Some(0.5),
+            BatchMix::Proportional => None,
+        }
+    }
 }
 
 /// The embodiment classifier.
@@ -310,11 +331,6 @@ impl StudyConfig {
         }
         if self.train.batch_size == 0 {
             return bad("train.batch_size", "must be ≥ 1".into());
-        }
-        if let Some(p) = self.train.robot_share
-            && !(p > 0.0 && p < 1.0)
-        {
-            return bad("train.robot_share", format!("must be in (0, 1), got {p}"));
         }
         if self.classifier.steps == 0 {
             return bad("classifier.steps", "must be ≥ 1".into());

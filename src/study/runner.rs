@@ -53,7 +53,7 @@ pub fn method_config(cfg: &StudyConfig, seed: u64) -> Result<MethodConfig, Study
     tc.steps = t.steps;
     tc.lr = t.lr;
     tc.batch_size = t.batch_size;
-    tc.robot_share = t.robot_share;
+    tc.robot_share = t.batch_mix.robot_share();
     tc.seed = seed;
     tc.checkpoint_every = 0;
     tc.net = match t.denoiser {
