@@ -5,7 +5,11 @@
 //! XD_BLOCKS, XD_UNET (down dims, e.g. `64,128,256`), XD_ABS, XD_TA, XD_DDIM (sampler steps),
 //! XD_EMA_POWER, XD_EMA_MAX, XD_WARMUP, XD_SEED (training seed; demos stay seeds 0..n),
 //! XD_OUT (checkpoint dir), XD_SAVE_AT (comma-separated steps: also save `<XD_OUT>_<step>` and
-//! print the training seconds at each), XD_NO_EVAL, XD_EVAL_SEED, XD_ROLLOUTS.
+//! print the training seconds at each), XD_NO_EVAL, XD_EVAL_SEED, XD_ROLLOUTS,
+//! XD_TP (prediction horizon), XD_REL_DIMS (relative action dims), XD_OBS_NOISE (std on the normalized condition), XD_WD (weight
+//! decay), XD_DEMO_SEED (demos seeds `1000·s..` and training seed s, as `xdiff --seed s train`).
+//! Demos are cached in `/tmp/pol_demos/` per (task, n, first seed); delete it after changing
+//! the experts or the sim.
 use rayon::prelude::*;
 use std::sync::Arc;
 use xdiffusion::diffusion::{
@@ -34,11 +38,14 @@ fn main() {
     let model = Arc::new(PandaModel::embedded());
     let t0 = std::time::Instant::now();
     // Demos are a pure function of (task, seed); cache them so a sweep does not regenerate.
-    let cache = format!("/tmp/dev_train_demos_{}_{n}.json", task.name());
+    let demo_seed: Option<u64> = env("XD_DEMO_SEED");
+    let d0 = 1000 * demo_seed.unwrap_or(0);
+    std::fs::create_dir_all("/tmp/pol_demos").unwrap();
+    let cache = format!("/tmp/pol_demos/{}_{n}_{d0}.json", task.name());
     let eps: Vec<EpisodeData> = match std::fs::read(&cache) {
         Ok(b) => serde_json::from_slice(&b).unwrap(),
         Err(_) => {
-            let recs: Vec<_> = (0..n)
+            let recs: Vec<_> = (d0..d0 + n)
                 .into_par_iter()
                 .map(|s| run_robot_expert(task.as_ref(), model.clone(), s))
                 .collect();
@@ -103,6 +110,9 @@ fn main() {
     if std::env::var("XD_ABS").is_ok() {
         cfg.action_frame = xdiffusion::diffusion::ActionFrame::Absolute;
     }
+    if let Some(v) = env("XD_REL_DIMS") {
+        cfg.action_frame = xdiffusion::diffusion::ActionFrame::Relative { dims: v };
+    }
     if let Some(v) = env("XD_TA") {
         cfg.horizons.t_a = v;
     }
@@ -121,8 +131,20 @@ fn main() {
     if let Some(v) = env("XD_WARMUP") {
         cfg.warmup_steps = v;
     }
+    if let Some(v) = demo_seed {
+        cfg.seed = v;
+    }
     if let Some(v) = env("XD_SEED") {
         cfg.seed = v;
+    }
+    if let Some(v) = env("XD_TP") {
+        cfg.horizons.t_p = v;
+    }
+    if let Some(v) = env("XD_OBS_NOISE") {
+        cfg.obs_noise = v;
+    }
+    if let Some(v) = env("XD_WD") {
+        cfg.weight_decay = v;
     }
     println!("config: {}", serde_json::to_string(&cfg).unwrap());
     let out = std::env::var("XD_OUT")
@@ -167,6 +189,11 @@ fn main() {
     let nr: usize = env("XD_ROLLOUTS").unwrap_or(100);
     let r = evaluate(task.as_ref(), model, &policy, nr, first, None).unwrap();
     println!("steps {:?}", r.steps);
+    let failed: Vec<u64> = (0..nr as u64)
+        .filter(|&i| !r.successes[i as usize])
+        .map(|i| first + i)
+        .collect();
+    println!("failed seeds {failed:?}");
     println!(
         "eval {:.1}s: success {:.2} ci {:?} over {nr} from seed {first}, nonfinite {}",
         t2.elapsed().as_secs_f64(),

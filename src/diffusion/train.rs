@@ -107,6 +107,12 @@ pub struct TrainConfig {
     pub checkpoint_every: u64,
     /// The sampler a policy built from this run uses.
     pub sampler: SamplerConfig,
+    /// Std of Gaussian noise added to the normalized observation stack of each training
+    /// sample (0 = none). Closed-loop states drift off the demos; noising the condition
+    /// teaches the network to act from nearby states too. Drawn from its own stream, so 0
+    /// leaves every other draw unchanged.
+    #[serde(default)]
+    pub obs_noise: f32,
 }
 
 /// Dims 3–8 of the unified proprio `[x, y, z, r0..r5, width]`.
@@ -151,6 +157,7 @@ impl TrainConfig {
             seed: 0,
             checkpoint_every: 1000,
             sampler: SamplerConfig::default(),
+            obs_noise: 0.0,
         };
         match p {
             Profile::Quick => base,
@@ -228,6 +235,12 @@ impl TrainConfig {
             && (c.is_nan() || c <= 0.0)
         {
             return bad("train.clip_norm", format!("must be positive, got {c}"));
+        }
+        if !(self.obs_noise.is_finite() && self.obs_noise >= 0.0) {
+            return bad(
+                "train.obs_noise",
+                format!("must be finite and ≥ 0, got {}", self.obs_noise),
+            );
         }
         if self.ema_power.is_nan() || self.ema_power <= 0.0 || !(0.0..=1.0).contains(&self.ema_max)
         {
@@ -334,6 +347,7 @@ pub(crate) fn stream(seed: u64, domain: u64, index: u64) -> ChaCha8Rng {
 
 const DOMAIN_PERM: u64 = 1;
 const DOMAIN_STEP: u64 = 2;
+const DOMAIN_OBS_NOISE: u64 = 3;
 
 impl Trainer {
     /// Validates everything, normalizes the data and initializes the network from `cfg.seed`.
@@ -562,6 +576,13 @@ impl Trainer {
             match self.cfg.prediction {
                 Prediction::Epsilon => eps.extend(e),
                 Prediction::Sample => eps.extend_from_slice(a0),
+            }
+        }
+        if self.cfg.obs_noise > 0.0 {
+            let mut r = stream(self.cfg.seed, DOMAIN_OBS_NOISE, step);
+            for v in &mut cond {
+                let z: f32 = r.sample(StandardNormal);
+                *v += self.cfg.obs_noise * z;
             }
         }
         let hp = StepHyper {
