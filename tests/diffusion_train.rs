@@ -709,3 +709,33 @@ fn quick_profile_train_time() {
     );
     assert!(r.final_loss < r.losses[0]);
 }
+
+#[test]
+fn obs_noise_is_seeded_changes_the_run_and_is_validated() {
+    let (eps, norm) = data(2);
+    let set = TrainSet::ungated(make_windows(&eps, Horizons::default()).unwrap());
+    let run = |obs_noise| {
+        let mut t = Trainer::new(
+            TrainConfig {
+                obs_noise,
+                ..cfg(small_mlp(), 4)
+            },
+            &set,
+            norm.clone(),
+        )
+        .unwrap();
+        t.train(None, false).unwrap();
+        weights_bytes(&t)
+    };
+    let noisy = run(0.1);
+    assert_eq!(run(0.1), noisy, "same seed and noise, same weights");
+    assert_ne!(run(0.0), noisy, "the noise reaches the condition");
+    for bad in [-0.1, f32::NAN] {
+        let c = TrainConfig {
+            obs_noise: bad,
+            ..TrainConfig::quick()
+        };
+        let e = c.validate().unwrap_err().to_string();
+        assert!(e.contains("obs_noise"), "{e}");
+    }
+}

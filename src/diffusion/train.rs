@@ -135,7 +135,13 @@ impl TrainConfig {
                 t_a: 6,
                 ..Horizons::default()
             },
-            action_frame: ActionFrame::default(),
+            // Absolute, measured after the operating speed limit (README, "The quick profile's
+            // ≥ 80 %"): push-plate, 50 demos, 100 test rollouts, 95 % / 98 % on seeds 0 / 1
+            // against 78 % / 75 % relative to the TCP. The scenes' goals (target zone, rack,
+            // drawer stop, table height) are fixed in the base frame, so the end of a push or
+            // a place is one constant absolute action; relative, the network must subtract
+            // the current TCP from it, and its centimetre errors lifted the push over the plate.
+            action_frame: ActionFrame::Absolute,
             identity_dims: rot6_dims(),
             // Measured on push-plate, 50 robot demos, MLP 256×3, 3000 steps (README, "What
             // makes the policy learn"): ε-prediction 1–12 %, x̂₀-prediction 78 %.

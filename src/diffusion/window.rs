@@ -138,11 +138,14 @@ pub fn make_windows(episodes: &[EpisodeData], h: Horizons) -> Result<Vec<Window>
 
 /// How a chunk's actions are expressed to the network.
 ///
-/// Recorded actions are absolute (the next proprio, DESIGN §3). Expressing the leading
-/// position dimensions relative to the current state makes every chunk start near zero, so
-/// the network learns *how to move from here* instead of re-deriving the absolute pose from
-/// the condition; with few demos and a CPU budget that is the difference between a policy
-/// that lands its push and one that lands it 5 cm off (README, "Action frame").
+/// Recorded actions are absolute (the next proprio, DESIGN §3). A relative frame makes every
+/// chunk start near zero, so the network learns *how to move from here*; that helped the
+/// ε-predicting network. With x̂₀ prediction the absolute frame wins instead (the profiles'
+/// choice, README "The quick profile's ≥ 80 %"): the tasks' goals are fixed in the base
+/// frame, so the goal phase of every demo is one constant absolute action, while relative
+/// the network must subtract the current TCP and its errors of 1–3 cm in z lifted the push
+/// over the plate. `Default` (what a checkpoint JSON without a frame loads as) stays
+/// `RelativePosition`, so existing checkpoints load as before.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum ActionFrame {
