@@ -6,7 +6,7 @@
 //! also prints every re-plan (policy TCP, demo TCP at the same step, first keypoint).
 //! Prints one line per seed: `ok`/`FAIL <mode>`, the policy's and the demo's step of success,
 //! how far the first keypoint moved, and its final distance to where the demo left it; then a
-//! count per failure mode.
+//! count per failure mode, and the lowest TCP height the policy reached.
 //! Modes: `untouched` (keypoint 0 moved < 1 cm), `timeout-moving` (still moving > 2 mm/step at
 //! the time limit), `stopped-short` (at rest, closer to the demo's end than to its start),
 //! `off-course` (at rest, elsewhere), `nonfinite`.
@@ -62,6 +62,9 @@ fn main() {
         let mut hist = vec![o0.state()];
         let mut kps = vec![kp_start];
         let mut plan: Vec<Proprio> = Vec::new();
+        // Lowest TCP height reached: a push that never gets below the plate's rim (1.6 cm)
+        // rides over the plate instead of pushing it.
+        let mut min_z = f32::INFINITY;
         let (mut replans, mut success, mut nonfinite) = (0u64, None, false);
         for step in 0..max_steps {
             if plan.is_empty() {
@@ -107,6 +110,7 @@ fn main() {
             scene.act(action_target(&a));
             let o = scene.observe(task.as_ref());
             kps.push(o.keypoints[0]);
+            min_z = min_z.min(o.proprio.pos[2]);
             hist.push(o.state());
             if task.success(&scene.sim, &scene.inst) {
                 success = Some(step + 1);
@@ -137,7 +141,7 @@ fn main() {
         };
         *modes.entry(mode).or_default() += 1;
         println!(
-            "seed {seed}: {} policy step {:?} demo step {:?} (demo len {}) | kp0 moved {:.3} m, final {:.3} m from demo end, last speed {:.4} m/step",
+            "seed {seed}: {} policy step {:?} demo step {:?} (demo len {}) | kp0 moved {:.3} m, final {:.3} m from demo end, last speed {:.4} m/step, min TCP z {:.3} m",
             if mode == "ok" {
                 "ok".to_string()
             } else {
@@ -148,7 +152,8 @@ fn main() {
             demo_tcp.len() - 1,
             moved,
             to_goal,
-            speed
+            speed,
+            min_z
         );
     }
     println!("modes: {modes:?}");
