@@ -6,7 +6,7 @@
 //! also prints every re-plan (policy TCP, demo TCP at the same step, first keypoint).
 //! Prints one line per seed: `ok`/`FAIL <mode>`, the policy's and the demo's step of success,
 //! how far the first keypoint moved, and its final distance to where the demo left it; then a
-//! count per failure mode, and the lowest TCP height the policy reached.
+//! count per failure mode, and the mean TCP height while keypoint 0 moves.
 //! Modes: `untouched` (keypoint 0 moved < 1 cm), `timeout-moving` (still moving > 2 mm/step at
 //! the time limit), `stopped-short` (at rest, closer to the demo's end than to its start),
 //! `off-course` (at rest, elsewhere), `nonfinite`.
@@ -62,9 +62,9 @@ fn main() {
         let mut hist = vec![o0.state()];
         let mut kps = vec![kp_start];
         let mut plan: Vec<Proprio> = Vec::new();
-        // Lowest TCP height reached: a push that never gets below the plate's rim (1.6 cm)
-        // rides over the plate instead of pushing it.
-        let mut min_z = f32::INFINITY;
+        // Mean TCP height while keypoint 0 moves (> 1 mm per step): on push-plate the demos
+        // push at 1.2 cm, below the plate's rim (1.6 cm); a push at 3 cm rides over it.
+        let (mut push_z, mut push_n) = (0.0f32, 0usize);
         let (mut replans, mut success, mut nonfinite) = (0u64, None, false);
         for step in 0..max_steps {
             if plan.is_empty() {
@@ -109,8 +109,11 @@ fn main() {
             let a = plan.pop().expect("planned");
             scene.act(action_target(&a));
             let o = scene.observe(task.as_ref());
+            if dist(o.keypoints[0], *kps.last().expect("one keypoint")) > 0.001 {
+                push_z += o.proprio.pos[2];
+                push_n += 1;
+            }
             kps.push(o.keypoints[0]);
-            min_z = min_z.min(o.proprio.pos[2]);
             hist.push(o.state());
             if task.success(&scene.sim, &scene.inst) {
                 success = Some(step + 1);
@@ -141,7 +144,7 @@ fn main() {
         };
         *modes.entry(mode).or_default() += 1;
         println!(
-            "seed {seed}: {} policy step {:?} demo step {:?} (demo len {}) | kp0 moved {:.3} m, final {:.3} m from demo end, last speed {:.4} m/step, min TCP z {:.3} m",
+            "seed {seed}: {} policy step {:?} demo step {:?} (demo len {}) | kp0 moved {:.3} m, final {:.3} m from demo end, last speed {:.4} m/step, TCP z while it moves {:.3?}",
             if mode == "ok" {
                 "ok".to_string()
             } else {
@@ -153,7 +156,7 @@ fn main() {
             moved,
             to_goal,
             speed,
-            min_z
+            (push_n > 0).then(|| push_z / push_n as f32)
         );
     }
     println!("modes: {modes:?}");
