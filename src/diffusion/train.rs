@@ -54,7 +54,8 @@ pub enum GateSampling {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Profile {
-    /// Minutes on 2 cores: residual MLP 256 × 3, 3000 steps at batch 64, T_a 6.
+    /// Minutes on 2 cores: residual MLP 256 × 3, 3000 steps at batch 64, T_a 6, absolute
+    /// actions.
     Quick,
     /// The full profile: the same MLP, 20 000 steps at batch 128 (not yet measured end to end).
     Paper,
