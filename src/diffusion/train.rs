@@ -57,7 +57,8 @@ pub enum GateSampling {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Profile {
-    /// Minutes on 2 cores: residual MLP 256 × 3, 3000 steps at batch 64, T_a 6.
+    /// Minutes on 2 cores: residual MLP 256 × 3, 3000 steps at batch 64, T_a 6, absolute
+    /// actions.
     Quick,
     /// The full profile: the same MLP, 20 000 steps at batch 128 (not yet measured end to end).
     Paper,
@@ -120,6 +121,12 @@ pub struct TrainConfig {
     pub checkpoint_every: u64,
     /// The sampler a policy built from this run uses.
     pub sampler: SamplerConfig,
+    /// Std of Gaussian noise added to the normalized observation stack of each training
+    /// sample (0 = none). Closed-loop states drift off the demos; noising the condition
+    /// teaches the network to act from nearby states too. Drawn from its own stream, so 0
+    /// leaves every other draw unchanged.
+    #[serde(default)]
+    pub obs_noise: f32,
 }
 
 /// Dims 3–8 of the unified proprio `[x, y, z, r0..r5, width]`.
@@ -142,7 +149,13 @@ impl TrainConfig {
                 t_a: 6,
                 ..Horizons::default()
             },
-            action_frame: ActionFrame::default(),
+            // Absolute, measured after the operating speed limit (README, "The quick profile's
+            // ≥ 80 %"): push-plate, 50 demos, 100 test rollouts, 95 % / 98 % on seeds 0 / 1
+            // against 78 % / 75 % relative to the TCP. The scenes' goals (target zone, rack,
+            // drawer stop, table height) are fixed in the base frame, so the end of a push or
+            // a place is one constant absolute action; relative, the network must subtract
+            // the current TCP from it, and its centimetre errors lifted the push over the plate.
+            action_frame: ActionFrame::Absolute,
             identity_dims: rot6_dims(),
             // Measured on push-plate, 50 robot demos, MLP 256×3, 3000 steps (README, "What
             // makes the policy learn"): ε-prediction 1–12 %, x̂₀-prediction 78 %.
@@ -166,6 +179,7 @@ impl TrainConfig {
             seed: 0,
             checkpoint_every: 1000,
             sampler: SamplerConfig::default(),
+            obs_noise: 0.0,
         };
         match p {
             Profile::Quick => base,
@@ -248,6 +262,12 @@ impl TrainConfig {
             && (c.is_nan() || c <= 0.0)
         {
             return bad("train.clip_norm", format!("must be positive, got {c}"));
+        }
+        if !(self.obs_noise.is_finite() && self.obs_noise >= 0.0) {
+            return bad(
+                "train.obs_noise",
+                format!("must be finite and ≥ 0, got {}", self.obs_noise),
+            );
         }
         if self.ema_power.is_nan() || self.ema_power <= 0.0 || !(0.0..=1.0).contains(&self.ema_max)
         {
@@ -460,7 +480,8 @@ pub(crate) fn stream(seed: u64, domain: u64, index: u64) -> ChaCha8Rng {
 
 const DOMAIN_PERM: u64 = 1;
 const DOMAIN_STEP: u64 = 2;
-const DOMAIN_WEIGHTED: u64 = 3;
+const DOMAIN_OBS_NOISE: u64 = 3;
+const DOMAIN_WEIGHTED: u64 = 4;
 
 /// An endless sequence of seeded permutations of a pool of window indices: position `p` is
 /// item `p mod n` of permutation `p / n`, so any step's draw follows from the step alone
@@ -712,6 +733,13 @@ impl Trainer {
             match self.cfg.prediction {
                 Prediction::Epsilon => eps.extend(e),
                 Prediction::Sample => eps.extend_from_slice(a0),
+            }
+        }
+        if self.cfg.obs_noise > 0.0 {
+            let mut r = stream(self.cfg.seed, DOMAIN_OBS_NOISE, step);
+            for v in &mut cond {
+                let z: f32 = r.sample(StandardNormal);
+                *v += self.cfg.obs_noise * z;
             }
         }
         let hp = StepHyper {
