@@ -1,5 +1,6 @@
-//! Denoiser speed: one train step at batch 128 (U-Net default size and residual MLP) and DDIM
-//! chunk inference (16 steps) at batch 1 and 50.
+//! Denoiser speed: one train step at batch 128 (U-Net default size and residual MLP), the
+//! MLP's at batch 64 (the quick study's shape), and DDIM chunk inference (16 steps) at batch 1
+//! and 50.
 //!
 //! Shapes: A = 10 (proprio action), T_p = 16, cond = T_o·S = 2·30 = 60, matching
 //! notes/ml_framework.md and `benches/reference/torch_ref.py`.
@@ -94,6 +95,15 @@ fn train_step_b128(bencher: Bencher, name: &str) {
     bencher.bench_local(|| step(d.as_mut(), &bt));
 }
 
+/// The quick study's shape: MLP (hidden 256), batch 64.
+#[divan::bench(sample_count = 20, sample_size = 1)]
+fn train_step_mlp_b64(bencher: Bencher) {
+    let mut d = net("mlp").build(SHAPE, 0).expect("build");
+    let bt = batch(64);
+    step(d.as_mut(), &bt);
+    bencher.bench_local(|| step(d.as_mut(), &bt));
+}
+
 #[divan::bench(args = ["unet/1", "unet/50", "mlp/1", "mlp/50"], sample_count = 10, sample_size = 1)]
 fn ddim16_chunk(bencher: Bencher, arg: &str) {
     let (name, b) = arg.split_once('/').expect("name/batch");
@@ -134,6 +144,13 @@ fn write_json(path: &str) {
             format!("{name}_train_b128_ms"),
             median_ms(|| step(d.as_mut(), &bt), 2, iters).into(),
         );
+        if name == "mlp" {
+            // The quick study's training shape (batch 64); torch_ref.py ignores this key.
+            let bt = batch(64);
+            let ms = median_ms(|| step(d.as_mut(), &bt), 2, 100);
+            out.insert("mlp_train_b64_ms".into(), ms.into());
+            out.insert("mlp_train_b64_steps_per_s".into(), (1e3 / ms).into());
+        }
         let sched = NoiseSchedule::new(BetaSchedule::SquaredcosCapV2, K).expect("schedule");
         for b in [1usize, 50] {
             let cond = batch(b).c;

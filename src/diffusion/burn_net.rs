@@ -16,7 +16,7 @@ use burn::nn::{
 };
 use burn::prelude::*;
 use burn::store::{ModuleSnapshot, SafetensorsStore};
-use burn::tensor::activation::mish;
+use burn::tensor::activation::sigmoid;
 use burn::tensor::{Gradients, TensorData};
 
 use super::denoiser::{
@@ -66,6 +66,23 @@ pub fn infer_device() -> Device {
 pub trait Net: Module + Clone + std::fmt::Debug + Send + 'static {
     /// ε̂: `[B, T_p, A]`.
     fn forward(&self, x: Tensor<3>, k: Tensor<1>, cond: Tensor<2>) -> Tensor<3>;
+}
+
+/// Mish, `x·tanh(softplus(x))`, as `x·(2/(1 + u²) − 1)` with `u = σ(−x) = 1/(1 + eˣ)`, since
+/// `tanh(ln(1 + eˣ)) = (1 − u²)/(1 + u²)`. burn's `mish` is nine autodiff ops with three
+/// transcendentals (exp, log1p, tanh) and two masks; this is eight cheap ops around one fused
+/// sigmoid (one exp), never overflows (u ∈ [0, 1]), and agrees with it to ~2e-6·max(1, |x|)
+/// in value and 1e-5 in gradient (tested).
+/// Mish was ~30 % of the MLP train step's time.
+pub(crate) fn mish<const D: usize>(x: Tensor<D>) -> Tensor<D> {
+    let u = sigmoid(x.clone().neg());
+    let t = u
+        .square()
+        .add_scalar(1.0)
+        .recip()
+        .mul_scalar(2.0)
+        .sub_scalar(1.0);
+    x * t
 }
 
 /// SinusoidalPosEmb: `[B]` → `[B, dim]`, sin first then cos, frequencies
@@ -128,9 +145,14 @@ impl ResBlock {
     }
     /// `x: [B, i, T]`, `c: [B, cd]` → `[B, o, T]`.
     pub(crate) fn forward(&self, x: Tensor<3>, c: Tensor<2>) -> Tensor<3> {
+        self.forward_mished(x, mish(c))
+    }
+    /// [`Self::forward`] with `Mish(c)` already computed, so a network whose blocks all read
+    /// the same condition applies Mish to it once rather than once per block.
+    pub(crate) fn forward_mished(&self, x: Tensor<3>, mc: Tensor<2>) -> Tensor<3> {
         let h = self.b1.forward(x.clone());
-        let b = c.dims()[0];
-        let e: Tensor<3> = self.cond.forward(mish(c)).reshape([b, 2 * self.out, 1]);
+        let b = mc.dims()[0];
+        let e: Tensor<3> = self.cond.forward(mc).reshape([b, 2 * self.out, 1]);
         let scale = e.clone().narrow(1, 0, self.out);
         let bias = e.narrow(1, self.out, self.out);
         let h = self.b2.forward(h * scale + bias);
@@ -228,27 +250,28 @@ impl Net for Unet1d {
         let se = self
             .step2
             .forward(mish(self.step1.forward(sinusoidal(k, self.step_dim))));
-        let g = Tensor::cat(vec![se, cond], 1);
+        // Every block reads Mish(g): compute it once.
+        let g = mish(Tensor::cat(vec![se, cond], 1));
         let mut x = x.swap_dims(1, 2); // [B, A, T]
         let mut skips = Vec::with_capacity(self.down.len());
         for l in &self.down {
-            x = l.r1.forward(x, g.clone());
-            x = l.r2.forward(x, g.clone());
+            x = l.r1.forward_mished(x, g.clone());
+            x = l.r2.forward_mished(x, g.clone());
             skips.push(x.clone());
             if let Some(ds) = &l.down {
                 x = ds.forward(x);
             }
         }
         for m in &self.mid {
-            x = m.forward(x, g.clone());
+            x = m.forward_mished(x, g.clone());
         }
         for l in &self.up {
             // The pops skip the top-level skip, which the reference never consumes.
             if let Some(s) = skips.pop() {
                 x = Tensor::cat(vec![x, s], 1);
             }
-            x = l.r1.forward(x, g.clone());
-            x = l.r2.forward(x, g.clone());
+            x = l.r1.forward_mished(x, g.clone());
+            x = l.r2.forward_mished(x, g.clone());
             if let Some(us) = &l.up {
                 x = us.forward(x);
             }
@@ -273,9 +296,10 @@ struct MlpBlock {
 }
 
 impl MlpBlock {
-    fn forward(&self, h: Tensor<2>, c: Tensor<2>) -> Tensor<2> {
+    /// `h: [B, H]`, `mc = Mish(c): [B, dsed + C]` (shared by all blocks) → `[B, H]`.
+    fn forward(&self, h: Tensor<2>, mc: Tensor<2>) -> Tensor<2> {
         let y = mish(self.n1.forward(self.l1.forward(h.clone())));
-        let e = self.film.forward(mish(c));
+        let e = self.film.forward(mc);
         let scale = e.clone().narrow(1, 0, self.hidden);
         let bias = e.narrow(1, self.hidden, self.hidden);
         let y = y.clone() * scale + y + bias;
@@ -335,8 +359,9 @@ impl Net for MlpDenoiserNet {
         // observation) and every block's FiLM.
         let x = x.reshape([b, self.horizon * self.action_dim]);
         let mut h = self.inp.forward(Tensor::cat(vec![x, c.clone()], 1));
+        let mc = mish(c);
         for blk in &self.blocks {
-            h = blk.forward(h, c.clone());
+            h = blk.forward(h, mc.clone());
         }
         self.out
             .forward(mish(h))
@@ -345,22 +370,6 @@ impl Net for MlpDenoiserNet {
 }
 
 // ---------------------------------------------------------------- optimizer plumbing
-
-/// Flattened parameter values by id.
-struct Collect(HashMap<ParamId, Tensor<1>>);
-impl ModuleVisitor for Collect {
-    fn visit_float<const D: usize>(&mut self, p: &Param<Tensor<D>>) {
-        let t = p.val().inner();
-        let n = t.shape().num_elements();
-        self.0.insert(p.id, t.reshape([n]));
-    }
-}
-
-fn collect<M: Module>(m: &M) -> HashMap<ParamId, Tensor<1>> {
-    let mut c = Collect(HashMap::new());
-    m.visit(&mut c);
-    c.0
-}
 
 /// Replaces every parameter by `f(old, id)`, keeping its id and shape.
 struct Replace<F: FnMut(ParamId, Tensor<1>) -> Tensor<1>>(F);
@@ -376,87 +385,186 @@ impl<F: FnMut(ParamId, Tensor<1>) -> Tensor<1>> ModuleMapper for Replace<F> {
     }
 }
 
-/// Σ‖g‖² over all parameters, summed on the host in f64 in visit order. burn-flex's full
-/// `sum()` splits tensors above 64K elements into rayon chunks whose combination order depends
-/// on work stealing, which would make the clip factor, and so the weights, vary run to run.
+/// A tensor's values as f32 host data, keeping its shape (no copy when `t` is the only
+/// reference to its buffer).
+fn f32_data<const D: usize>(t: Tensor<D>) -> TensorData {
+    let d = t.into_data();
+    if d.dtype() == burn::tensor::DType::F32 {
+        d
+    } else {
+        d.convert::<f32>()
+    }
+}
+
+/// Every parameter's gradient moved to the host, and Σ‖g‖² summed there in f64 in visit
+/// order. burn-flex's full `sum()` splits tensors above 64K elements into rayon chunks whose
+/// combination order depends on work stealing, which would make the clip factor, and so the
+/// weights, vary run to run.
+struct TakeGrads<'a> {
+    grads: &'a mut Gradients,
+    out: HashMap<ParamId, TensorData>,
+    sq: f64,
+}
+impl ModuleVisitor for TakeGrads<'_> {
+    fn visit_float<const D: usize>(&mut self, p: &Param<Tensor<D>>) {
+        if let Some(g) = p.val().grad_remove(self.grads) {
+            let d = f32_data(g);
+            self.sq += sq_sum(&d);
+            self.out.insert(p.id, d);
+        }
+    }
+}
+
+/// Σx² in f64 (NaN for data that is not f32, which cannot happen after [`f32_data`]).
+fn sq_sum(d: &TensorData) -> f64 {
+    match d.as_slice::<f32>() {
+        Ok(v) => v.iter().map(|&x| x as f64 * x as f64).sum(),
+        Err(_) => f64::NAN,
+    }
+}
+
+/// Gradients of `model`'s parameters on the host and their global L2 norm (see [`TakeGrads`]).
+fn take_grads<M: Module>(model: &M, grads: &mut Gradients) -> (HashMap<ParamId, TensorData>, f32) {
+    let mut t = TakeGrads {
+        grads,
+        out: HashMap::new(),
+        sq: 0.0,
+    };
+    model.visit(&mut t);
+    (t.out, t.sq.sqrt() as f32)
+}
+
+/// Σ‖g‖² without taking the gradients (the classifier's API).
 struct SqNorm<'a> {
     grads: &'a Gradients,
     acc: f64,
-    failed: bool,
 }
 impl ModuleVisitor for SqNorm<'_> {
     fn visit_float<const D: usize>(&mut self, p: &Param<Tensor<D>>) {
         if let Some(g) = p.val().grad(self.grads) {
-            match g.into_data().try_to_vec::<f32>() {
-                Ok(v) => self.acc += v.iter().map(|&x| x as f64 * x as f64).sum::<f64>(),
-                Err(_) => self.failed = true,
+            self.acc += sq_sum(&f32_data(g));
+        }
+    }
+}
+
+/// Every parameter of a module as host data by id (a copy: the module keeps its tensors).
+struct CollectData(HashMap<ParamId, TensorData>);
+impl ModuleVisitor for CollectData {
+    fn visit_float<const D: usize>(&mut self, p: &Param<Tensor<D>>) {
+        self.0.insert(p.id, f32_data(p.val().inner()));
+    }
+}
+
+fn collect_data<M: Module>(m: &M) -> HashMap<ParamId, TensorData> {
+    let mut c = CollectData(HashMap::new());
+    m.visit(&mut c);
+    c.0
+}
+
+/// Replaces every parameter found in the map by that host data (same shape).
+struct PutData(HashMap<ParamId, TensorData>);
+impl ModuleMapper for PutData {
+    fn map_float<const D: usize>(&mut self, p: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        let id = p.id;
+        let data = &mut self.0;
+        p.map(|t| match data.remove(&id) {
+            Some(d) => Tensor::from_data(d, &t.device()),
+            None => t,
+        })
+    }
+}
+
+/// AdamW (PyTorch's decoupled form, gradient pre-scaled by the global clip factor) and the
+/// EMA, fused into one host pass per parameter. The tensor formulation was ~18 full-size
+/// passes (each allocating) over every parameter per step; this reads p, g, m, v, ema once.
+/// Element-wise and sequential, so the result does not depend on the thread count.
+struct FusedAdamW {
+    g: HashMap<ParamId, TensorData>,
+    m: HashMap<ParamId, TensorData>,
+    v: HashMap<ParamId, TensorData>,
+    /// EMA weights and decay, if the caller keeps an EMA.
+    ema: Option<(HashMap<ParamId, TensorData>, f32)>,
+    clip: f32,
+    b1: f32,
+    b1c: f32,
+    b2: f32,
+    b2c: f32,
+    eps: f32,
+    decay: f32,
+    lr_bc1: f32,
+    bc2_sqrt: f32,
+}
+
+impl FusedAdamW {
+    fn ema_update(&mut self, id: &ParamId, p: &[f32]) {
+        if let Some((ema, d)) = &mut self.ema
+            && let Some(e) = ema.get_mut(id)
+            && let Ok(e) = e.as_mut_slice::<f32>()
+        {
+            let (d, dc) = (*d, 1.0 - *d);
+            for (e, &p) in e.iter_mut().zip(p) {
+                *e = *e * d + p * dc;
             }
         }
     }
 }
 
-/// Decoupled AdamW (PyTorch semantics) with the gradient pre-scaled by the global clip factor.
-struct AdamW<'a> {
-    grads: &'a mut Gradients,
-    m: HashMap<ParamId, Tensor<1>>,
-    v: HashMap<ParamId, Tensor<1>>,
-    clip: f32,
-    lr: f64,
-    b1: f64,
-    b2: f64,
-    eps: f64,
-    wd: f64,
-    bc1: f64,
-    bc2_sqrt: f64,
-}
-
-impl ModuleMapper for AdamW<'_> {
+impl ModuleMapper for FusedAdamW {
     fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
         let (id, tensor, mapper) = param.consume();
-        let Some(g) = tensor.grad_remove(self.grads) else {
+        let Some(mut gd) = self.g.remove(&id) else {
+            // No gradient: the weights stay, the EMA still moves towards them.
+            if self.ema.is_some() {
+                let pd = f32_data(tensor.clone().inner());
+                if let Ok(p) = pd.as_slice::<f32>() {
+                    self.ema_update(&id, p);
+                }
+            }
             return Param::from_mapped_value(id, tensor, mapper);
         };
-        let p = tensor.inner();
-        let shape = p.shape();
-        let n = shape.num_elements();
-        let mut g = g.reshape([n]);
-        if self.clip < 1.0 {
-            g = g.mul_scalar(self.clip);
-        }
-        let (Some(m), Some(v)) = (self.m.remove(&id), self.v.remove(&id)) else {
+        let inner = tensor.inner();
+        let dev = inner.device();
+        let mut pd = f32_data(inner);
+        let (Some(mut md), Some(mut vd)) = (self.m.remove(&id), self.v.remove(&id)) else {
             // Moments are clones of the model, so every parameter has them.
             unreachable!("AdamW moments missing for a parameter");
         };
-        let m = m.mul_scalar(self.b1) + g.clone().mul_scalar(1.0 - self.b1);
-        let v = v.mul_scalar(self.b2) + g.square().mul_scalar(1.0 - self.b2);
-        let denom = v
-            .clone()
-            .sqrt()
-            .div_scalar(self.bc2_sqrt)
-            .add_scalar(self.eps);
-        let p = p.reshape([n]).mul_scalar(1.0 - self.lr * self.wd)
-            - (m.clone() / denom).mul_scalar(self.lr / self.bc1);
-        self.m.insert(id, m);
-        self.v.insert(id, v);
-        let p = Tensor::from_inner(p.reshape(shape)).require_grad();
+        let (Ok(p), Ok(g), Ok(m), Ok(v)) = (
+            pd.as_mut_slice::<f32>(),
+            gd.as_mut_slice::<f32>(),
+            md.as_mut_slice::<f32>(),
+            vd.as_mut_slice::<f32>(),
+        ) else {
+            unreachable!("f32_data always yields f32");
+        };
+        assert!(
+            p.len() == g.len() && p.len() == m.len() && p.len() == v.len(),
+            "parameter, gradient and moments differ in size"
+        );
+        let c = &*self;
+        for i in 0..p.len() {
+            let gi = if c.clip < 1.0 { g[i] * c.clip } else { g[i] };
+            let mi = m[i] * c.b1 + gi * c.b1c;
+            let vi = v[i] * c.b2 + gi * gi * c.b2c;
+            let denom = vi.sqrt() / c.bc2_sqrt + c.eps;
+            p[i] = p[i] * c.decay - (mi / denom) * c.lr_bc1;
+            m[i] = mi;
+            v[i] = vi;
+        }
+        self.ema_update(&id, pd.as_slice::<f32>().unwrap_or(&[]));
+        self.m.insert(id, md);
+        self.v.insert(id, vd);
+        let p = Tensor::from_inner(Tensor::from_data(pd, &dev)).require_grad();
         Param::from_mapped_value(id, p, mapper)
     }
 }
 
-/// Global L2 norm of the gradients of `model`'s parameters (NaN if one cannot be read), summed
-/// on the host in a fixed order (see [`SqNorm`]).
+/// Global L2 norm of the gradients of `model`'s parameters, summed on the host in a fixed
+/// order (see [`TakeGrads`]); NaN if one is not finite.
 pub(crate) fn grad_norm<M: Module>(model: &M, grads: &Gradients) -> f32 {
-    let mut sq = SqNorm {
-        grads,
-        acc: 0.0,
-        failed: false,
-    };
+    let mut sq = SqNorm { grads, acc: 0.0 };
     model.visit(&mut sq);
-    if sq.failed {
-        f32::NAN
-    } else {
-        sq.acc.sqrt() as f32
-    }
+    sq.acc.sqrt() as f32
 }
 
 /// One AdamW update (optimizer step `step`, 1-based) of `model` from `grads`, clipped to
@@ -471,31 +579,53 @@ pub(crate) fn adamw_apply<M: Module>(
     grad_norm: f32,
     hp: &StepHyper,
 ) -> M {
+    let (g, _) = take_grads(&model, grads);
+    fused_step(model, g, adam_m, adam_v, None, step, grad_norm, hp)
+}
+
+/// [`adamw_apply`] on gradients already on the host, plus the EMA update when `ema` is given.
+#[allow(clippy::too_many_arguments)]
+fn fused_step<M: Module>(
+    model: M,
+    g: HashMap<ParamId, TensorData>,
+    adam_m: &mut M,
+    adam_v: &mut M,
+    ema: Option<(&mut M, f32)>,
+    step: u64,
+    grad_norm: f32,
+    hp: &StepHyper,
+) -> M {
     // torch.nn.utils.clip_grad_norm_: scale by max/(norm + 1e-6) when that is < 1.
     let clip = hp
         .clip_norm
         .map(|c| (c / (grad_norm + 1e-6)).min(1.0))
         .unwrap_or(1.0);
     let t = step as i32;
-    let mut opt = AdamW {
-        grads,
-        m: collect(adam_m),
-        v: collect(adam_v),
+    let (ema, decay) = match ema {
+        Some((e, d)) => (Some(e), d),
+        None => (None, 1.0),
+    };
+    let mut opt = FusedAdamW {
+        g,
+        m: collect_data(adam_m),
+        v: collect_data(adam_v),
+        ema: ema.as_ref().map(|e| (collect_data(&**e), decay)),
         clip,
-        lr: hp.lr,
-        b1: hp.betas.0,
-        b2: hp.betas.1,
-        eps: hp.eps,
-        wd: hp.weight_decay,
-        bc1: 1.0 - hp.betas.0.powi(t),
-        bc2_sqrt: (1.0 - hp.betas.1.powi(t)).sqrt(),
+        b1: hp.betas.0 as f32,
+        b1c: (1.0 - hp.betas.0) as f32,
+        b2: hp.betas.1 as f32,
+        b2c: (1.0 - hp.betas.1) as f32,
+        eps: hp.eps as f32,
+        decay: (1.0 - hp.lr * hp.weight_decay) as f32,
+        lr_bc1: (hp.lr / (1.0 - hp.betas.0.powi(t))) as f32,
+        bc2_sqrt: (1.0 - hp.betas.1.powi(t)).sqrt() as f32,
     };
     let model = model.map(&mut opt);
-    let (mut new_m, mut new_v) = (opt.m, opt.v);
-    *adam_m = std::mem::replace(adam_m, model.valid())
-        .map(&mut Replace(|id, old| new_m.remove(&id).unwrap_or(old)));
-    *adam_v = std::mem::replace(adam_v, model.valid())
-        .map(&mut Replace(|id, old| new_v.remove(&id).unwrap_or(old)));
+    *adam_m = std::mem::replace(adam_m, model.valid()).map(&mut PutData(opt.m));
+    *adam_v = std::mem::replace(adam_v, model.valid()).map(&mut PutData(opt.v));
+    if let (Some(e), Some((data, _))) = (ema, opt.ema) {
+        *e = std::mem::replace(e, model.valid()).map(&mut PutData(data));
+    }
     model
 }
 
@@ -740,7 +870,7 @@ impl<N: Net> Denoiser for BurnDenoiser<N> {
             });
         }
         let mut grads = loss.backward();
-        let grad_norm = grad_norm(&model, &grads);
+        let (g, grad_norm) = take_grads(&model, &mut grads);
         if !grad_norm.is_finite() {
             self.model = Some(model);
             return Err(DiffusionError::NonFinite {
@@ -749,24 +879,16 @@ impl<N: Net> Denoiser for BurnDenoiser<N> {
                 value: grad_norm,
             });
         }
-        let model = adamw_apply(
+        let model = fused_step(
             model,
-            &mut grads,
+            g,
             &mut self.adam_m,
             &mut self.adam_v,
+            Some((&mut self.ema, hp.ema_decay)),
             step,
             grad_norm,
             hp,
         );
-        let params = collect(&model);
-        let d = hp.ema_decay;
-        self.ema =
-            std::mem::replace(&mut self.ema, model.valid()).map(&mut Replace(|id, e| match params
-                .get(&id)
-            {
-                Some(p) => e.mul_scalar(d) + p.clone().mul_scalar(1.0 - d),
-                None => e,
-            }));
         self.model = Some(model);
         self.adam_t = step;
         Ok(StepStats {
@@ -815,5 +937,56 @@ impl<N: Net> Denoiser for BurnDenoiser<N> {
 
     fn adam_step(&self) -> u64 {
         self.adam_t
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Values and gradients of [`mish`] against burn's `x·tanh(softplus(x))`, over the range a
+    /// pre-activation reaches and the saturated tails.
+    #[test]
+    fn fast_mish_matches_burns_mish() {
+        let d = train_device();
+        let xs: Vec<f32> = (-400..=400)
+            .map(|i| i as f32 * 0.025)
+            .chain([-90.0, -30.0, -17.0, 17.0, 30.0, 90.0, 1e4])
+            .collect();
+        let n = xs.len();
+        let run = |f: &dyn Fn(Tensor<1>) -> Tensor<1>| {
+            let x = tensor(&xs, [n], &d).require_grad();
+            let y = f(x.clone());
+            let yv = y
+                .clone()
+                .inner()
+                .into_data()
+                .try_to_vec::<f32>()
+                .expect("f32");
+            let g = y.sum().backward();
+            let gv = x.grad(&g).expect("grad").into_data().try_to_vec::<f32>();
+            (yv, gv.expect("f32"))
+        };
+        let (y_fast, g_fast) = run(&|x| mish(x));
+        let (y_ref, g_ref) = run(&|x| burn::tensor::activation::mish(x));
+        for i in 0..n {
+            let x = xs[i];
+            // |y| ≤ |x| and both forms round near x ≈ 0 differently: an absolute bound
+            // scaled by |x|, plus a floor for the cancellation in `2/(1 + u²) − 1`.
+            let tol = 2e-6 * x.abs().max(1.0);
+            assert!(
+                (y_fast[i] - y_ref[i]).abs() <= tol,
+                "mish({x}) = {} vs {}",
+                y_fast[i],
+                y_ref[i]
+            );
+            assert!(
+                (g_fast[i] - g_ref[i]).abs() <= 1e-5,
+                "mish'({x}) = {} vs {}",
+                g_fast[i],
+                g_ref[i]
+            );
+            assert!(y_fast[i].is_finite() && g_fast[i].is_finite());
+        }
     }
 }
