@@ -418,7 +418,20 @@ impl ModuleVisitor for TakeGrads<'_> {
 /// Σx² in f64 (NaN for data that is not f32, which cannot happen after [`f32_data`]).
 fn sq_sum(d: &TensorData) -> f64 {
     match d.as_slice::<f32>() {
-        Ok(v) => v.iter().map(|&x| x as f64 * x as f64).sum(),
+        Ok(v) => {
+            // Eight fixed partial sums: vectorizes (a single f64 accumulator is one serial
+            // add chain, ~1 ms per step at 0.7 M parameters) and stays order-deterministic.
+            let mut acc = [0f64; 8];
+            let chunks = v.chunks_exact(8);
+            let rest = chunks.remainder();
+            for c in chunks {
+                for (a, &x) in acc.iter_mut().zip(c) {
+                    *a += x as f64 * x as f64;
+                }
+            }
+            let tail: f64 = rest.iter().map(|&x| x as f64 * x as f64).sum();
+            acc.iter().sum::<f64>() + tail
+        }
         Err(_) => f64::NAN,
     }
 }
@@ -447,18 +460,28 @@ impl ModuleVisitor for SqNorm<'_> {
     }
 }
 
-/// Every parameter of a module as host data by id (a copy: the module keeps its tensors).
-struct CollectData(HashMap<ParamId, TensorData>);
-impl ModuleVisitor for CollectData {
-    fn visit_float<const D: usize>(&mut self, p: &Param<Tensor<D>>) {
-        self.0.insert(p.id, f32_data(p.val().inner()));
+/// Moves every parameter of a module to host data by id, leaving empty placeholders that
+/// [`PutData`] fills again: when the module holds the only reference, nothing is copied.
+struct TakeData(HashMap<ParamId, TensorData>);
+impl ModuleMapper for TakeData {
+    fn map_float<const D: usize>(&mut self, p: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        let id = p.id;
+        let data = &mut self.0;
+        p.map(|t| {
+            let dev = t.device();
+            data.insert(id, f32_data(t));
+            Tensor::zeros([0; D], &dev)
+        })
     }
 }
 
-fn collect_data<M: Module>(m: &M) -> HashMap<ParamId, TensorData> {
-    let mut c = CollectData(HashMap::new());
-    m.visit(&mut c);
-    c.0
+/// [`TakeData`] on `m` in place; `placeholder` (dropped before returning) only lets `m` be
+/// moved out, so it should not share the buffers being taken.
+fn take_data<M: Module>(m: &mut M, placeholder: M) -> HashMap<ParamId, TensorData> {
+    let old = std::mem::replace(m, placeholder);
+    let mut t = TakeData(HashMap::new());
+    *m = old.map(&mut t);
+    t.0
 }
 
 /// Replaces every parameter found in the map by that host data (same shape).
@@ -541,17 +564,38 @@ impl ModuleMapper for FusedAdamW {
             p.len() == g.len() && p.len() == m.len() && p.len() == v.len(),
             "parameter, gradient and moments differ in size"
         );
-        let c = &*self;
-        for i in 0..p.len() {
-            let gi = if c.clip < 1.0 { g[i] * c.clip } else { g[i] };
-            let mi = m[i] * c.b1 + gi * c.b1c;
-            let vi = v[i] * c.b2 + gi * gi * c.b2c;
-            let denom = vi.sqrt() / c.bc2_sqrt + c.eps;
-            p[i] = p[i] * c.decay - (mi / denom) * c.lr_bc1;
-            m[i] = mi;
-            v[i] = vi;
+        // Multiplying by 1.0 is exact, so an unclipped step is unchanged.
+        let clip = if self.clip < 1.0 { self.clip } else { 1.0 };
+        let (b1, b1c, b2, b2c) = (self.b1, self.b1c, self.b2, self.b2c);
+        let (eps, decay, lr_bc1, bc2_sqrt) = (self.eps, self.decay, self.lr_bc1, self.bc2_sqrt);
+        let upd = |p: &mut f32, g: f32, m: &mut f32, v: &mut f32| {
+            let g = g * clip;
+            *m = *m * b1 + g * b1c;
+            *v = *v * b2 + g * g * b2c;
+            let denom = v.sqrt() / bc2_sqrt + eps;
+            *p = *p * decay - (*m / denom) * lr_bc1;
+        };
+        let ema = self.ema.as_mut().and_then(|(e, d)| {
+            let d = *d;
+            e.get_mut(&id)
+                .and_then(|e| e.as_mut_slice::<f32>().ok())
+                .filter(|e| e.len() == p.len())
+                .map(|e| (e, d))
+        });
+        match ema {
+            Some((e, d)) => {
+                let dc = 1.0 - d;
+                for ((((p, &g), m), v), e) in p.iter_mut().zip(&*g).zip(m).zip(v).zip(e) {
+                    upd(p, g, m, v);
+                    *e = *e * d + *p * dc;
+                }
+            }
+            None => {
+                for (((p, &g), m), v) in p.iter_mut().zip(&*g).zip(m).zip(v) {
+                    upd(p, g, m, v);
+                }
+            }
         }
-        self.ema_update(&id, pd.as_slice::<f32>().unwrap_or(&[]));
         self.m.insert(id, md);
         self.v.insert(id, vd);
         let p = Tensor::from_inner(Tensor::from_data(pd, &dev)).require_grad();
@@ -601,15 +645,22 @@ fn fused_step<M: Module>(
         .map(|c| (c / (grad_norm + 1e-6)).min(1.0))
         .unwrap_or(1.0);
     let t = step as i32;
-    let (ema, decay) = match ema {
-        Some((e, d)) => (Some(e), d),
-        None => (None, 1.0),
+    // The placeholder shares the model's buffers only until `take_data` returns, so the
+    // moments and the model's own parameters are then each held once and move without copies.
+    let m = take_data(adam_m, model.valid());
+    let v = take_data(adam_v, model.valid());
+    let (ema, ema_data) = match ema {
+        Some((e, d)) => {
+            let data = take_data(e, model.valid());
+            (Some(e), Some((data, d)))
+        }
+        None => (None, None),
     };
     let mut opt = FusedAdamW {
         g,
-        m: collect_data(adam_m),
-        v: collect_data(adam_v),
-        ema: ema.as_ref().map(|e| (collect_data(&**e), decay)),
+        m,
+        v,
+        ema: ema_data,
         clip,
         b1: hp.betas.0 as f32,
         b1c: (1.0 - hp.betas.0) as f32,
