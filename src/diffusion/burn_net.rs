@@ -100,6 +100,73 @@ pub(crate) fn sinusoidal(k: Tensor<1>, dim: usize) -> Tensor<2> {
 
 // ---------------------------------------------------------------- U-Net
 
+/// `conv.forward(x)` as one batched im2col matmul: `x: [B, Cin, T]` → `[B, Cout, T_out]`.
+///
+/// burn-flex runs a conv as one small GEMM per sample (`[Cout, Cin·k] × [Cin·k, T]`, with
+/// T = 16…4 here), and its weight gradient as another conv of the same shape, which keeps the
+/// GEMM kernel far from its peak; that was ~60 % of a U-Net train step. Here the whole batch
+/// is one `[B·T_out, k·Cin] × [k·Cin, Cout]` product (and its two transposes in backward),
+/// on the module's own weight, so checkpoints are unchanged. Falls back to `conv.forward`
+/// for what the U-Net never uses (dilation, groups, non-explicit padding).
+pub(crate) fn conv1d_mm(conv: &Conv1d, x: Tensor<3>) -> Tensor<3> {
+    let (pl, pr) = match conv.padding {
+        PaddingConfig1d::Explicit(l, r) => (l, r),
+        PaddingConfig1d::Valid => (0, 0),
+        _ => return conv.forward(x),
+    };
+    if conv.dilation != 1 || conv.groups != 1 {
+        return conv.forward(x);
+    }
+    let [b, cin, t] = x.dims();
+    let (k, stride) = (conv.kernel_size, conv.stride);
+    let w = conv.weight.val(); // [Cout, Cin, k]
+    let cout = w.dims()[0];
+    if t + pl + pr < k {
+        return conv.forward(x);
+    }
+    let t_out = (t + pl + pr - k) / stride + 1;
+    let dev = x.device();
+    let mut xt = x.swap_dims(1, 2); // [B, T, Cin]
+    if pl + pr > 0 {
+        let mut parts = Vec::with_capacity(3);
+        if pl > 0 {
+            parts.push(Tensor::zeros([b, pl, cin], &dev));
+        }
+        parts.push(xt);
+        if pr > 0 {
+            parts.push(Tensor::zeros([b, pr, cin], &dev));
+        }
+        xt = Tensor::cat(parts, 1);
+    }
+    // Column j·Cin + c of row (b, i) is x_pad[b, i·stride + j, c].
+    let span = stride * (t_out - 1) + 1;
+    let col = if k == 1 && stride == 1 {
+        xt
+    } else {
+        let taps: Vec<Tensor<3>> = (0..k)
+            .map(|j| {
+                if stride == 1 {
+                    xt.clone().slice(s![.., j..j + span, ..])
+                } else {
+                    xt.clone().slice(s![.., j..j + span; stride as isize, ..])
+                }
+            })
+            .collect();
+        if k == 1 {
+            taps.into_iter().next().expect("one tap")
+        } else {
+            Tensor::cat(taps, 2)
+        }
+    };
+    let col: Tensor<2> = col.reshape([b * t_out, k * cin]);
+    let wm: Tensor<2> = w.permute([2, 1, 0]).reshape([k * cin, cout]);
+    let mut y = col.matmul(wm);
+    if let Some(bias) = &conv.bias {
+        y = y + bias.val().unsqueeze_dim::<2>(0);
+    }
+    y.reshape([b, t_out, cout]).swap_dims(1, 2)
+}
+
 /// Conv1d → GroupNorm(8) → Mish, "same" padding.
 #[derive(Module, Debug)]
 struct ConvBlock {
@@ -118,7 +185,7 @@ impl ConvBlock {
     }
     /// `[B, i, T]` → `[B, o, T]`.
     fn forward(&self, x: Tensor<3>) -> Tensor<3> {
-        mish(self.gn.forward(self.conv.forward(x)))
+        mish(self.gn.forward(conv1d_mm(&self.conv, x)))
     }
 }
 
@@ -157,7 +224,7 @@ impl ResBlock {
         let bias = e.narrow(1, self.out, self.out);
         let h = self.b2.forward(h * scale + bias);
         match &self.res {
-            Some(r) => h + r.forward(x),
+            Some(r) => h + conv1d_mm(r, x),
             None => h + x,
         }
     }
@@ -259,7 +326,7 @@ impl Net for Unet1d {
             x = l.r2.forward_mished(x, g.clone());
             skips.push(x.clone());
             if let Some(ds) = &l.down {
-                x = ds.forward(x);
+                x = conv1d_mm(ds, x);
             }
         }
         for m in &self.mid {
@@ -276,9 +343,7 @@ impl Net for Unet1d {
                 x = us.forward(x);
             }
         }
-        self.final_conv
-            .forward(self.final_block.forward(x))
-            .swap_dims(1, 2)
+        conv1d_mm(&self.final_conv, self.final_block.forward(x)).swap_dims(1, 2)
     }
 }
 
@@ -994,6 +1059,79 @@ impl<N: Net> Denoiser for BurnDenoiser<N> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// [`conv1d_mm`] against burn's conv for every conv shape the U-Net has: output, input
+    /// gradient and weight/bias gradients.
+    #[test]
+    fn matmul_conv_matches_burns_conv() {
+        let d = train_device();
+        let cases = [
+            (6usize, 16usize, 5usize, 1usize, 2usize), // ConvBlock k5 "same"
+            (16, 16, 3, 2, 1),                         // stride-2 downsample
+            (6, 16, 1, 1, 0),                          // 1×1 residual / final conv
+        ];
+        for (ci, co, k, st, pad) in cases {
+            let conv = with_seeded_init(7, |dv| {
+                init_now(
+                    Conv1dConfig::new(ci, co, k)
+                        .with_stride(st)
+                        .with_padding(PaddingConfig1d::Explicit(pad, pad))
+                        .init(dv),
+                )
+            });
+            let (b, t) = (3usize, 8usize);
+            let xs: Vec<f32> = (0..b * ci * t).map(|i| ((i as f32) * 0.37).sin()).collect();
+            let run = |mm: bool| {
+                let x = tensor(&xs, [b, ci, t], &d).require_grad();
+                let y = if mm {
+                    conv1d_mm(&conv, x.clone())
+                } else {
+                    conv.forward(x.clone())
+                };
+                let dims = y.dims();
+                // A non-uniform upstream gradient, so every output position is weighted.
+                let n = dims.iter().product::<usize>();
+                let wts: Vec<f32> = (0..n).map(|i| ((i as f32) * 0.91).cos()).collect();
+                let loss = (y.clone() * tensor(&wts, dims, &d)).sum();
+                let g = loss.backward();
+                let v = |t: Tensor<3>| t.inner().into_data().try_to_vec::<f32>().expect("f32");
+                let gx = x.grad(&g).expect("dx").into_data().try_to_vec::<f32>();
+                let gw = conv.weight.val().grad(&g).expect("dw").into_data();
+                let gb = conv
+                    .bias
+                    .as_ref()
+                    .expect("bias")
+                    .val()
+                    .grad(&g)
+                    .expect("db");
+                (
+                    dims,
+                    v(y),
+                    gx.expect("f32"),
+                    gw.try_to_vec::<f32>().expect("f32"),
+                    gb.into_data().try_to_vec::<f32>().expect("f32"),
+                )
+            };
+            let (a, bref) = (run(true), run(false));
+            assert_eq!(
+                a.0, bref.0,
+                "output shape, case {ci}->{co} k{k} s{st} p{pad}"
+            );
+            let close = |x: &[f32], y: &[f32], what: &str| {
+                assert_eq!(x.len(), y.len(), "{what} length");
+                for (i, (p, q)) in x.iter().zip(y).enumerate() {
+                    assert!(
+                        (p - q).abs() <= 1e-4 * (1.0 + q.abs()),
+                        "{what}[{i}] {p} vs {q}, case {ci}->{co} k{k} s{st} p{pad}"
+                    );
+                }
+            };
+            close(&a.1, &bref.1, "y");
+            close(&a.2, &bref.2, "dx");
+            close(&a.3, &bref.3, "dw");
+            close(&a.4, &bref.4, "db");
+        }
+    }
 
     /// Values and gradients of [`mish`] against burn's `x·tanh(softplus(x))`, over the range a
     /// pre-activation reaches and the saturated tails.
