@@ -115,19 +115,46 @@ fn ddim16_chunk(bencher: Bencher, arg: &str) {
     bencher.bench_local(|| infer(d.as_ref(), &sched, &cond, b));
 }
 
-fn median_ms(mut f: impl FnMut(), warm: usize, iters: usize) -> f64 {
+/// Process CPU time in ms. On a shared machine wall time also counts the time other jobs hold
+/// the core; CPU time does not (cache and memory contention still show), so it is the steadier
+/// of the two when the load is high. All threads count, so it is only comparable at 1 thread.
+fn cpu_ms() -> f64 {
+    #[cfg(unix)]
+    {
+        let mut ts = libc::timespec {
+            tv_sec: 0,
+            tv_nsec: 0,
+        };
+        // SAFETY: clock_gettime writes into the timespec we own.
+        let rc = unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
+        if rc == 0 {
+            return ts.tv_sec as f64 * 1e3 + ts.tv_nsec as f64 * 1e-6;
+        }
+    }
+    f64::NAN
+}
+
+/// Medians of (wall, CPU) ms per call of `f` after `warm` untimed calls.
+fn median_ms(mut f: impl FnMut(), warm: usize, iters: usize) -> (f64, f64) {
     for _ in 0..warm {
         f();
     }
-    let mut t: Vec<f64> = (0..iters)
+    let (mut wall, mut cpu): (Vec<f64>, Vec<f64>) = (0..iters)
         .map(|_| {
-            let s = std::time::Instant::now();
+            let (s, c) = (std::time::Instant::now(), cpu_ms());
             f();
-            s.elapsed().as_secs_f64() * 1e3
+            (s.elapsed().as_secs_f64() * 1e3, cpu_ms() - c)
         })
-        .collect();
-    t.sort_by(f64::total_cmp);
-    t[t.len() / 2]
+        .unzip();
+    wall.sort_by(f64::total_cmp);
+    cpu.sort_by(f64::total_cmp);
+    (wall[wall.len() / 2], cpu[cpu.len() / 2])
+}
+
+/// Inserts `{key}_ms` (wall) and `{key}_cpu_ms` (CPU) medians.
+fn put(out: &mut serde_json::Map<String, serde_json::Value>, key: &str, (wall, cpu): (f64, f64)) {
+    out.insert(format!("{key}_ms"), wall.into());
+    out.insert(format!("{key}_cpu_ms"), cpu.into());
 }
 
 /// Median-of-N figures in the format `torch_ref.py --rust-json` reads.
@@ -140,22 +167,23 @@ fn write_json(path: &str) {
         out.insert(format!("{name}_params"), d.num_params().into());
         let bt = batch(128);
         let iters = if name == "unet" { 10 } else { 50 };
-        out.insert(
-            format!("{name}_train_b128_ms"),
-            median_ms(|| step(d.as_mut(), &bt), 2, iters).into(),
+        put(
+            &mut out,
+            &format!("{name}_train_b128"),
+            median_ms(|| step(d.as_mut(), &bt), 2, iters),
         );
         if name == "mlp" {
             // The quick study's training shape (batch 64); torch_ref.py ignores this key.
             let bt = batch(64);
             let ms = median_ms(|| step(d.as_mut(), &bt), 2, 100);
-            out.insert("mlp_train_b64_ms".into(), ms.into());
-            out.insert("mlp_train_b64_steps_per_s".into(), (1e3 / ms).into());
+            put(&mut out, "mlp_train_b64", ms);
+            out.insert("mlp_train_b64_steps_per_s".into(), (1e3 / ms.0).into());
         }
         let sched = NoiseSchedule::new(BetaSchedule::SquaredcosCapV2, K).expect("schedule");
         for b in [1usize, 50] {
             let cond = batch(b).c;
             let ms = median_ms(|| drop(infer(d.as_ref(), &sched, &cond, b)), 2, 10);
-            out.insert(format!("{name}_ddim16_b{b}_ms"), ms.into());
+            put(&mut out, &format!("{name}_ddim16_b{b}"), ms);
         }
     }
     let json = serde_json::to_string_pretty(&out).expect("json");

@@ -7,6 +7,7 @@ cond = 60; U-Net down_dims [64, 128, 256], kernel 5, step-embedding 128; residua
 times with the same protocol as `benches/diffusion.rs` in JSON mode:
 - train step at batch 128: forward, weighted ε-MSE, backward, global grad-norm clip 5, AdamW
   (1e-4, (0.95, 0.999), wd 1e-6), EMA update; median of 10 (U-Net) / 50 (MLP) after 2 warm-ups;
+  and the MLP's at batch 64 (the quick study's shape): median of 100 after 2 warm-ups;
 - DDIM chunk inference (16 steps, eta 0) at batch 1 and 50: median of 10 after 2 warm-ups.
 
 Usage (not part of the test suite; needs `pip install torch` from PyPI):
@@ -145,14 +146,20 @@ def batch(b, m, s):
 
 
 def median_ms(f, warm, iters):
+    """Medians of (wall, process CPU) ms per call, as benches/diffusion.rs measures them."""
     for _ in range(warm):
         f()
-    ts = []
+    ts, cs = [], []
     for _ in range(iters):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         f()
         ts.append((time.perf_counter() - t) * 1e3)
-    return statistics.median(ts)
+        cs.append((time.process_time() - c) * 1e3)
+    return statistics.median(ts), statistics.median(cs)
+
+
+def put(out, key, ms):
+    out[f"{key}_ms"], out[f"{key}_cpu_ms"] = ms
 
 
 def cosine_alpha_bar():
@@ -178,25 +185,31 @@ def main():
         out[f"{name}_params"] = sum(p.numel() for p in net.parameters())
         ema = [p.detach().clone() for p in net.parameters()]
         opt = torch.optim.AdamW(net.parameters(), lr=1e-4, betas=(0.95, 0.999), eps=1e-8, weight_decay=1e-6)
-        b = 128
-        x = batch(b, T * A, 0.0).reshape(b, T, A)
-        e = batch(b, T * A, 1.0).reshape(b, T, A)
-        c = batch(b, COND, 2.0).reshape(b, COND)
-        k = torch.arange(b) % K
-        w = torch.ones(b) / b
 
-        def step():
-            opt.zero_grad(set_to_none=True)
-            mse = ((net(x, k, c) - e) ** 2).reshape(b, -1).mean(1)
-            (mse * w).sum().backward()
-            torch.nn.utils.clip_grad_norm_(net.parameters(), 5.0)
-            opt.step()
-            with torch.no_grad():
-                for q, p in zip(ema, net.parameters()):
-                    q.mul_(0.99).add_(p, alpha=0.01)
+        def make_step(b):
+            x = batch(b, T * A, 0.0).reshape(b, T, A)
+            e = batch(b, T * A, 1.0).reshape(b, T, A)
+            c = batch(b, COND, 2.0).reshape(b, COND)
+            k = torch.arange(b) % K
+            w = torch.ones(b) / b
+
+            def step():
+                opt.zero_grad(set_to_none=True)
+                mse = ((net(x, k, c) - e) ** 2).reshape(b, -1).mean(1)
+                (mse * w).sum().backward()
+                torch.nn.utils.clip_grad_norm_(net.parameters(), 5.0)
+                opt.step()
+                with torch.no_grad():
+                    for q, p in zip(ema, net.parameters()):
+                        q.mul_(0.99).add_(p, alpha=0.01)
+
+            return step
 
         iters = 10 if name == "unet" else 50
-        out[f"{name}_train_b128_ms"] = median_ms(step, 2, iters)
+        put(out, f"{name}_train_b128", median_ms(make_step(128), 2, iters))
+        if name == "mlp":
+            # The quick study's training shape.
+            put(out, "mlp_train_b64", median_ms(make_step(64), 2, 100))
 
         def infer(bb):
             cond = batch(bb, COND, 2.0).reshape(bb, COND)
@@ -212,7 +225,7 @@ def main():
             return xx
 
         for bb in (1, 50):
-            out[f"{name}_ddim16_b{bb}_ms"] = median_ms(lambda: infer(bb), 2, 10)
+            put(out, f"{name}_ddim16_b{bb}", median_ms(lambda: infer(bb), 2, 10))
     if args.rust_json:
         with open(args.rust_json) as f:
             rust = json.load(f)

@@ -100,6 +100,9 @@ pub(crate) fn sinusoidal(k: Tensor<1>, dim: usize) -> Tensor<2> {
 
 // ---------------------------------------------------------------- U-Net
 
+/// Smallest batch [`conv1d_mm`] handles itself.
+const CONV_MM_MIN_BATCH: usize = 8;
+
 /// `conv.forward(x)` as one batched im2col matmul: `x: [B, Cin, T]` → `[B, Cout, T_out]`.
 ///
 /// burn-flex runs a conv as one small GEMM per sample (`[Cout, Cin·k] × [Cin·k, T]`, with
@@ -107,8 +110,13 @@ pub(crate) fn sinusoidal(k: Tensor<1>, dim: usize) -> Tensor<2> {
 /// GEMM kernel far from its peak; that was ~60 % of a U-Net train step. Here the whole batch
 /// is one `[B·T_out, k·Cin] × [k·Cin, Cout]` product (and its two transposes in backward),
 /// on the module's own weight, so checkpoints are unchanged. Falls back to `conv.forward`
-/// for what the U-Net never uses (dilation, groups, non-explicit padding).
+/// for what the U-Net never uses (dilation, groups, non-explicit padding), and below
+/// [`CONV_MM_MIN_BATCH`] samples, where burn's GEMM is as wide and the weight relayout here
+/// (a strided copy per call) would dominate: it made a batch-1 DDIM chunk 3× slower.
 pub(crate) fn conv1d_mm(conv: &Conv1d, x: Tensor<3>) -> Tensor<3> {
+    if x.dims()[0] < CONV_MM_MIN_BATCH {
+        return conv.forward(x);
+    }
     let (pl, pr) = match conv.padding {
         PaddingConfig1d::Explicit(l, r) => (l, r),
         PaddingConfig1d::Valid => (0, 0),
@@ -1079,7 +1087,7 @@ mod tests {
                         .init(dv),
                 )
             });
-            let (b, t) = (3usize, 8usize);
+            let (b, t) = (CONV_MM_MIN_BATCH + 1, 8usize);
             let xs: Vec<f32> = (0..b * ci * t).map(|i| ((i as f32) * 0.37).sin()).collect();
             let run = |mm: bool| {
                 let x = tensor(&xs, [b, ci, t], &d).require_grad();
