@@ -16,7 +16,7 @@ use burn::nn::{
 };
 use burn::prelude::*;
 use burn::store::{ModuleSnapshot, SafetensorsStore};
-use burn::tensor::activation::mish;
+use burn::tensor::activation::sigmoid;
 use burn::tensor::{Gradients, TensorData};
 
 use super::denoiser::{
@@ -68,6 +68,23 @@ pub trait Net: Module + Clone + std::fmt::Debug + Send + 'static {
     fn forward(&self, x: Tensor<3>, k: Tensor<1>, cond: Tensor<2>) -> Tensor<3>;
 }
 
+/// Mish, `x·tanh(softplus(x))`, as `x·(2/(1 + u²) − 1)` with `u = σ(−x) = 1/(1 + eˣ)`, since
+/// `tanh(ln(1 + eˣ)) = (1 − u²)/(1 + u²)`. burn's `mish` is nine autodiff ops with three
+/// transcendentals (exp, log1p, tanh) and two masks; this is eight cheap ops around one fused
+/// sigmoid (one exp), never overflows (u ∈ [0, 1]), and agrees with it to ~2e-6·max(1, |x|)
+/// in value and 1e-5 in gradient (tested).
+/// Mish was ~30 % of the MLP train step's time.
+pub(crate) fn mish<const D: usize>(x: Tensor<D>) -> Tensor<D> {
+    let u = sigmoid(x.clone().neg());
+    let t = u
+        .square()
+        .add_scalar(1.0)
+        .recip()
+        .mul_scalar(2.0)
+        .sub_scalar(1.0);
+    x * t
+}
+
 /// SinusoidalPosEmb: `[B]` → `[B, dim]`, sin first then cos, frequencies
 /// `exp(−i·ln(10000)/(half−1))`, on the raw integer step.
 pub(crate) fn sinusoidal(k: Tensor<1>, dim: usize) -> Tensor<2> {
@@ -82,6 +99,81 @@ pub(crate) fn sinusoidal(k: Tensor<1>, dim: usize) -> Tensor<2> {
 }
 
 // ---------------------------------------------------------------- U-Net
+
+/// Smallest batch [`conv1d_mm`] handles itself.
+const CONV_MM_MIN_BATCH: usize = 8;
+
+/// `conv.forward(x)` as one batched im2col matmul: `x: [B, Cin, T]` → `[B, Cout, T_out]`.
+///
+/// burn-flex runs a conv as one small GEMM per sample (`[Cout, Cin·k] × [Cin·k, T]`, with
+/// T = 16…4 here), and its weight gradient as another conv of the same shape, which keeps the
+/// GEMM kernel far from its peak; that was ~60 % of a U-Net train step. Here the whole batch
+/// is one `[B·T_out, k·Cin] × [k·Cin, Cout]` product (and its two transposes in backward),
+/// on the module's own weight, so checkpoints are unchanged. Falls back to `conv.forward`
+/// for what the U-Net never uses (dilation, groups, non-explicit padding), and below
+/// [`CONV_MM_MIN_BATCH`] samples, where burn's GEMM is as wide and the weight relayout here
+/// (a strided copy per call) would dominate: it made a batch-1 DDIM chunk 3× slower.
+pub(crate) fn conv1d_mm(conv: &Conv1d, x: Tensor<3>) -> Tensor<3> {
+    if x.dims()[0] < CONV_MM_MIN_BATCH {
+        return conv.forward(x);
+    }
+    let (pl, pr) = match conv.padding {
+        PaddingConfig1d::Explicit(l, r) => (l, r),
+        PaddingConfig1d::Valid => (0, 0),
+        _ => return conv.forward(x),
+    };
+    if conv.dilation != 1 || conv.groups != 1 {
+        return conv.forward(x);
+    }
+    let [b, cin, t] = x.dims();
+    let (k, stride) = (conv.kernel_size, conv.stride);
+    let w = conv.weight.val(); // [Cout, Cin, k]
+    let cout = w.dims()[0];
+    if t + pl + pr < k {
+        return conv.forward(x);
+    }
+    let t_out = (t + pl + pr - k) / stride + 1;
+    let dev = x.device();
+    let mut xt = x.swap_dims(1, 2); // [B, T, Cin]
+    if pl + pr > 0 {
+        let mut parts = Vec::with_capacity(3);
+        if pl > 0 {
+            parts.push(Tensor::zeros([b, pl, cin], &dev));
+        }
+        parts.push(xt);
+        if pr > 0 {
+            parts.push(Tensor::zeros([b, pr, cin], &dev));
+        }
+        xt = Tensor::cat(parts, 1);
+    }
+    // Column j·Cin + c of row (b, i) is x_pad[b, i·stride + j, c].
+    let span = stride * (t_out - 1) + 1;
+    let col = if k == 1 && stride == 1 {
+        xt
+    } else {
+        let taps: Vec<Tensor<3>> = (0..k)
+            .map(|j| {
+                if stride == 1 {
+                    xt.clone().slice(s![.., j..j + span, ..])
+                } else {
+                    xt.clone().slice(s![.., j..j + span; stride as isize, ..])
+                }
+            })
+            .collect();
+        if k == 1 {
+            taps.into_iter().next().expect("one tap")
+        } else {
+            Tensor::cat(taps, 2)
+        }
+    };
+    let col: Tensor<2> = col.reshape([b * t_out, k * cin]);
+    let wm: Tensor<2> = w.permute([2, 1, 0]).reshape([k * cin, cout]);
+    let mut y = col.matmul(wm);
+    if let Some(bias) = &conv.bias {
+        y = y + bias.val().unsqueeze_dim::<2>(0);
+    }
+    y.reshape([b, t_out, cout]).swap_dims(1, 2)
+}
 
 /// Conv1d → GroupNorm(8) → Mish, "same" padding.
 #[derive(Module, Debug)]
@@ -101,7 +193,7 @@ impl ConvBlock {
     }
     /// `[B, i, T]` → `[B, o, T]`.
     fn forward(&self, x: Tensor<3>) -> Tensor<3> {
-        mish(self.gn.forward(self.conv.forward(x)))
+        mish(self.gn.forward(conv1d_mm(&self.conv, x)))
     }
 }
 
@@ -128,14 +220,19 @@ impl ResBlock {
     }
     /// `x: [B, i, T]`, `c: [B, cd]` → `[B, o, T]`.
     pub(crate) fn forward(&self, x: Tensor<3>, c: Tensor<2>) -> Tensor<3> {
+        self.forward_mished(x, mish(c))
+    }
+    /// [`Self::forward`] with `Mish(c)` already computed, so a network whose blocks all read
+    /// the same condition applies Mish to it once rather than once per block.
+    pub(crate) fn forward_mished(&self, x: Tensor<3>, mc: Tensor<2>) -> Tensor<3> {
         let h = self.b1.forward(x.clone());
-        let b = c.dims()[0];
-        let e: Tensor<3> = self.cond.forward(mish(c)).reshape([b, 2 * self.out, 1]);
+        let b = mc.dims()[0];
+        let e: Tensor<3> = self.cond.forward(mc).reshape([b, 2 * self.out, 1]);
         let scale = e.clone().narrow(1, 0, self.out);
         let bias = e.narrow(1, self.out, self.out);
         let h = self.b2.forward(h * scale + bias);
         match &self.res {
-            Some(r) => h + r.forward(x),
+            Some(r) => h + conv1d_mm(r, x),
             None => h + x,
         }
     }
@@ -228,34 +325,33 @@ impl Net for Unet1d {
         let se = self
             .step2
             .forward(mish(self.step1.forward(sinusoidal(k, self.step_dim))));
-        let g = Tensor::cat(vec![se, cond], 1);
+        // Every block reads Mish(g): compute it once.
+        let g = mish(Tensor::cat(vec![se, cond], 1));
         let mut x = x.swap_dims(1, 2); // [B, A, T]
         let mut skips = Vec::with_capacity(self.down.len());
         for l in &self.down {
-            x = l.r1.forward(x, g.clone());
-            x = l.r2.forward(x, g.clone());
+            x = l.r1.forward_mished(x, g.clone());
+            x = l.r2.forward_mished(x, g.clone());
             skips.push(x.clone());
             if let Some(ds) = &l.down {
-                x = ds.forward(x);
+                x = conv1d_mm(ds, x);
             }
         }
         for m in &self.mid {
-            x = m.forward(x, g.clone());
+            x = m.forward_mished(x, g.clone());
         }
         for l in &self.up {
             // The pops skip the top-level skip, which the reference never consumes.
             if let Some(s) = skips.pop() {
                 x = Tensor::cat(vec![x, s], 1);
             }
-            x = l.r1.forward(x, g.clone());
-            x = l.r2.forward(x, g.clone());
+            x = l.r1.forward_mished(x, g.clone());
+            x = l.r2.forward_mished(x, g.clone());
             if let Some(us) = &l.up {
                 x = us.forward(x);
             }
         }
-        self.final_conv
-            .forward(self.final_block.forward(x))
-            .swap_dims(1, 2)
+        conv1d_mm(&self.final_conv, self.final_block.forward(x)).swap_dims(1, 2)
     }
 }
 
@@ -273,9 +369,10 @@ struct MlpBlock {
 }
 
 impl MlpBlock {
-    fn forward(&self, h: Tensor<2>, c: Tensor<2>) -> Tensor<2> {
+    /// `h: [B, H]`, `mc = Mish(c): [B, dsed + C]` (shared by all blocks) → `[B, H]`.
+    fn forward(&self, h: Tensor<2>, mc: Tensor<2>) -> Tensor<2> {
         let y = mish(self.n1.forward(self.l1.forward(h.clone())));
-        let e = self.film.forward(mish(c));
+        let e = self.film.forward(mc);
         let scale = e.clone().narrow(1, 0, self.hidden);
         let bias = e.narrow(1, self.hidden, self.hidden);
         let y = y.clone() * scale + y + bias;
@@ -335,8 +432,9 @@ impl Net for MlpDenoiserNet {
         // observation) and every block's FiLM.
         let x = x.reshape([b, self.horizon * self.action_dim]);
         let mut h = self.inp.forward(Tensor::cat(vec![x, c.clone()], 1));
+        let mc = mish(c);
         for blk in &self.blocks {
-            h = blk.forward(h, c.clone());
+            h = blk.forward(h, mc.clone());
         }
         self.out
             .forward(mish(h))
@@ -345,22 +443,6 @@ impl Net for MlpDenoiserNet {
 }
 
 // ---------------------------------------------------------------- optimizer plumbing
-
-/// Flattened parameter values by id.
-struct Collect(HashMap<ParamId, Tensor<1>>);
-impl ModuleVisitor for Collect {
-    fn visit_float<const D: usize>(&mut self, p: &Param<Tensor<D>>) {
-        let t = p.val().inner();
-        let n = t.shape().num_elements();
-        self.0.insert(p.id, t.reshape([n]));
-    }
-}
-
-fn collect<M: Module>(m: &M) -> HashMap<ParamId, Tensor<1>> {
-    let mut c = Collect(HashMap::new());
-    m.visit(&mut c);
-    c.0
-}
 
 /// Replaces every parameter by `f(old, id)`, keeping its id and shape.
 struct Replace<F: FnMut(ParamId, Tensor<1>) -> Tensor<1>>(F);
@@ -376,87 +458,230 @@ impl<F: FnMut(ParamId, Tensor<1>) -> Tensor<1>> ModuleMapper for Replace<F> {
     }
 }
 
-/// Σ‖g‖² over all parameters, summed on the host in f64 in visit order. burn-flex's full
-/// `sum()` splits tensors above 64K elements into rayon chunks whose combination order depends
-/// on work stealing, which would make the clip factor, and so the weights, vary run to run.
+/// A tensor's values as f32 host data, keeping its shape (no copy when `t` is the only
+/// reference to its buffer).
+fn f32_data<const D: usize>(t: Tensor<D>) -> TensorData {
+    let d = t.into_data();
+    if d.dtype() == burn::tensor::DType::F32 {
+        d
+    } else {
+        d.convert::<f32>()
+    }
+}
+
+/// Every parameter's gradient moved to the host, and Σ‖g‖² summed there in f64 in visit
+/// order. burn-flex's full `sum()` splits tensors above 64K elements into rayon chunks whose
+/// combination order depends on work stealing, which would make the clip factor, and so the
+/// weights, vary run to run.
+struct TakeGrads<'a> {
+    grads: &'a mut Gradients,
+    out: HashMap<ParamId, TensorData>,
+    sq: f64,
+}
+impl ModuleVisitor for TakeGrads<'_> {
+    fn visit_float<const D: usize>(&mut self, p: &Param<Tensor<D>>) {
+        if let Some(g) = p.val().grad_remove(self.grads) {
+            let d = f32_data(g);
+            self.sq += sq_sum(&d);
+            self.out.insert(p.id, d);
+        }
+    }
+}
+
+/// Σx² in f64 (NaN for data that is not f32, which cannot happen after [`f32_data`]).
+fn sq_sum(d: &TensorData) -> f64 {
+    match d.as_slice::<f32>() {
+        Ok(v) => {
+            // Eight fixed partial sums: vectorizes (a single f64 accumulator is one serial
+            // add chain, ~1 ms per step at 0.7 M parameters) and stays order-deterministic.
+            let mut acc = [0f64; 8];
+            let chunks = v.chunks_exact(8);
+            let rest = chunks.remainder();
+            for c in chunks {
+                for (a, &x) in acc.iter_mut().zip(c) {
+                    *a += x as f64 * x as f64;
+                }
+            }
+            let tail: f64 = rest.iter().map(|&x| x as f64 * x as f64).sum();
+            acc.iter().sum::<f64>() + tail
+        }
+        Err(_) => f64::NAN,
+    }
+}
+
+/// Gradients of `model`'s parameters on the host and their global L2 norm (see [`TakeGrads`]).
+fn take_grads<M: Module>(model: &M, grads: &mut Gradients) -> (HashMap<ParamId, TensorData>, f32) {
+    let mut t = TakeGrads {
+        grads,
+        out: HashMap::new(),
+        sq: 0.0,
+    };
+    model.visit(&mut t);
+    (t.out, t.sq.sqrt() as f32)
+}
+
+/// Σ‖g‖² without taking the gradients (the classifier's API).
 struct SqNorm<'a> {
     grads: &'a Gradients,
     acc: f64,
-    failed: bool,
 }
 impl ModuleVisitor for SqNorm<'_> {
     fn visit_float<const D: usize>(&mut self, p: &Param<Tensor<D>>) {
         if let Some(g) = p.val().grad(self.grads) {
-            match g.into_data().try_to_vec::<f32>() {
-                Ok(v) => self.acc += v.iter().map(|&x| x as f64 * x as f64).sum::<f64>(),
-                Err(_) => self.failed = true,
+            self.acc += sq_sum(&f32_data(g));
+        }
+    }
+}
+
+/// Moves every parameter of a module to host data by id, leaving empty placeholders that
+/// [`PutData`] fills again: when the module holds the only reference, nothing is copied.
+struct TakeData(HashMap<ParamId, TensorData>);
+impl ModuleMapper for TakeData {
+    fn map_float<const D: usize>(&mut self, p: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        let id = p.id;
+        let data = &mut self.0;
+        p.map(|t| {
+            let dev = t.device();
+            data.insert(id, f32_data(t));
+            Tensor::zeros([0; D], &dev)
+        })
+    }
+}
+
+/// [`TakeData`] on `m` in place; `placeholder` (dropped before returning) only lets `m` be
+/// moved out, so it should not share the buffers being taken.
+fn take_data<M: Module>(m: &mut M, placeholder: M) -> HashMap<ParamId, TensorData> {
+    let old = std::mem::replace(m, placeholder);
+    let mut t = TakeData(HashMap::new());
+    *m = old.map(&mut t);
+    t.0
+}
+
+/// Replaces every parameter found in the map by that host data (same shape).
+struct PutData(HashMap<ParamId, TensorData>);
+impl ModuleMapper for PutData {
+    fn map_float<const D: usize>(&mut self, p: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        let id = p.id;
+        let data = &mut self.0;
+        p.map(|t| match data.remove(&id) {
+            Some(d) => Tensor::from_data(d, &t.device()),
+            None => t,
+        })
+    }
+}
+
+/// AdamW (PyTorch's decoupled form, gradient pre-scaled by the global clip factor) and the
+/// EMA, fused into one host pass per parameter. The tensor formulation was ~18 full-size
+/// passes (each allocating) over every parameter per step; this reads p, g, m, v, ema once.
+/// Element-wise and sequential, so the result does not depend on the thread count.
+struct FusedAdamW {
+    g: HashMap<ParamId, TensorData>,
+    m: HashMap<ParamId, TensorData>,
+    v: HashMap<ParamId, TensorData>,
+    /// EMA weights and decay, if the caller keeps an EMA.
+    ema: Option<(HashMap<ParamId, TensorData>, f32)>,
+    clip: f32,
+    b1: f32,
+    b1c: f32,
+    b2: f32,
+    b2c: f32,
+    eps: f32,
+    decay: f32,
+    lr_bc1: f32,
+    bc2_sqrt: f32,
+}
+
+impl FusedAdamW {
+    fn ema_update(&mut self, id: &ParamId, p: &[f32]) {
+        if let Some((ema, d)) = &mut self.ema
+            && let Some(e) = ema.get_mut(id)
+            && let Ok(e) = e.as_mut_slice::<f32>()
+        {
+            let (d, dc) = (*d, 1.0 - *d);
+            for (e, &p) in e.iter_mut().zip(p) {
+                *e = *e * d + p * dc;
             }
         }
     }
 }
 
-/// Decoupled AdamW (PyTorch semantics) with the gradient pre-scaled by the global clip factor.
-struct AdamW<'a> {
-    grads: &'a mut Gradients,
-    m: HashMap<ParamId, Tensor<1>>,
-    v: HashMap<ParamId, Tensor<1>>,
-    clip: f32,
-    lr: f64,
-    b1: f64,
-    b2: f64,
-    eps: f64,
-    wd: f64,
-    bc1: f64,
-    bc2_sqrt: f64,
-}
-
-impl ModuleMapper for AdamW<'_> {
+impl ModuleMapper for FusedAdamW {
     fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
         let (id, tensor, mapper) = param.consume();
-        let Some(g) = tensor.grad_remove(self.grads) else {
+        let Some(mut gd) = self.g.remove(&id) else {
+            // No gradient: the weights stay, the EMA still moves towards them.
+            if self.ema.is_some() {
+                let pd = f32_data(tensor.clone().inner());
+                if let Ok(p) = pd.as_slice::<f32>() {
+                    self.ema_update(&id, p);
+                }
+            }
             return Param::from_mapped_value(id, tensor, mapper);
         };
-        let p = tensor.inner();
-        let shape = p.shape();
-        let n = shape.num_elements();
-        let mut g = g.reshape([n]);
-        if self.clip < 1.0 {
-            g = g.mul_scalar(self.clip);
-        }
-        let (Some(m), Some(v)) = (self.m.remove(&id), self.v.remove(&id)) else {
+        let inner = tensor.inner();
+        let dev = inner.device();
+        let mut pd = f32_data(inner);
+        let (Some(mut md), Some(mut vd)) = (self.m.remove(&id), self.v.remove(&id)) else {
             // Moments are clones of the model, so every parameter has them.
             unreachable!("AdamW moments missing for a parameter");
         };
-        let m = m.mul_scalar(self.b1) + g.clone().mul_scalar(1.0 - self.b1);
-        let v = v.mul_scalar(self.b2) + g.square().mul_scalar(1.0 - self.b2);
-        let denom = v
-            .clone()
-            .sqrt()
-            .div_scalar(self.bc2_sqrt)
-            .add_scalar(self.eps);
-        let p = p.reshape([n]).mul_scalar(1.0 - self.lr * self.wd)
-            - (m.clone() / denom).mul_scalar(self.lr / self.bc1);
-        self.m.insert(id, m);
-        self.v.insert(id, v);
-        let p = Tensor::from_inner(p.reshape(shape)).require_grad();
+        let (Ok(p), Ok(g), Ok(m), Ok(v)) = (
+            pd.as_mut_slice::<f32>(),
+            gd.as_mut_slice::<f32>(),
+            md.as_mut_slice::<f32>(),
+            vd.as_mut_slice::<f32>(),
+        ) else {
+            unreachable!("f32_data always yields f32");
+        };
+        assert!(
+            p.len() == g.len() && p.len() == m.len() && p.len() == v.len(),
+            "parameter, gradient and moments differ in size"
+        );
+        // Multiplying by 1.0 is exact, so an unclipped step is unchanged.
+        let clip = if self.clip < 1.0 { self.clip } else { 1.0 };
+        let (b1, b1c, b2, b2c) = (self.b1, self.b1c, self.b2, self.b2c);
+        let (eps, decay, lr_bc1, bc2_sqrt) = (self.eps, self.decay, self.lr_bc1, self.bc2_sqrt);
+        let upd = |p: &mut f32, g: f32, m: &mut f32, v: &mut f32| {
+            let g = g * clip;
+            *m = *m * b1 + g * b1c;
+            *v = *v * b2 + g * g * b2c;
+            let denom = v.sqrt() / bc2_sqrt + eps;
+            *p = *p * decay - (*m / denom) * lr_bc1;
+        };
+        let ema = self.ema.as_mut().and_then(|(e, d)| {
+            let d = *d;
+            e.get_mut(&id)
+                .and_then(|e| e.as_mut_slice::<f32>().ok())
+                .filter(|e| e.len() == p.len())
+                .map(|e| (e, d))
+        });
+        match ema {
+            Some((e, d)) => {
+                let dc = 1.0 - d;
+                for ((((p, &g), m), v), e) in p.iter_mut().zip(&*g).zip(m).zip(v).zip(e) {
+                    upd(p, g, m, v);
+                    *e = *e * d + *p * dc;
+                }
+            }
+            None => {
+                for (((p, &g), m), v) in p.iter_mut().zip(&*g).zip(m).zip(v) {
+                    upd(p, g, m, v);
+                }
+            }
+        }
+        self.m.insert(id, md);
+        self.v.insert(id, vd);
+        let p = Tensor::from_inner(Tensor::from_data(pd, &dev)).require_grad();
         Param::from_mapped_value(id, p, mapper)
     }
 }
 
-/// Global L2 norm of the gradients of `model`'s parameters (NaN if one cannot be read), summed
-/// on the host in a fixed order (see [`SqNorm`]).
+/// Global L2 norm of the gradients of `model`'s parameters, summed on the host in a fixed
+/// order (see [`TakeGrads`]); NaN if one is not finite.
 pub(crate) fn grad_norm<M: Module>(model: &M, grads: &Gradients) -> f32 {
-    let mut sq = SqNorm {
-        grads,
-        acc: 0.0,
-        failed: false,
-    };
+    let mut sq = SqNorm { grads, acc: 0.0 };
     model.visit(&mut sq);
-    if sq.failed {
-        f32::NAN
-    } else {
-        sq.acc.sqrt() as f32
-    }
+    sq.acc.sqrt() as f32
 }
 
 /// One AdamW update (optimizer step `step`, 1-based) of `model` from `grads`, clipped to
@@ -471,31 +696,60 @@ pub(crate) fn adamw_apply<M: Module>(
     grad_norm: f32,
     hp: &StepHyper,
 ) -> M {
+    let (g, _) = take_grads(&model, grads);
+    fused_step(model, g, adam_m, adam_v, None, step, grad_norm, hp)
+}
+
+/// [`adamw_apply`] on gradients already on the host, plus the EMA update when `ema` is given.
+#[allow(clippy::too_many_arguments)]
+fn fused_step<M: Module>(
+    model: M,
+    g: HashMap<ParamId, TensorData>,
+    adam_m: &mut M,
+    adam_v: &mut M,
+    ema: Option<(&mut M, f32)>,
+    step: u64,
+    grad_norm: f32,
+    hp: &StepHyper,
+) -> M {
     // torch.nn.utils.clip_grad_norm_: scale by max/(norm + 1e-6) when that is < 1.
     let clip = hp
         .clip_norm
         .map(|c| (c / (grad_norm + 1e-6)).min(1.0))
         .unwrap_or(1.0);
     let t = step as i32;
-    let mut opt = AdamW {
-        grads,
-        m: collect(adam_m),
-        v: collect(adam_v),
+    // The placeholder shares the model's buffers only until `take_data` returns, so the
+    // moments and the model's own parameters are then each held once and move without copies.
+    let m = take_data(adam_m, model.valid());
+    let v = take_data(adam_v, model.valid());
+    let (ema, ema_data) = match ema {
+        Some((e, d)) => {
+            let data = take_data(e, model.valid());
+            (Some(e), Some((data, d)))
+        }
+        None => (None, None),
+    };
+    let mut opt = FusedAdamW {
+        g,
+        m,
+        v,
+        ema: ema_data,
         clip,
-        lr: hp.lr,
-        b1: hp.betas.0,
-        b2: hp.betas.1,
-        eps: hp.eps,
-        wd: hp.weight_decay,
-        bc1: 1.0 - hp.betas.0.powi(t),
-        bc2_sqrt: (1.0 - hp.betas.1.powi(t)).sqrt(),
+        b1: hp.betas.0 as f32,
+        b1c: (1.0 - hp.betas.0) as f32,
+        b2: hp.betas.1 as f32,
+        b2c: (1.0 - hp.betas.1) as f32,
+        eps: hp.eps as f32,
+        decay: (1.0 - hp.lr * hp.weight_decay) as f32,
+        lr_bc1: (hp.lr / (1.0 - hp.betas.0.powi(t))) as f32,
+        bc2_sqrt: (1.0 - hp.betas.1.powi(t)).sqrt() as f32,
     };
     let model = model.map(&mut opt);
-    let (mut new_m, mut new_v) = (opt.m, opt.v);
-    *adam_m = std::mem::replace(adam_m, model.valid())
-        .map(&mut Replace(|id, old| new_m.remove(&id).unwrap_or(old)));
-    *adam_v = std::mem::replace(adam_v, model.valid())
-        .map(&mut Replace(|id, old| new_v.remove(&id).unwrap_or(old)));
+    *adam_m = std::mem::replace(adam_m, model.valid()).map(&mut PutData(opt.m));
+    *adam_v = std::mem::replace(adam_v, model.valid()).map(&mut PutData(opt.v));
+    if let (Some(e), Some((data, _))) = (ema, opt.ema) {
+        *e = std::mem::replace(e, model.valid()).map(&mut PutData(data));
+    }
     model
 }
 
@@ -740,7 +994,7 @@ impl<N: Net> Denoiser for BurnDenoiser<N> {
             });
         }
         let mut grads = loss.backward();
-        let grad_norm = grad_norm(&model, &grads);
+        let (g, grad_norm) = take_grads(&model, &mut grads);
         if !grad_norm.is_finite() {
             self.model = Some(model);
             return Err(DiffusionError::NonFinite {
@@ -749,24 +1003,16 @@ impl<N: Net> Denoiser for BurnDenoiser<N> {
                 value: grad_norm,
             });
         }
-        let model = adamw_apply(
+        let model = fused_step(
             model,
-            &mut grads,
+            g,
             &mut self.adam_m,
             &mut self.adam_v,
+            Some((&mut self.ema, hp.ema_decay)),
             step,
             grad_norm,
             hp,
         );
-        let params = collect(&model);
-        let d = hp.ema_decay;
-        self.ema =
-            std::mem::replace(&mut self.ema, model.valid()).map(&mut Replace(|id, e| match params
-                .get(&id)
-            {
-                Some(p) => e.mul_scalar(d) + p.clone().mul_scalar(1.0 - d),
-                None => e,
-            }));
         self.model = Some(model);
         self.adam_t = step;
         Ok(StepStats {
@@ -815,5 +1061,129 @@ impl<N: Net> Denoiser for BurnDenoiser<N> {
 
     fn adam_step(&self) -> u64 {
         self.adam_t
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// [`conv1d_mm`] against burn's conv for every conv shape the U-Net has: output, input
+    /// gradient and weight/bias gradients.
+    #[test]
+    fn matmul_conv_matches_burns_conv() {
+        let d = train_device();
+        let cases = [
+            (6usize, 16usize, 5usize, 1usize, 2usize), // ConvBlock k5 "same"
+            (16, 16, 3, 2, 1),                         // stride-2 downsample
+            (6, 16, 1, 1, 0),                          // 1×1 residual / final conv
+        ];
+        for (ci, co, k, st, pad) in cases {
+            let conv = with_seeded_init(7, |dv| {
+                init_now(
+                    Conv1dConfig::new(ci, co, k)
+                        .with_stride(st)
+                        .with_padding(PaddingConfig1d::Explicit(pad, pad))
+                        .init(dv),
+                )
+            });
+            let (b, t) = (CONV_MM_MIN_BATCH + 1, 8usize);
+            let xs: Vec<f32> = (0..b * ci * t).map(|i| ((i as f32) * 0.37).sin()).collect();
+            let run = |mm: bool| {
+                let x = tensor(&xs, [b, ci, t], &d).require_grad();
+                let y = if mm {
+                    conv1d_mm(&conv, x.clone())
+                } else {
+                    conv.forward(x.clone())
+                };
+                let dims = y.dims();
+                // A non-uniform upstream gradient, so every output position is weighted.
+                let n = dims.iter().product::<usize>();
+                let wts: Vec<f32> = (0..n).map(|i| ((i as f32) * 0.91).cos()).collect();
+                let loss = (y.clone() * tensor(&wts, dims, &d)).sum();
+                let g = loss.backward();
+                let v = |t: Tensor<3>| t.inner().into_data().try_to_vec::<f32>().expect("f32");
+                let gx = x.grad(&g).expect("dx").into_data().try_to_vec::<f32>();
+                let gw = conv.weight.val().grad(&g).expect("dw").into_data();
+                let gb = conv
+                    .bias
+                    .as_ref()
+                    .expect("bias")
+                    .val()
+                    .grad(&g)
+                    .expect("db");
+                (
+                    dims,
+                    v(y),
+                    gx.expect("f32"),
+                    gw.try_to_vec::<f32>().expect("f32"),
+                    gb.into_data().try_to_vec::<f32>().expect("f32"),
+                )
+            };
+            let (a, bref) = (run(true), run(false));
+            assert_eq!(
+                a.0, bref.0,
+                "output shape, case {ci}->{co} k{k} s{st} p{pad}"
+            );
+            let close = |x: &[f32], y: &[f32], what: &str| {
+                assert_eq!(x.len(), y.len(), "{what} length");
+                for (i, (p, q)) in x.iter().zip(y).enumerate() {
+                    assert!(
+                        (p - q).abs() <= 1e-4 * (1.0 + q.abs()),
+                        "{what}[{i}] {p} vs {q}, case {ci}->{co} k{k} s{st} p{pad}"
+                    );
+                }
+            };
+            close(&a.1, &bref.1, "y");
+            close(&a.2, &bref.2, "dx");
+            close(&a.3, &bref.3, "dw");
+            close(&a.4, &bref.4, "db");
+        }
+    }
+
+    /// Values and gradients of [`mish`] against burn's `x·tanh(softplus(x))`, over the range a
+    /// pre-activation reaches and the saturated tails.
+    #[test]
+    fn fast_mish_matches_burns_mish() {
+        let d = train_device();
+        let xs: Vec<f32> = (-400..=400)
+            .map(|i| i as f32 * 0.025)
+            .chain([-90.0, -30.0, -17.0, 17.0, 30.0, 90.0, 1e4])
+            .collect();
+        let n = xs.len();
+        let run = |f: &dyn Fn(Tensor<1>) -> Tensor<1>| {
+            let x = tensor(&xs, [n], &d).require_grad();
+            let y = f(x.clone());
+            let yv = y
+                .clone()
+                .inner()
+                .into_data()
+                .try_to_vec::<f32>()
+                .expect("f32");
+            let g = y.sum().backward();
+            let gv = x.grad(&g).expect("grad").into_data().try_to_vec::<f32>();
+            (yv, gv.expect("f32"))
+        };
+        let (y_fast, g_fast) = run(&|x| mish(x));
+        let (y_ref, g_ref) = run(&|x| burn::tensor::activation::mish(x));
+        for i in 0..n {
+            let x = xs[i];
+            // |y| ≤ |x| and both forms round near x ≈ 0 differently: an absolute bound
+            // scaled by |x|, plus a floor for the cancellation in `2/(1 + u²) − 1`.
+            let tol = 2e-6 * x.abs().max(1.0);
+            assert!(
+                (y_fast[i] - y_ref[i]).abs() <= tol,
+                "mish({x}) = {} vs {}",
+                y_fast[i],
+                y_ref[i]
+            );
+            assert!(
+                (g_fast[i] - g_ref[i]).abs() <= 1e-5,
+                "mish'({x}) = {} vs {}",
+                g_fast[i],
+                g_ref[i]
+            );
+            assert!(y_fast[i].is_finite() && g_fast[i].is_finite());
+        }
     }
 }
