@@ -151,8 +151,37 @@ impl Sim {
 
     /// The one place that advances physics.
     pub fn step(&mut self) {
+        self.flag_multibody_colliders();
         self.world.step();
         self.steps += 1;
+    }
+
+    /// Mark every multibody link's colliders as changed, so that the narrow phase updates
+    /// their contacts this step.
+    ///
+    /// rapier 0.36 recomputes contacts only for pairs with a collider on its modified list,
+    /// and a link moved by its multibody joints (the Panda's fingers closing, the hand's
+    /// phalanges) is not put there. A pair of a link and a body at rest then keeps the
+    /// manifold it was created with: on mug-on-rack the pads' manifolds with the walls,
+    /// made while the pads passed the rim 12 mm away, were never refreshed, and the closing
+    /// fingers stalled on them ~10 mm short of the walls and "held" the mug through them
+    /// (`cargo run --release --example dev_mug_grasp -- 0 40`).
+    fn flag_multibody_colliders(&mut self) {
+        let w = &mut self.world;
+        let links: Vec<ColliderHandle> = w
+            .multibody_joints
+            .multibodies()
+            .flat_map(|mb| mb.links().map(|l| l.rigid_body_handle()))
+            .filter_map(|b| w.bodies.get(b))
+            .flat_map(|b| b.colliders().iter().copied())
+            .collect();
+        for c in links {
+            if let Some(col) = w.colliders.get_mut(c)
+                && let Some(local) = col.position_wrt_parent().copied()
+            {
+                col.set_position_wrt_parent(local);
+            }
+        }
     }
 
     /// Physics steps taken since creation (or since the restored snapshot was taken).
