@@ -33,6 +33,7 @@ fn main() {
         let mut line = String::new();
         let mut prev_seg = 0;
         let mut rel0 = None;
+        let mut hits: Vec<(String, usize)> = Vec::new();
         for (k, (tcp, width)) in targets.into_iter().take(max_steps).enumerate() {
             if std::env::var("WAKE").is_ok() {
                 let b = s.inst.body("mug");
@@ -82,6 +83,11 @@ fn main() {
                     pairs(&s);
                 }
             }
+            for l in s.links_touching(s.inst.body("mug")) {
+                if !l.contains("finger") && !hits.iter().any(|(n, _)| *n == l) {
+                    hits.push((l, seg));
+                }
+            }
             if seg != prev_seg {
                 // Segment boundaries: 3 = close starts, 5 = lift starts, 6 = carry.
                 let tilt = (mug.rotation * nalgebra::Vector3::z())
@@ -124,7 +130,10 @@ fn main() {
         }
         let succ = t.success(&s.sim, &s.inst);
         ok += succ as usize;
-        println!("{seed:3} {} {line}", if succ { "ok  " } else { "FAIL" });
+        println!(
+            "{seed:3} {} {line} hits{hits:?}",
+            if succ { "ok  " } else { "FAIL" }
+        );
     }
     println!("{ok}/{}", a[1] - a[0]);
 }

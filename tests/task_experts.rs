@@ -26,13 +26,11 @@ fn robot_expert_succeeds_on_at_least_95_of_100_seeds_per_task() {
     }
 }
 
-/// Known to fail, and kept as the target: since the Panda's 0.3 m/s operating TCP limit the
-/// mug expert succeeds on 80–82 of 100 seeds (approach at 0.2, 0.25 or 0.5 m/s alike; 98/100
-/// before the limit). Its grasp jams the light mug against the table when the first pad
-/// touches off-centre; the fix belongs in the grasp, not in the speeds. Run with
-/// `cargo test --release --test task_experts -- --ignored`.
+/// Mug-on-rack on its own, so a failure names it: it fell to 81/100 after the Panda's speed
+/// limit, which turned out to be a rapier contact bug, not the grasp: the closing pads stalled
+/// on stale contact manifolds ~10 mm short of the mug's walls (fixed in `Sim::step`; 96/100
+/// since). Takes about a minute on 2 cores.
 #[test]
-#[ignore = "known shortfall: mug-on-rack robot expert 81/100 (target 95)"]
 fn mug_on_rack_robot_expert_succeeds_on_at_least_95_of_100_seeds() {
     let ok = successes("mug-on-rack");
     assert!(ok >= 95, "mug-on-rack: {ok}/100");

@@ -1,0 +1,48 @@
+//! Dev: replay the mug robot expert's own recorded actions on the Panda and print, per seed,
+//! the replay outcome and the first non-finger Panda link to touch the mug or the rack.
+//! `cargo run --release --example dev_mug_replay -- 0 20`
+use std::sync::Arc;
+use xdiffusion::embodiment::panda::PandaModel;
+use xdiffusion::replay::{action_target, replay_on_panda};
+use xdiffusion::rollout::{PandaScene, run_robot_expert};
+use xdiffusion::task::{self, Task};
+
+fn main() {
+    let a: Vec<u64> = std::env::args()
+        .skip(1)
+        .map(|s| s.parse().expect("seed range"))
+        .collect();
+    let t = match std::env::var("SCENE") {
+        Ok(f) => {
+            let text = std::fs::read_to_string(&f).expect("scene file");
+            task::from_scene_text("mug-on-rack", &text, &f).expect("valid scene")
+        }
+        Err(_) => task::by_name("mug-on-rack").expect("task"),
+    };
+    let model = Arc::new(PandaModel::embedded());
+    let mut ok = 0;
+    for seed in a[0]..a[1] {
+        let rec = run_robot_expert(t.as_ref(), model.clone(), seed);
+        let out = replay_on_panda(t.as_ref(), model.clone(), &rec);
+        ok += out.feasible as usize;
+        let mut s = PandaScene::new(t.as_ref(), model.clone(), &rec.start);
+        let mut first = None;
+        for (k, o) in rec.observations.iter().skip(1).enumerate() {
+            s.act(action_target(&o.proprio));
+            if first.is_none() {
+                for obj in ["mug", "rack"] {
+                    for l in s.links_touching(s.inst.body(obj)) {
+                        if !l.contains("finger") && first.is_none() {
+                            first = Some((l, obj, k));
+                        }
+                    }
+                }
+            }
+        }
+        println!(
+            "{seed:3} expert {} replay {} {:?} first touch {:?}",
+            rec.success, out.feasible, out.failure, first
+        );
+    }
+    println!("{ok}/{}", a[1] - a[0]);
+}
