@@ -381,15 +381,30 @@ pub fn contact_closure(spec: &HandSpec, synergy: Synergy, width: f64) -> f64 {
 ///   without moving the wrist, and the hand withdraws that way: a pinch opening fully sweeps
 ///   its thumb through a small object and rolls it off its support.
 pub fn grip(spec: &HandSpec, plan: &[HumanWaypoint], width: f64) -> Vec<HumanWaypoint> {
+    grip_squeezed(spec, plan, width, f64::INFINITY)
+}
+
+/// [`grip`] with the squeeze stopping `squeeze` past the contact closure (capped at 1) instead
+/// of at the fully closed shape. Fingers that keep curling on a light, tall object roll it in
+/// the hand: a full squeeze on the mug's walls dragged the pinch point 2 cm along the wall and
+/// tipped the mug 15° in the hand at g = 0 (`cargo run --release --example dev_mug_human --
+/// mug-on-rack 0 0 1`).
+pub fn grip_squeezed(
+    spec: &HandSpec,
+    plan: &[HumanWaypoint],
+    width: f64,
+    squeeze: f64,
+) -> Vec<HumanWaypoint> {
     let mut out = Vec::with_capacity(plan.len() + 2);
     let mut held = false;
     let mut released: Option<f64> = None;
     let mut last_hold = Isometry3::identity();
     for w in plan {
         let c = contact_closure(spec, w.synergy, width);
+        let full = (c + squeeze).min(1.0);
         let hold = |g: &Isometry3<f64>| {
             let wrist = wrist_for_grasp(spec, g, w.synergy, c).cast::<f64>();
-            grasp_for_wrist(spec, &wrist, w.synergy, 1.0)
+            grasp_for_wrist(spec, &wrist, w.synergy, full)
         };
         let closes = w.closure > c;
         match (held, closes) {
@@ -404,7 +419,7 @@ pub fn grip(spec: &HandSpec, plan: &[HumanWaypoint], width: f64) -> Vec<HumanWay
                 last_hold = hold(&w.grasp);
                 out.push(HumanWaypoint {
                     grasp: last_hold,
-                    closure: 1.0,
+                    closure: full,
                     min_duration: 0.4 * w.min_duration,
                     ..*w
                 });
@@ -414,7 +429,7 @@ pub fn grip(spec: &HandSpec, plan: &[HumanWaypoint], width: f64) -> Vec<HumanWay
                 last_hold = hold(&w.grasp);
                 out.push(HumanWaypoint {
                     grasp: last_hold,
-                    closure: 1.0,
+                    closure: full,
                     ..*w
                 });
             }
@@ -422,7 +437,7 @@ pub fn grip(spec: &HandSpec, plan: &[HumanWaypoint], width: f64) -> Vec<HumanWay
                 // Open in place, just enough to let go.
                 let open =
                     contact_closure(spec, w.synergy, width + RELEASE_CLEARANCE).max(w.closure);
-                let wrist = wrist_for_grasp(spec, &last_hold, w.synergy, 1.0).cast::<f64>();
+                let wrist = wrist_for_grasp(spec, &last_hold, w.synergy, full).cast::<f64>();
                 out.push(HumanWaypoint {
                     grasp: grasp_for_wrist(spec, &wrist, w.synergy, open),
                     closure: open,

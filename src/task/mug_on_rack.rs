@@ -10,7 +10,7 @@ use super::{SceneInstance, Task, object_pose, support};
 use crate::embodiment::hand::HandSpec;
 use crate::expert::Waypoint;
 use crate::expert::human::{
-    HumanWaypoint, PINCH_TIP_MARGIN, grip, half_turned, mimic, takes_variant,
+    HumanWaypoint, PINCH_TIP_MARGIN, grip_squeezed, half_turned, mimic, takes_variant,
 };
 use crate::expert::moves::{GraspMoves, jitter, nearest_grasp_yaw, top_down_at_yaw};
 use crate::sim::{Sim, groups};
@@ -36,6 +36,7 @@ struct Params {
     insert_speed: f64,
     carry_time: f64,
     side_grasp_height: f64,
+    pinch_squeeze: f64,
     grasp: GraspMoves,
 }
 
@@ -159,7 +160,7 @@ impl Task for MugOnRack {
     /// frame then approaches horizontally a few centimetres over the table, where the Panda's
     /// hand would lie on its side in the table. Either way the wrist may be half-turned (thumb
     /// on the far side, past joint 7 for many starts; [`half_turned`]), and the pinch is aimed
-    /// where its fingers stall on the walls ([`grip`]).
+    /// where its fingers stall on the walls ([`grip_squeezed`]).
     fn human_variant(
         &self,
         inst: &SceneInstance,
@@ -167,16 +168,25 @@ impl Task for MugOnRack {
         rng: &mut dyn rand::RngCore,
         plan: Vec<HumanWaypoint>,
     ) -> Vec<HumanWaypoint> {
-        let plan = if takes_variant(gap, rng) {
+        let side = takes_variant(gap, rng);
+        let plan = if side {
             mimic(&self.plan_from_grasp(inst, &self.side_grasp(inst)))
         } else {
             plan
         };
         let plan = half_turned(plan, gap, rng);
-        grip(
+        grip_squeezed(
             &HandSpec::default(),
             &plan,
             self.wall_width + PINCH_TIP_MARGIN,
+            // The side pinch carries the mug's weight along the fingers and needs the full
+            // squeeze (at 0.15 past contact the mug slipped out of it on 12 of 12 demos at
+            // g = 1); the top-down pinch rolls the mug if it curls on.
+            if side {
+                f64::INFINITY
+            } else {
+                self.p.pinch_squeeze
+            },
         )
     }
 }
