@@ -129,3 +129,26 @@ fn a_prism_with_too_few_sides_is_rejected_by_field() {
         "{msg}"
     );
 }
+
+/// At g = 0 the human does what the robot does, so its demos replay on the Panda: the pinned
+/// floor of issue 4's "≥ 80 % robot-feasible at g = 0", on a few seeds (the 20-seed figure is
+/// in `examples/expert_tables`).
+#[test]
+fn human_demos_at_gap_zero_are_robot_feasible() {
+    use xdiffusion::embodiment::gap::Gap;
+    use xdiffusion::replay::replay_on_panda;
+    use xdiffusion::rollout::run_human_expert;
+    let t = task::by_name("bottle-upright").expect("task");
+    let model = Arc::new(PandaModel::embedded());
+    let mut feasible = 0;
+    for seed in 0..4 {
+        let r = run_human_expert(t.as_ref(), &Gap::NONE, seed).expect("hand");
+        let o = replay_on_panda(t.as_ref(), model.clone(), &r);
+        println!(
+            "seed {seed}: human {} feasible {} {:?}",
+            r.success, o.feasible, o.failure
+        );
+        feasible += o.feasible as usize;
+    }
+    assert!(feasible >= 3, "{feasible}/4 feasible at g = 0");
+}
