@@ -5,7 +5,7 @@ use std::sync::Arc;
 use xdiffusion::embodiment::panda::PandaModel;
 use xdiffusion::replay::{action_target, replay_on_panda};
 use xdiffusion::rollout::{PandaScene, run_robot_expert};
-use xdiffusion::task::{self, Task};
+use xdiffusion::task;
 
 fn main() {
     let a: Vec<u64> = std::env::args()
