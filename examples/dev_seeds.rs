@@ -51,6 +51,45 @@ fn main() {
         gap.grasp.side_share = 1.0;
     }
     let model = Arc::new(PandaModel::embedded());
+    // TRACE=<seed>: print, per 10 Hz replay step, the action's width, the gripper command, the
+    // Panda's width, the TCP height and the first object's position.
+    if let Ok(seed) = std::env::var("TRACE") {
+        let seed: u64 = seed.parse().unwrap();
+        let r = if std::env::var("ROBOT").is_ok() {
+            xdiffusion::rollout::run_robot_expert(t.as_ref(), model.clone(), seed)
+        } else {
+            run_human_expert(t.as_ref(), &gap, seed).unwrap()
+        };
+        let obj = t.scene().objects[0].name.clone();
+        let mut scene = xdiffusion::rollout::PandaScene::new(t.as_ref(), model.clone(), &r.start);
+        let mut latch = xdiffusion::replay::GripLatch::new();
+        for (i, o) in r.observations.iter().skip(1).enumerate() {
+            let target = xdiffusion::replay::action_target_latched(&o.proprio, &mut latch);
+            let f = scene.act(target);
+            let tcp = scene.panda.tcp_pose(&scene.sim).translation.vector;
+            let e = xdiffusion::task::object_pose(&scene.sim, &scene.inst, &obj)
+                .translation
+                .vector;
+            let a = o.proprio.position();
+            println!(
+                "{i:3} a.w {:.4} cmd {:.4} panda.w {:.4} a.z {:.3} tcp {:.3} {:.3} {:.3} {obj} {:.3} {:.3} {:.3} unr {} lim {}",
+                o.proprio.width,
+                target.width,
+                scene.panda.width(&scene.sim),
+                a.z,
+                tcp.x,
+                tcp.y,
+                tcp.z,
+                e.x,
+                e.y,
+                e.z,
+                f.unreachable as u8,
+                f.velocity_limited as u8
+            );
+        }
+        println!("success {}", t.success(&scene.sim, &scene.inst));
+        return;
+    }
     let (mut ok, mut feas) = (0, 0);
     let mut fails = vec![];
     let mut reasons = std::collections::BTreeMap::new();
@@ -78,6 +117,7 @@ fn main() {
             feas += o.feasible as usize;
             if let Some(f) = o.failure {
                 *reasons.entry(f.to_string()).or_insert(0) += 1;
+                println!("seed {s}: {f} {o:?}");
             }
         }
     }

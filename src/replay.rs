@@ -67,9 +67,15 @@ pub const GRIP_HELD_MAX: f64 = 0.074;
 /// 2 · `GRIPPER_FORCE` / `FINGER_KP` (20 N at 2000 N/m per finger).
 pub const GRIP_SQUEEZE: f64 = 0.02;
 
-/// The gripper command for an action's width (m): [`GRIP_SQUEEZE`] less than the width up to
-/// [`GRIP_HELD_MAX`] (the full grip force on anything held), then linear up to the open end,
-/// which stays open.
+/// How far (m) an action's width must rise above its lowest value since the gripper last
+/// closed to read as a release, and fall below its highest since then to read as a close.
+/// A held width drifts by ≤ 3 mm over a carry (the human's pinch on the egg: 4.12–4.40 cm) and
+/// tremor adds ≤ 3 mm; a human release opens 1.7–1.8 cm past the held width.
+pub const GRIP_TURN: f64 = 0.01;
+
+/// The gripper command for a closing or holding action's width (m): [`GRIP_SQUEEZE`] less than
+/// the width up to [`GRIP_HELD_MAX`] (the full grip force on anything held), then linear up to
+/// the open end, which stays open.
 ///
 /// An action's width is the *observed* finger separation of the next step, and a held object
 /// keeps the fingers at its own width: commanding that width exactly leaves the force-limited
@@ -77,10 +83,13 @@ pub const GRIP_SQUEEZE: f64 = 0.02;
 /// (the full 20 N). A replay of its own serve-egg demos at the held width dropped the egg in 10
 /// of 10 seeds; a rescaling that shut the gripper below 3 cm squeezed the bottle and the mug
 /// with only 13–14 N, and the bottle slipped out on the lift (the robot's own bottle demos
-/// replayed 5/10, 19/20 with this map). A human pinch reads a little wider (the free gap
-/// between the finger capsules: 4.7 cm on the 4.4 cm egg); it squeezes too. A constant offset,
-/// not a steeper scale, keeps a release that opens 2 cm past the held width (the human's)
-/// opening the jaw past the object.
+/// replayed 5/10, 19/20 with this map).
+///
+/// A squeeze is wrong for an *opening* width, and no map of the width alone can tell the two
+/// apart: a human lets go of the 4.4 cm egg by opening to a 6.0 cm free gap, which this map
+/// commands as 4.0 cm, so the Panda carried the egg off the plate (serve-egg g = 0 replays
+/// 6/20 feasible), while the Panda holds the bottle at 6.3 cm and needs the squeeze there.
+/// [`GripLatch`] tells them apart by the width's direction.
 pub fn grip_command(width: f64) -> f64 {
     let open = crate::embodiment::proprio::MAX_WIDTH as f64;
     let w = width.clamp(0.0, open);
@@ -92,14 +101,70 @@ pub fn grip_command(width: f64) -> f64 {
     }
 }
 
-/// The Cartesian target of an action (a proprio vector).
+/// The gripper command over a sequence of action widths: [`grip_command`]'s squeeze while the
+/// widths close or hold, the width itself once they open by more than [`GRIP_TURN`] from their
+/// lowest, until they close by more than [`GRIP_TURN`] from their highest again. A parallel
+/// jaw opened to a person's release width clears whatever that person let go of, so a demo
+/// that lets go just enough is as feasible for the Panda as one that opens fully.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GripLatch {
+    opening: bool,
+    /// The lowest width since the last close began (holding), or the highest since the last
+    /// release began (opening).
+    extreme: f64,
+}
+
+impl Default for GripLatch {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl GripLatch {
+    /// A latch that has seen nothing yet: its first command is [`grip_command`]'s.
+    pub fn new() -> Self {
+        Self {
+            opening: false,
+            extreme: f64::INFINITY,
+        }
+    }
+
+    /// The gripper command for the next action's `width` (m).
+    pub fn command(&mut self, width: f64) -> f64 {
+        let open = crate::embodiment::proprio::MAX_WIDTH as f64;
+        let w = width.clamp(0.0, open);
+        if self.opening {
+            self.extreme = self.extreme.max(w);
+            if w < self.extreme - GRIP_TURN {
+                (self.opening, self.extreme) = (false, w);
+            }
+        } else {
+            self.extreme = self.extreme.min(w);
+            if w > self.extreme + GRIP_TURN {
+                (self.opening, self.extreme) = (true, w);
+            }
+        }
+        if self.opening { w } else { grip_command(w) }
+    }
+}
+
+/// The Cartesian target of a single action (a proprio vector), with no history: its gripper
+/// command is [`grip_command`]'s, i.e. that of a fresh [`GripLatch`].
 pub fn action_target(a: &crate::embodiment::Proprio) -> CartesianTarget {
+    action_target_latched(a, &mut GripLatch::new())
+}
+
+/// The Cartesian target of the next action of a sequence, its gripper command from `latch`.
+pub fn action_target_latched(
+    a: &crate::embodiment::Proprio,
+    latch: &mut GripLatch,
+) -> CartesianTarget {
     CartesianTarget {
         tcp: Isometry3::from_parts(
             a.position().cast::<f64>().into(),
             a.rotation().cast::<f64>(),
         ),
-        width: grip_command(a.width as f64),
+        width: latch.command(a.width as f64),
     }
 }
 
@@ -175,12 +240,13 @@ pub fn replay_actions(
     let last = actions.last().copied();
     let mut prev = scene.panda.tcp_pose(&scene.sim).translation.vector;
     let mut peak = 0.0f64;
+    let mut latch = GripLatch::new();
     for a in actions
         .iter()
         .copied()
         .chain(std::iter::repeat_n(last, settle).flatten())
     {
-        let target = action_target(&a);
+        let target = action_target_latched(&a, &mut latch);
         let flags = scene.act(target);
         unreachable += flags.unreachable as usize;
         limited += flags.velocity_limited as usize;

@@ -1,9 +1,10 @@
 //! The gripper command of a replayed action width: named after what broke. The robot's own
 //! bottle demos slipped out on the lift at 13–14 N (self-replay 5/10) because a held width
 //! commanded too little squeeze; a steeper map then kept a human's release from opening past
-//! the object.
+//! the object, and the constant squeeze kept the human's release (1.8 cm past the egg's free
+//! gap) from opening at all until the latch told a release from a hold.
 
-use xdiffusion::replay::{GRIP_HELD_MAX, GRIP_SQUEEZE, grip_command};
+use xdiffusion::replay::{GRIP_HELD_MAX, GRIP_SQUEEZE, GRIP_TURN, GripLatch, grip_command};
 
 /// 2 · 20 N / 2000 N/m: the gripper's force limit over its finger gain (embodiment::panda).
 const FORCE_LIMIT_ERROR: f64 = 2.0 * 20.0 / 2000.0;
@@ -38,12 +39,57 @@ fn open_stays_open_shut_stays_shut_and_the_map_is_monotone() {
     }
 }
 
+/// Widths of a g = 0 human serve (`TRACE=0 cargo run --release --example dev_seeds --
+/// serve-egg 0 1`): open, closing on the 4.4 cm egg, held at 4.12–4.40 cm through the carry,
+/// then the release, which opens only to 6.0 cm.
+const HUMAN_EGG_SERVE: [f64; 12] = [
+    0.08, 0.08, 0.0674, 0.0435, 0.0412, 0.0422, 0.0440, 0.0431, 0.0499, 0.0595, 0.0602, 0.0602,
+];
+
 #[test]
-fn a_human_release_two_centimetres_past_the_held_width_opens_past_the_egg() {
-    // The egg is 4.4 cm wide; a human pinch holds it at 5.1 cm and opens to 7.1 cm to let go.
-    let open = grip_command(0.051 + 0.02);
-    assert!(
-        open > 0.044 + 0.004,
-        "the jaw opens to {open} on a 4.4 cm egg"
-    );
+fn a_human_release_just_past_the_egg_opens_the_jaw_past_the_egg() {
+    // The width map alone squeezes it shut on the egg: the regression.
+    assert!(grip_command(0.0602) < 0.044);
+    let mut latch = GripLatch::new();
+    let cmds: Vec<f64> = HUMAN_EGG_SERVE.iter().map(|&w| latch.command(w)).collect();
+    // Approach and close: the width map's commands; the hold squeezes with the full force.
+    for (i, (&w, &c)) in HUMAN_EGG_SERVE.iter().zip(&cmds).enumerate().take(8) {
+        assert_eq!(c, grip_command(w), "step {i}");
+    }
+    // The release: 5.95 cm is the first width ≥ GRIP_TURN above the held 4.12 cm.
+    assert!(0.0499 - 0.0412 < GRIP_TURN && 0.0595 - 0.0412 > GRIP_TURN);
+    assert_eq!(cmds[8], grip_command(0.0499));
+    for (i, &c) in cmds.iter().enumerate().skip(9) {
+        assert!(
+            c > 0.044 + 0.01,
+            "step {i}: the jaw opens to {c} on a 4.4 cm egg"
+        );
+    }
+}
+
+#[test]
+fn tremor_on_a_held_width_keeps_the_squeeze_and_a_new_close_squeezes_again() {
+    let mut latch = GripLatch::new();
+    // The Panda on the bottle's corners with ±3 mm of tremor: held all along.
+    for k in 0..40 {
+        let w = 0.0634 + 0.003 * ((k as f64) * 0.7).sin();
+        let c = latch.command(w);
+        assert!(
+            w - c >= FORCE_LIMIT_ERROR - 1e-12,
+            "step {k}: command {c} for {w}"
+        );
+    }
+    // Open to 7.5 cm, then close again on the egg.
+    assert_eq!(latch.command(0.075), 0.075);
+    assert_eq!(latch.command(0.068), 0.068);
+    assert_eq!(latch.command(0.045), grip_command(0.045));
+    assert_eq!(latch.command(0.043), grip_command(0.043));
+}
+
+#[test]
+fn a_fresh_latch_commands_the_width_map() {
+    for k in 0..=80 {
+        let w = k as f64 * 1e-3;
+        assert_eq!(GripLatch::new().command(w), grip_command(w));
+    }
 }

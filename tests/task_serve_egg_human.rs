@@ -89,6 +89,25 @@ fn at_g0_the_human_pinches_from_above_on_the_robots_path_and_serves() {
     }
 }
 
+/// Regression: the human lets go of the egg by opening 1.7–1.8 cm past its held width, which
+/// the constant-squeeze width map alone commanded as a gap narrower than the egg, so the Panda
+/// carried the egg away or dragged it into its links (g = 0 replays 6/20 feasible; seeds 0, 1
+/// and 3 failed). The replay's grip latch opens the jaw to the human's width.
+#[test]
+fn at_g0_the_panda_replays_a_human_release_that_opens_just_past_the_egg() {
+    let t = task();
+    let model = Arc::new(PandaModel::embedded());
+    for seed in 0..4 {
+        let rec = run_human_expert(t.as_ref(), &Gap::NONE, seed).expect("hand builds");
+        assert!(rec.success, "seed {seed}: the g = 0 human fails");
+        let o = replay_on_panda(t.as_ref(), model.clone(), &rec);
+        assert!(
+            o.feasible,
+            "seed {seed}: the Panda cannot replay a g = 0 human serve: {o:?}"
+        );
+    }
+}
+
 #[test]
 fn side_grasp_is_horizontal_serves_the_egg_and_the_panda_cannot_replay_it() {
     let t = task();
