@@ -196,6 +196,7 @@ impl Task for ServeEgg {
         let at = at + lift;
         let mut place = pp.place.translation.vector;
         place.z += egg.pos[2] - pp.grasp.translation.vector.z + SIDE_GRASP_LIFT;
+        let (at, place) = (at + z * SIDE_GRASP_REACH, place + z * SIDE_GRASP_REACH);
         let pose = |p: Vector3<f64>| Isometry3::from_parts(p.into(), rot);
         let hover = |p: Vector3<f64>| Vector3::new(p.x, p.y, s.hover);
         let back = |p: Vector3<f64>| p - z * SIDE_GRASP_BACK;
@@ -215,14 +216,7 @@ impl Task for ServeEgg {
             wp(at, 0.0, s.vertical, 0.0, 0.2, true),
             wp(at, 1.0, s.vertical, 0.8, 0.3, true),
             wp(hover(at), 1.0, s.vertical, 0.0, 0.0, false),
-            wp(
-                hover(place),
-                1.0,
-                s.carry.max(SIDE_CARRY_SPEED),
-                0.6,
-                0.0,
-                false,
-            ),
+            wp(hover(place), 1.0, s.carry, 0.6, 0.0, false),
             wp(place, 1.0, s.vertical, 0.0, 0.2, true),
             wp(place, 0.0, s.vertical, 0.8, 0.2, true),
             // Up off the egg first: backing out along the approach drags it with the fingers.
@@ -257,11 +251,13 @@ const SETTLE_DWELL: f64 = 0.8;
 
 /// Height of a side grasp's grasp point above the egg's centre (m): air under the thumb.
 const SIDE_GRASP_LIFT: f64 = 0.004;
-/// Peak speed (m/s) of a side-grasp carry: a human's, not the cautious Panda's 0.22. The egg
-/// between two side-on pads creeps under rapier's soft friction, and at 0.22 m/s the longer
-/// carry let seed 2's egg slip out of the hand; 0.35 is the robot plan's carry speed from
-/// before the Panda's 0.3 m/s operating limit.
-const SIDE_CARRY_SPEED: f64 = 0.35;
+/// How far past the egg's centre a side grasp's grasp point (the tip midpoint) reaches along
+/// the approach (m). The finger pads touch with their sides behind the tips, so with the tips
+/// at the centre the egg hung off the front of the pads and crept out of a slow carry (seed 2
+/// at the robot's 0.22 m/s, 29/30 side grasps; a 0.35 m/s carry lost seed 19 instead); with
+/// the pads across the centre 30/30 hold at 0.22 m/s and 30/30 at g = 0.5 and 1 (`SIDE=1
+/// cargo run --release --example dev_seeds -- serve-egg 1.0 30`).
+const SIDE_GRASP_REACH: f64 = 0.01;
 /// How far a side grasp rises off the placed egg before it backs away (m).
 const SIDE_LIFT_OFF: f64 = 0.05;
 /// How far back along the approach a side grasp starts and ends (m).
