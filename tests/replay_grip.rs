@@ -57,7 +57,7 @@ fn a_human_release_just_past_the_egg_opens_the_jaw_past_the_egg() {
         assert_eq!(c, grip_command(w), "step {i}");
     }
     // The release: 5.95 cm is the first width ≥ GRIP_TURN above the held 4.12 cm.
-    assert!(0.0499 - 0.0412 < GRIP_TURN && 0.0595 - 0.0412 > GRIP_TURN);
+    const { assert!(0.0499 - 0.0412 < GRIP_TURN && 0.0595 - 0.0412 > GRIP_TURN) };
     assert_eq!(cmds[8], grip_command(0.0499));
     for (i, &c) in cmds.iter().enumerate().skip(9) {
         assert!(
