@@ -10,7 +10,7 @@
 use crate::diffusion::{Horizons, NetShape, Policy};
 use crate::embodiment::Proprio;
 use crate::embodiment::panda::PandaModel;
-use crate::replay::action_target;
+use crate::replay::{GripLatch, action_target_latched};
 use crate::rollout::{CONTROL_HZ, Observation, PandaScene, episode_rng};
 use crate::task::Task;
 use rand::SeedableRng;
@@ -94,6 +94,8 @@ struct Live {
     seed: u64,
     replans: u64,
     non_finite: bool,
+    /// The grip map's state: a rollout's actions drive the jaw as a replay's do.
+    latch: GripLatch,
 }
 
 /// Roll `policy` out on the Panda for `rollouts` test starts from `first_seed`.
@@ -124,6 +126,7 @@ pub fn evaluate(
                 seed,
                 replans: 0,
                 non_finite: false,
+                latch: GripLatch::new(),
             }
         })
         .collect();
@@ -174,7 +177,7 @@ pub fn evaluate(
         }
         live.par_iter_mut().filter(|l| !l.done).for_each(|l| {
             let a = l.plan.pop().expect("planned");
-            l.scene.act(action_target(&a));
+            l.scene.act(action_target_latched(&a, &mut l.latch));
             l.steps += 1;
             let o: Observation = l.scene.observe(task);
             l.history.push(o.state());
