@@ -152,14 +152,15 @@ pub struct MethodConfig {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum NormSource {
-    /// Every window the method trains on (robot and human).
-    All,
-    /// The robot windows only (default): the deployed body's range; human values beyond it
-    /// fall outside [−1, 1] in training, and the sampler's clip keeps outputs in the robot's
-    /// range. Measured on close-drawer at g = 1 (5 robot + 40 human demos, 30 rollouts):
-    /// x-diffusion 0.73 with it against 0.23 with `All` (README, "X-Diffusion and the
-    /// baselines").
+    /// Every window the method trains on (robot and human); the default.
     #[default]
+    All,
+    /// The robot windows only: the deployed body's range; human values beyond it fall outside
+    /// [−1, 1] in training, and the sampler's clip keeps outputs in the robot's range. With
+    /// relative actions it helped x-diffusion on close-drawer at g = 1 (0.73 against 0.23);
+    /// with absolute actions it made the classifier collapse (held-out accuracy 0.5 at every
+    /// k on close-drawer at g ≤ 0.5 and on bottle-upright at every gap), because a dim that
+    /// barely varies over five robot demos blows the human values up (README).
     Robot,
 }
 
@@ -191,7 +192,7 @@ impl MethodConfig {
                 ..KstarConfig::default()
             },
             report_taus: vec![0.5, 0.45, 0.4],
-            norm_source: NormSource::Robot,
+            norm_source: NormSource::All,
         }
     }
 }
