@@ -335,8 +335,11 @@ impl CellRunner for XdiffRunner {
         })?;
         let mut out: CellOutcome = serde_json::from_slice(&bytes).map_err(StudyError::runner)?;
         // The timing report counts the one training and evaluation once, not once per gap:
-        // other cells carry the same times, marked as shared.
-        out.extra["shared_outcome"] = (!computed).into();
+        // the cell of the grid's smallest gap owns it, the others carry the same times marked
+        // as shared. Decided by the grid, not by which cell computed it first, so the flag is
+        // the same for any thread count and any sharding.
+        let owner_gap = cfg.gaps.iter().copied().fold(f32::INFINITY, f32::min);
+        out.extra["shared_outcome"] = (cell.gap != owner_gap).into();
         let t_data = Instant::now();
         let (_, human) = self.demos(cell, cfg, ctx, true)?;
         let own = if computed {
