@@ -14,13 +14,8 @@ fn main() {
         .map(|s| s.parse().expect("seed range"))
         .collect();
     // SCENE=<file>: an edited copy of scenes/mug-on-rack.toml.
-    let t = match std::env::var("SCENE") {
-        Ok(f) => {
-            let text = std::fs::read_to_string(&f).expect("scene file");
-            task::from_scene_text("mug-on-rack", &text, &f).expect("valid scene")
-        }
-        Err(_) => task::by_name("mug-on-rack").expect("task"),
-    };
+    let t = task::by_name_or_file("mug-on-rack", std::env::var("SCENE").ok().as_deref())
+        .expect("task and scene");
     let model = Arc::new(PandaModel::embedded());
     let mut ok = 0;
     for seed in a[0]..a[1] {

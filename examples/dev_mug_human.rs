@@ -7,13 +7,8 @@ use xdiffusion::rollout::run_human_expert;
 fn main() {
     let a: Vec<String> = std::env::args().collect();
     // SCENE=<file>: an edited copy of the task's scene file.
-    let t = match std::env::var("SCENE") {
-        Ok(f) => {
-            let text = std::fs::read_to_string(&f).expect("scene file");
-            xdiffusion::task::from_scene_text(&a[1], &text, &f).expect("valid scene")
-        }
-        Err(_) => xdiffusion::task::by_name(&a[1]).expect("task"),
-    };
+    let t = xdiffusion::task::by_name_or_file(&a[1], std::env::var("SCENE").ok().as_deref())
+        .expect("task and scene");
     let g: f32 = a[2].parse().expect("gap");
     // "a..b": only the success count over those seeds.
     if let Some((lo, hi)) = a[3].split_once("..") {

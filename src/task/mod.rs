@@ -70,6 +70,26 @@ pub enum TaskError {
     Unknown(String),
     #[error(transparent)]
     Scene(#[from] SceneError),
+    #[error("cannot read scene file {file}: {source}")]
+    Read {
+        file: String,
+        source: std::io::Error,
+    },
+}
+
+/// A task from an edited copy of its scene file when `scene` names one, else from the embedded
+/// scene (the dev tools' `SCENE=<file>`).
+pub fn by_name_or_file(name: &str, scene: Option<&str>) -> Result<Box<dyn Task>, TaskError> {
+    match scene {
+        Some(f) => {
+            let text = std::fs::read_to_string(f).map_err(|source| TaskError::Read {
+                file: f.to_string(),
+                source,
+            })?;
+            from_scene_text(name, &text, f)
+        }
+        None => by_name(name),
+    }
 }
 
 /// Build a task from its embedded scene file.
