@@ -16,7 +16,7 @@ use crate::task::Task;
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
 /// Test seeds start here; training seeds stay below (DESIGN §6).
@@ -35,7 +35,7 @@ pub fn wilson95(k: usize, n: usize) -> [f64; 2] {
 }
 
 /// What an evaluation measured. Keys as DESIGN §7.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct EvalReport {
     pub task: String,
     pub success_rate: f64,

@@ -14,6 +14,7 @@ pub mod expert;
 pub mod fsutil;
 pub mod generate;
 pub mod geometry;
+pub mod hash;
 pub mod keyspace;
 pub mod method;
 pub mod plot;

@@ -415,21 +415,33 @@ pub fn split(episodes: &[Episode]) -> (Vec<&Episode>, Vec<&Episode>) {
         .partition(|e| e.meta.embodiment == Embodiment::Robot)
 }
 
-/// Trains `method` on `robot` and `human` episodes. X-diffusion first trains its classifier
-/// and computes k\* (or takes `kstar`, k\* per human window, precomputed). When `out` is given,
-/// the weights, their configs and [`METHOD_FILE`] are written there atomically.
-#[allow(clippy::too_many_arguments)]
-pub fn train(
+/// What a method trains on, fixed before any optimizer step: the windows (raw units), each
+/// window's gate, the normalizer and the trainer settings. Two cells whose `Prepared` values
+/// have the same [`Prepared::fingerprint`] train bit-identical policies (the trainer is a pure
+/// function of these), which is how the study trains filtered at g = 0 (every demo feasible)
+/// or x-diffusion with every k\* = 0 once, as naive.
+pub struct Prepared {
+    method: Method,
+    repr: Option<Representation>,
+    train: TrainConfig,
+    robot_windows: Vec<Window>,
+    human_windows: Vec<Window>,
+    human_gate: Vec<Option<u16>>,
+    norm: ObsActNormalizer,
+    /// Demo-diffusion: the step its human policy hands over to the robot one.
+    switch_k: Option<u16>,
+    report: MethodReport,
+}
+
+/// Chooses `method`'s windows and gates from `robot` and `human` episodes. X-diffusion trains
+/// its classifier and computes k\* here, unless `kstar` (k\* per human window) is given.
+pub fn prepare(
     method: Method,
     robot: &[&Episode],
     human: &[&Episode],
     cfg: &MethodConfig,
     kstar: Option<Vec<Option<u16>>>,
-    task: &str,
-    gap: f32,
-    out: Option<&Path>,
-    progress: bool,
-) -> Result<(TrainedActor, MethodReport)> {
+) -> Result<Prepared> {
     if robot.is_empty() {
         return Err(MethodError::NoEpisodes {
             method,
@@ -442,12 +454,10 @@ pub fn train(
             embodiment: "human",
         });
     }
-    let t0 = Instant::now();
     // The keypoint baselines train the same trainer on keypoint windows, with the settings
     // translated to that space (`Representation::train_config`).
     let repr = method.representation();
-    let tc_owned = repr.map(|r| r.train_config(&cfg.train));
-    let tc = tc_owned.as_ref().unwrap_or(&cfg.train);
+    let tc = repr.map_or_else(|| cfg.train.clone(), |r| r.train_config(&cfg.train));
     let used: Vec<&Episode> = match method {
         Method::RobotOnly => Vec::new(),
         Method::Filtered => {
@@ -467,15 +477,15 @@ pub fn train(
         Some(r) => {
             let codec = Codec::new(r);
             (
-                keyspace_windows_of(tc, &codec, robot)?,
-                keyspace_windows_of(tc, &codec, &used)?,
+                keyspace_windows_of(&tc, &codec, robot)?,
+                keyspace_windows_of(&tc, &codec, &used)?,
             )
         }
-        None => (windows_of(tc, robot)?, windows_of(tc, &used)?),
+        None => (windows_of(&tc, robot)?, windows_of(&tc, &used)?),
     };
     // One normalizer over every window the method sees, so that chained policies (and the
     // classifier) read chunks the same way.
-    let norm = cfg.norm_source.fit(tc, &rw, &hw)?;
+    let norm = cfg.norm_source.fit(&tc, &rw, &hw)?;
     let k = diffusion::K as u16;
     let mut kreport = None;
     let human_gate: Vec<Option<u16>> = match method {
@@ -496,7 +506,20 @@ pub fn train(
         },
         _ => vec![Some(0); hw.len()],
     };
-    let mut report = MethodReport {
+    let switch_k = match method {
+        Method::DemoDiffusion => {
+            if !(cfg.demo_switch > 0.0 && cfg.demo_switch < 1.0) {
+                return Err(MethodError::BadSwitch(cfg.demo_switch));
+            }
+            Some(
+                ((k as f64) * (1.0 - cfg.demo_switch))
+                    .round()
+                    .clamp(1.0, k as f64 - 1.0) as u16,
+            )
+        }
+        _ => None,
+    };
+    let report = MethodReport {
         method: method.name().into(),
         robot_episodes: robot.len(),
         human_episodes: human.len(),
@@ -515,57 +538,144 @@ pub fn train(
         kstar: kreport,
         ..Default::default()
     };
-    let fit = |set: TrainSet, dir: Option<&Path>, report: &mut MethodReport| -> Result<Policy> {
-        let mut tr = Trainer::new(tc.clone(), &set, norm.clone())?;
-        let r = tr.train(dir, progress)?;
-        report.final_loss = r.final_loss;
-        report.robot_slot_share = r.robot_slot_share;
-        report.train_steps += r.steps;
-        Ok(tr.into_policy())
-    };
-    let sub = |name: &str| out.map(|d| d.join(name));
-    let (actor, switch_k) = match method {
-        Method::DemoDiffusion => {
-            if !(cfg.demo_switch > 0.0 && cfg.demo_switch < 1.0) {
-                return Err(MethodError::BadSwitch(cfg.demo_switch));
+    Ok(Prepared {
+        method,
+        repr,
+        train: tc,
+        robot_windows: rw,
+        human_windows: hw,
+        human_gate,
+        norm,
+        switch_k,
+        report,
+    })
+}
+
+impl Prepared {
+    /// 32 hex digits (FNV-1a/128) over everything the trained networks depend on: the training
+    /// procedure (one gated policy, or demo-diffusion's two, in which space), the trainer
+    /// settings, the normalizer, and every window's values, source and gate. The method's name
+    /// is left out on purpose: methods that end up with the same inputs share the fingerprint.
+    pub fn fingerprint(&self) -> String {
+        let mut h = crate::hash::Fnv128::new();
+        let head = serde_json::json!({
+            "procedure": if self.switch_k.is_some() { "chained" } else { "single" },
+            "representation": self.repr,
+            "switch_k": self.switch_k,
+            "train": self.train,
+            "norm": self.norm,
+        });
+        h.write(crate::hash::canonical_json(&head).as_bytes());
+        for (windows, robot) in [(&self.robot_windows, true), (&self.human_windows, false)] {
+            h.write(&(windows.len() as u64).to_le_bytes());
+            for (i, w) in windows.iter().enumerate() {
+                let gate = if robot { Some(0) } else { self.human_gate[i] };
+                h.write(&[robot as u8]);
+                h.write(&gate.map_or(u32::MAX, u32::from).to_le_bytes());
+                for v in [w.episode as u64, w.tag as u64, w.current as u64] {
+                    h.write(&v.to_le_bytes());
+                }
+                for x in w.obs.iter().chain(&w.actions) {
+                    h.write(&x.to_bits().to_le_bytes());
+                }
             }
-            let switch_k = ((k as f64) * (1.0 - cfg.demo_switch))
-                .round()
-                .clamp(1.0, k as f64 - 1.0) as u16;
-            let high = fit(TrainSet::ungated(hw), sub("high").as_deref(), &mut report)?;
-            let low = fit(TrainSet::ungated(rw), sub("low").as_deref(), &mut report)?;
-            (
+        }
+        format!("{:032x}", h.finish())
+    }
+
+    /// What is known before training (window counts, admitted share, the k\* report).
+    pub fn report(&self) -> &MethodReport {
+        &self.report
+    }
+
+    /// Fits the policy (or demo-diffusion's two). When `out` is given, the weights, their
+    /// configs and [`METHOD_FILE`] are written there atomically.
+    pub fn train(
+        self,
+        task: &str,
+        gap: f32,
+        out: Option<&Path>,
+        progress: bool,
+    ) -> Result<(TrainedActor, MethodReport)> {
+        let t0 = Instant::now();
+        let Prepared {
+            method,
+            repr,
+            train: tc,
+            robot_windows: rw,
+            human_windows: hw,
+            human_gate,
+            norm,
+            switch_k,
+            mut report,
+        } = self;
+        let fit =
+            |set: TrainSet, dir: Option<&Path>, report: &mut MethodReport| -> Result<Policy> {
+                let mut tr = Trainer::new(tc.clone(), &set, norm.clone())?;
+                let r = tr.train(dir, progress)?;
+                report.final_loss = r.final_loss;
+                report.robot_slot_share = r.robot_slot_share;
+                report.train_steps += r.steps;
+                Ok(tr.into_policy())
+            };
+        let sub = |name: &str| out.map(|d| d.join(name));
+        let actor = match switch_k {
+            Some(switch_k) => {
+                let high = fit(TrainSet::ungated(hw), sub("high").as_deref(), &mut report)?;
+                let low = fit(TrainSet::ungated(rw), sub("low").as_deref(), &mut report)?;
                 TrainedActor::Chained {
                     high: Box::new(high),
                     low: Box::new(low),
                     switch_k,
-                },
-                Some(switch_k),
-            )
-        }
-        _ => {
-            let set = TrainSet::cotrain(rw, hw, human_gate);
-            let policy = fit(set, out, &mut report)?;
-            let actor = match repr {
-                Some(r) => TrainedActor::Keyspace(Box::new(KeyspaceActor::new(policy, r)?)),
-                None => TrainedActor::One(policy),
-            };
-            (actor, None)
-        }
-    };
-    report.train_s = t0.elapsed().as_secs_f64();
-    if let Some(dir) = out {
-        let meta = MethodMeta {
-            method,
-            task: task.to_string(),
-            gap,
-            switch_k,
-            representation: repr,
-            report: report.clone(),
+                }
+            }
+            None => {
+                let set = TrainSet::cotrain(rw, hw, human_gate);
+                let policy = fit(set, out, &mut report)?;
+                match repr {
+                    Some(r) => TrainedActor::Keyspace(Box::new(KeyspaceActor::new(policy, r)?)),
+                    None => TrainedActor::One(policy),
+                }
+            }
         };
-        let json = serde_json::to_vec_pretty(&meta).expect("method meta serializes");
-        diffusion::write_atomic(&dir.join(METHOD_FILE), &json)?;
+        report.train_s = t0.elapsed().as_secs_f64();
+        if let Some(dir) = out {
+            let meta = MethodMeta {
+                method,
+                task: task.to_string(),
+                gap,
+                switch_k,
+                representation: repr,
+                report: report.clone(),
+            };
+            let json = serde_json::to_vec_pretty(&meta).expect("method meta serializes");
+            diffusion::write_atomic(&dir.join(METHOD_FILE), &json)?;
+        }
+        Ok((actor, report))
     }
+}
+
+/// Trains `method` on `robot` and `human` episodes: [`prepare`], then [`Prepared::train`].
+/// X-diffusion first trains its classifier and computes k\* (or takes `kstar`, k\* per human
+/// window, precomputed). When `out` is given, the weights, their configs and [`METHOD_FILE`]
+/// are written there atomically.
+#[allow(clippy::too_many_arguments)]
+pub fn train(
+    method: Method,
+    robot: &[&Episode],
+    human: &[&Episode],
+    cfg: &MethodConfig,
+    kstar: Option<Vec<Option<u16>>>,
+    task: &str,
+    gap: f32,
+    out: Option<&Path>,
+    progress: bool,
+) -> Result<(TrainedActor, MethodReport)> {
+    let t0 = Instant::now();
+    let (actor, mut report) =
+        prepare(method, robot, human, cfg, kstar)?.train(task, gap, out, progress)?;
+    // Include the classifier and k* time, as before the split.
+    report.train_s = t0.elapsed().as_secs_f64();
     Ok((actor, report))
 }
 

@@ -86,6 +86,10 @@ pub mod groups {
     }
 }
 
+/// The hook flag that exempts a collider's pairs from contact recycling (see
+/// [`Sim::exact_multibody_contacts`]); a no-op under the hooks `()` that `Sim` steps with.
+const EXACT_CONTACTS: ActiveHooks = ActiveHooks::MODIFY_SOLVER_CONTACTS;
+
 /// One rapier world plus the step counter that defines sim time.
 pub struct Sim {
     /// The rapier state. Public so that embodiments and tasks can add bodies and read poses;
@@ -151,35 +155,39 @@ impl Sim {
 
     /// The one place that advances physics.
     pub fn step(&mut self) {
-        self.flag_multibody_colliders();
+        self.exact_multibody_contacts();
         self.world.step();
         self.steps += 1;
     }
 
-    /// Mark every multibody link's colliders as changed, so that the narrow phase updates
-    /// their contacts this step.
+    /// Exempt every multibody link's colliders (the Panda's fingers, the hand's phalanges) from
+    /// rapier's contact recycling, once per collider.
     ///
-    /// rapier 0.36 recomputes contacts only for pairs with a collider on its modified list,
-    /// and a link moved by its multibody joints (the Panda's fingers closing, the hand's
-    /// phalanges) is not put there. A pair of a link and a body at rest then keeps the
-    /// manifold it was created with: on mug-on-rack the pads' manifolds with the walls,
-    /// made while the pads passed the rim 12 mm away, were never refreshed, and the closing
-    /// fingers stalled on them ~10 mm short of the walls and "held" the mug through them
-    /// (`cargo run --release --example dev_mug_grasp -- 0 40`).
-    fn flag_multibody_colliders(&mut self) {
+    /// rapier 0.36 keeps a touching pair's contact points until the pair's relative pose has
+    /// drifted by `contact_recycle_distance`, 5 cm at our length unit. On mug-on-rack the
+    /// closing pads kept the manifolds made while they passed the rim ~10 mm from the walls,
+    /// stalled on them and "held" the mug through them (robot expert 81/100, 96/100 exempt;
+    /// `cargo run --release --example dev_mug_grasp -- 0 40`). rapier never recycles a pair
+    /// with physics hooks, and `Sim` steps with the no-op hooks `()`, so the flag costs one
+    /// no-op call per manifold. Recycling stays on for the other pairs (objects resting on
+    /// the table), which every expert was measured with; turning it off altogether dropped the
+    /// hand's egg pinch (`tests/hand_grasp.rs`).
+    fn exact_multibody_contacts(&mut self) {
         let w = &mut self.world;
-        let links: Vec<ColliderHandle> = w
-            .multibody_joints
-            .multibodies()
-            .flat_map(|mb| mb.links().map(|l| l.rigid_body_handle()))
-            .filter_map(|b| w.bodies.get(b))
-            .flat_map(|b| b.colliders().iter().copied())
-            .collect();
-        for c in links {
-            if let Some(col) = w.colliders.get_mut(c)
-                && let Some(local) = col.position_wrt_parent().copied()
-            {
-                col.set_position_wrt_parent(local);
+        for mb in w.multibody_joints.multibodies() {
+            for link in mb.links() {
+                let Some(body) = w.bodies.get(link.rigid_body_handle()) else {
+                    continue;
+                };
+                for &c in body.colliders() {
+                    let exempt = w
+                        .colliders
+                        .get(c)
+                        .is_none_or(|col| col.active_hooks().contains(EXACT_CONTACTS));
+                    if !exempt && let Some(col) = w.colliders.get_mut(c) {
+                        col.set_active_hooks(col.active_hooks() | EXACT_CONTACTS);
+                    }
+                }
             }
         }
     }

@@ -253,3 +253,59 @@ fn saved_demo_diffusion_loads_back_to_the_same_chunks() {
     assert_eq!(a, b);
     assert!(a.iter().all(|v| v.is_finite()));
 }
+
+/// The study trains one policy per trainer-input fingerprint, so the fingerprint must be the
+/// same exactly when the trainer sees the same inputs, and the policies must then be equal.
+#[test]
+fn methods_with_the_same_trainer_inputs_share_a_fingerprint_and_train_the_same_policy() {
+    let r = episodes(2, Embodiment::Robot, 0);
+    let mut h = episodes(4, Embodiment::Human, 100);
+    let key = |m: Method, h: &[Episode], kstar: Option<Vec<Option<u16>>>| {
+        method::prepare(m, &refs(&r), &refs(h), &cfg(), kstar)
+            .unwrap()
+            .fingerprint()
+    };
+    let windows = method::prepare(Method::Naive, &refs(&r), &refs(&h), &cfg(), None)
+        .unwrap()
+        .report()
+        .human_windows;
+    let naive = key(Method::Naive, &h, None);
+    // Every k* = 0 is naive's gate; one window gated at k = 1 is not.
+    assert_eq!(
+        key(Method::XDiffusion, &h, Some(vec![Some(0); windows])),
+        naive
+    );
+    let mut one = vec![Some(0); windows];
+    one[windows / 2] = Some(1);
+    assert_ne!(key(Method::XDiffusion, &h, Some(one)), naive);
+    // Filtered drops the infeasible half: other inputs; with every demo feasible, naive's.
+    assert_ne!(key(Method::Filtered, &h, None), naive);
+    for e in &mut h {
+        e.meta.robot_feasible = Some(true);
+    }
+    assert_eq!(key(Method::Filtered, &h, None), naive);
+    // Robot-only ignores the human demos; demo-diffusion trains two policies.
+    assert_eq!(
+        key(Method::RobotOnly, &h, None),
+        key(Method::RobotOnly, &[], None)
+    );
+    assert_ne!(key(Method::RobotOnly, &h, None), naive);
+    assert_ne!(key(Method::DemoDiffusion, &h, None), naive);
+    // One action value changed by one ulp changes the fingerprint.
+    let mut nudged = h.clone();
+    let a = &mut nudged[0].steps[3].action[0];
+    *a = f32::from_bits(a.to_bits() + 1);
+    assert_ne!(key(Method::Naive, &nudged, None), naive);
+    // And equal fingerprints train equal policies.
+    let (fa, _) = train(Method::Filtered, &r, &h, None).unwrap();
+    let (na, _) = train(Method::Naive, &r, &h, None).unwrap();
+    let s = na.shape();
+    let obs: Vec<f32> = (0..2 * s.cond_dim).map(|i| 0.3 + 1e-3 * i as f32).collect();
+    let noise: Vec<f32> = (0..2 * s.chunk_len())
+        .map(|i| ((i * 7919) % 13) as f32 / 6.5 - 1.0)
+        .collect();
+    assert_eq!(
+        fa.chunks(&obs, noise.clone(), 2).unwrap(),
+        na.chunks(&obs, noise, 2).unwrap()
+    );
+}

@@ -561,43 +561,28 @@ impl Summary {
             success.push(s_t);
             per_gap.push(g_t);
         }
-        // A cell whose outcome another cell computed (robot-only across gaps) repeats that
-        // cell's training and evaluation times; only its own data time counts.
-        let shared = serde_json::Value::Bool(true);
-        let own = |o: &CellOutcome| o.extra.get("shared_outcome") != Some(&shared);
+        // Every time is the cell's own: a cell that found its policy trained by another cell
+        // (same trainer inputs) has no training or rollout time (fit_s = eval_s = 0).
         let field = |o: &CellOutcome, key: &str| o.extra.get(key).and_then(|v| v.as_f64());
-        let extra_sum = |key: &str, all: bool| -> f64 {
-            cells
-                .iter()
-                .filter(|(_, o)| all || own(o))
-                .filter_map(|(_, o)| field(o, key))
-                .sum()
-        };
-        let fit_s = extra_sum("fit_s", false);
+        let extra_sum =
+            |key: &str| -> f64 { cells.iter().filter_map(|(_, o)| field(o, key)).sum() };
+        let fit_s = extra_sum("fit_s");
         let steps: f64 = cells
             .iter()
-            .filter(|(_, o)| own(o) && field(o, "fit_s").is_some())
+            .filter(|(_, o)| field(o, "fit_s").is_some_and(|s| s > 0.0))
             .filter_map(|(_, o)| field(o, "train_steps"))
             .sum();
-        let eval_s: f64 = cells
-            .iter()
-            .filter(|(_, o)| own(o))
-            .map(|(_, o)| o.eval_s)
-            .sum();
+        let eval_s: f64 = cells.iter().map(|(_, o)| o.eval_s).sum();
         Self {
             config: cfg.clone(),
             success,
             per_gap,
-            compute_s: cells
-                .iter()
-                .filter(|(_, o)| own(o))
-                .map(|(_, o)| o.train_s + o.eval_s)
-                .sum(),
+            compute_s: cells.iter().map(|(_, o)| o.train_s + o.eval_s).sum(),
             stage_s: vec![
-                ("data (demos + replays)", extra_sum("data_s", true)),
+                ("data (demos + replays)", extra_sum("data_s")),
                 (
                     "classifier + k*",
-                    extra_sum("classifier_s", false) + extra_sum("kstar_s", false),
+                    extra_sum("classifier_s") + extra_sum("kstar_s"),
                 ),
                 ("policy training", fit_s),
                 ("evaluation (rollouts)", eval_s),

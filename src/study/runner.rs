@@ -4,13 +4,15 @@
 //! Everything a cell computes is a pure function of the cell and the config, so the harness can
 //! resume, shard and run cells in any order. What several cells share goes through the
 //! content-hash cache: the robot demos (per task and seed, shared across gaps), the human demos
-//! with their replay labels (per task, gap and seed, shared across methods), and robot-only's
-//! whole outcome (it never sees a human demo, so it is the same at every gap).
+//! with their replay labels (per task, gap and seed, shared across methods; robot-only loads
+//! them too, for the replay-feasible share of its cell), x-diffusion's k*, and each trained
+//! policy's report and rollouts, keyed by the fingerprint of the trainer's inputs
+//! ([`method::Prepared::fingerprint`]).
 
 use std::sync::Arc;
 use std::time::Instant;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::config::{DenoiserKind, StudyConfig};
 use super::{Cell, CellContext, CellOutcome, CellRunner, StudyError};
@@ -113,7 +115,6 @@ impl XdiffRunner {
         cell: &Cell,
         cfg: &StudyConfig,
         ctx: &CellContext,
-        with_human: bool,
     ) -> Result<(Dataset, Dataset), StudyError> {
         let t = task::by_name(&cell.task).map_err(StudyError::runner)?;
         let spec = |robot, human, gap_level| DemoSpec {
@@ -131,9 +132,6 @@ impl XdiffRunner {
                 .map_err(StudyError::runner)?
                 .0)
         })?;
-        if !with_human {
-            return Ok((robot, Dataset::new(Vec::new())));
-        }
         let human_spec = spec(0, cfg.data.human_demos, cell.gap);
         ctx.stage("human demos + replay");
         let human = self.dataset(ctx, &human_spec, "human-demos", || {
@@ -144,7 +142,7 @@ impl XdiffRunner {
         Ok((robot, human))
     }
 
-    fn run_uncached(
+    fn run_cell(
         &self,
         cell: &Cell,
         cfg: &StudyConfig,
@@ -153,7 +151,7 @@ impl XdiffRunner {
         let started = Instant::now();
         let m: Method = cell.method.parse().map_err(StudyError::runner)?;
         let t = task::by_name(&cell.task).map_err(StudyError::runner)?;
-        let (robot, human) = self.demos(cell, cfg, ctx, m.uses_human())?;
+        let (robot, human) = self.demos(cell, cfg, ctx)?;
         let data_s = started.elapsed().as_secs_f64();
         let feasible_share = feasible_share(&human);
         let mc = method_config(cfg, cell.seed)?;
@@ -171,31 +169,43 @@ impl XdiffRunner {
         } else {
             None
         };
-        ctx.stage(format!("training {m}"));
-        let (actor, report) = method::train(
-            m,
-            &r,
-            &h,
-            &mc,
-            kstar.as_ref().map(|k| k.kstar.clone()),
-            &cell.task,
-            cell.gap,
-            None,
-            false,
-        )
-        .map_err(StudyError::runner)?;
-        let train_s = started.elapsed().as_secs_f64();
-        ctx.stage(format!("{} rollouts", cfg.eval.rollouts));
-        let t_eval = Instant::now();
-        let ev = evaluate(
-            t.as_ref(),
-            self.model.clone(),
-            &actor_with_sampler(actor, &mc),
-            cfg.eval.rollouts,
-            FIRST_TEST_SEED,
-            None,
-        )
-        .map_err(StudyError::runner)?;
+        let prepared = method::prepare(m, &r, &h, &mc, kstar.as_ref().map(|k| k.kstar.clone()))
+            .map_err(StudyError::runner)?;
+        let policy_key = prepared.fingerprint();
+        let own = prepared.report().clone();
+        // Training and rollouts through the cache, keyed by what the trainer sees: cells whose
+        // methods end up with the same inputs (robot-only at every gap, filtered when every
+        // demo is feasible, x-diffusion when every k* is 0, all as naive) share one policy.
+        let key = (&policy_key, &cell.task, cfg.eval.rollouts, FIRST_TEST_SEED);
+        let mut times = None;
+        let before_s = started.elapsed().as_secs_f64();
+        let bytes = ctx.cached(&key, "policy-outcome", || {
+            ctx.stage(format!("training {m}"));
+            let t_fit = Instant::now();
+            let (actor, report) = prepared
+                .train(&cell.task, cell.gap, None, false)
+                .map_err(StudyError::runner)?;
+            let fit_s = t_fit.elapsed().as_secs_f64();
+            ctx.stage(format!("{} rollouts", cfg.eval.rollouts));
+            let t_eval = Instant::now();
+            let eval = evaluate(
+                t.as_ref(),
+                self.model.clone(),
+                &actor_with_sampler(actor, &mc),
+                cfg.eval.rollouts,
+                FIRST_TEST_SEED,
+                None,
+            )
+            .map_err(StudyError::runner)?;
+            times = Some((fit_s, t_eval.elapsed().as_secs_f64()));
+            serde_json::to_vec(&PolicyOutcome { report, eval }).map_err(StudyError::runner)
+        })?;
+        let PolicyOutcome { report, eval: ev } =
+            serde_json::from_slice(&bytes).map_err(StudyError::runner)?;
+        // A cell that found its policy computed spent no training or rollout time of its own
+        // (nor is the wait for the cell computing it counted).
+        let (fit_s, eval_s) = times.unwrap_or((0.0, 0.0));
+        let train_s = before_s + fit_s;
         let (kstar_json, by_tau, admitted, accuracy) = match &kstar {
             Some(k) => (
                 Some(quantiles_json(&k.summary)),
@@ -222,23 +232,31 @@ impl XdiffRunner {
             accuracy_by_k: accuracy,
             replay_feasible_share: feasible_share,
             train_s,
-            eval_s: t_eval.elapsed().as_secs_f64(),
+            eval_s,
             extra: serde_json::json!({
-                "robot_windows": report.robot_windows,
-                "human_windows": report.human_windows,
-                "human_episodes_used": report.human_episodes_used,
-                "human_admitted_share": report.human_admitted_share,
+                "policy_key": policy_key,
+                "robot_windows": own.robot_windows,
+                "human_windows": own.human_windows,
+                "human_episodes_used": own.human_episodes_used,
+                "human_admitted_share": own.human_admitted_share,
                 "robot_slot_share": report.robot_slot_share,
                 "final_loss": report.final_loss,
                 "train_steps": report.train_steps,
                 "data_s": data_s,
-                "fit_s": report.train_s,
+                "fit_s": fit_s,
                 "classifier_s": kstar.as_ref().map(|k| k.classifier_s),
                 "kstar_s": kstar.as_ref().map(|k| k.kstar_s),
                 "non_finite_actions": ev.non_finite_actions,
             }),
         })
     }
+}
+
+/// A policy's training report and its rollouts: what cells with one trainer input share.
+#[derive(Serialize, Deserialize)]
+struct PolicyOutcome {
+    report: method::MethodReport,
+    eval: crate::eval::EvalReport,
 }
 
 /// Share of the replayed human demos that succeeded on the Panda (as `xdiff inspect` has it).
@@ -311,45 +329,7 @@ impl CellRunner for XdiffRunner {
         cfg: &StudyConfig,
         ctx: &CellContext,
     ) -> Result<CellOutcome, StudyError> {
-        if cell.method != Method::RobotOnly.name() {
-            return self.run_uncached(cell, cfg, ctx);
-        }
-        // Robot-only never sees a human demo: its outcome is the same at every gap, so it is
-        // computed once per (task, seed) and shared (the cell keeps its own gap; the replay
-        // share of its gap's human demos is filled in from the cached datasets).
-        let key = (
-            &cell.task,
-            cell.seed,
-            &cfg.data,
-            method_config(cfg, cell.seed)?,
-            cfg.eval.rollouts,
-        );
-        let gap0 = Cell {
-            gap: 0.0,
-            ..cell.clone()
-        };
-        let mut computed = false;
-        let bytes = ctx.cached(&key, "robot-only-outcome", || {
-            computed = true;
-            serde_json::to_vec(&self.run_uncached(&gap0, cfg, ctx)?).map_err(StudyError::runner)
-        })?;
-        let mut out: CellOutcome = serde_json::from_slice(&bytes).map_err(StudyError::runner)?;
-        // The timing report counts the one training and evaluation once, not once per gap:
-        // the cell of the grid's smallest gap owns it, the others carry the same times marked
-        // as shared. Decided by the grid, not by which cell computed it first, so the flag is
-        // the same for any thread count and any sharding.
-        let owner_gap = cfg.gaps.iter().copied().fold(f32::INFINITY, f32::min);
-        out.extra["shared_outcome"] = (cell.gap != owner_gap).into();
-        let t_data = Instant::now();
-        let (_, human) = self.demos(cell, cfg, ctx, true)?;
-        let own = if computed {
-            out.extra["data_s"].as_f64().unwrap_or(0.0)
-        } else {
-            0.0
-        };
-        out.extra["data_s"] = (own + t_data.elapsed().as_secs_f64()).into();
-        out.replay_feasible_share = feasible_share(&human);
-        Ok(out)
+        self.run_cell(cell, cfg, ctx)
     }
 }
 
