@@ -5,11 +5,15 @@
 //! the TCP 90° about the finger axis so the bottle hangs vertical; `lower` it onto its base;
 //! release and back off along the now horizontal approach axis.
 
-use super::scene::{Scene, SceneError, iso};
+use super::scene::{Geometry, Scene, SceneError, iso};
 use super::{SceneInstance, Task, object_pose, support};
+use crate::embodiment::hand::HandSpec;
 use crate::embodiment::panda::PandaModel;
 use crate::expert::Waypoint;
-use crate::expert::human::{HumanWaypoint, half_turned, mimic, takes_variant};
+use crate::expert::human::{
+    HumanWaypoint, PINCH_TIP_MARGIN, RELEASE_CLEARANCE, contact_closure, grasp_for_wrist,
+    half_turned, mimic, takes_variant, wrist_for_grasp,
+};
 use crate::expert::moves::{GraspMoves, backed_off, jitter, path_margin, shifted, top_down_at_yaw};
 use crate::sim::Sim;
 use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
@@ -29,12 +33,15 @@ struct Params {
     side_yaw_deg: f64,
     release_gap: f64,
     carry_speed: f64,
+    human_pinch_yaw_deg: f64,
     grasp: GraspMoves,
 }
 
 pub struct BottleUpright {
     scene: Scene,
     p: Params,
+    /// Across the flats of the bottle's body (m): where a pinch stalls on it.
+    body_width: f64,
     /// The arm whose joint limits decide between the two equivalent grasps.
     model: PandaModel,
 }
@@ -42,13 +49,25 @@ pub struct BottleUpright {
 impl BottleUpright {
     pub fn new(scene: Scene, file: &str) -> Result<Self, SceneError> {
         let p: Params = scene.task_params(file)?;
-        if !scene.objects.iter().any(|o| o.name == "bottle" && !o.fixed) {
+        let bottle = scene.object("bottle", file, "bottle-upright needs a dynamic bottle")?;
+        if bottle.fixed {
             return Err(SceneError::Invalid {
                 file: file.into(),
-                field: "objects".into(),
-                problem: "bottle-upright needs a dynamic object \"bottle\"".into(),
+                field: "objects.bottle.fixed".into(),
+                problem: "the bottle must be dynamic".into(),
             });
         }
+        // The body is the first prism; the pinch closes across two of its faces.
+        let Some(body_width) = bottle.shapes.iter().find_map(|s| match s.geometry {
+            Geometry::Prism { apothem, .. } => Some(2.0 * apothem),
+            _ => None,
+        }) else {
+            return Err(SceneError::Invalid {
+                file: file.into(),
+                field: "objects.bottle.shapes".into(),
+                problem: "the bottle's body must be a prism (the pinch grips its faces)".into(),
+            });
+        };
         if !(p.tilt_tolerance_deg > 0.0 && p.tilt_tolerance_deg < 90.0) {
             return Err(SceneError::Invalid {
                 file: file.into(),
@@ -56,9 +75,17 @@ impl BottleUpright {
                 problem: "must lie in (0, 90) degrees".into(),
             });
         }
+        if !(p.human_pinch_yaw_deg.abs() <= 45.0) {
+            return Err(SceneError::Invalid {
+                file: file.into(),
+                field: "task.human_pinch_yaw_deg".into(),
+                problem: "must lie in [-45, 45] degrees".into(),
+            });
+        }
         Ok(Self {
             scene,
             p,
+            body_width,
             model: PandaModel::embedded(),
         })
     }
@@ -116,7 +143,8 @@ impl Task for BottleUpright {
     /// serves the Panda's joint 6) and turns the bottle about the finger axis straight away,
     /// so the hand ends pointing outwards, backwards or across the body, where the Panda's
     /// wrist cannot follow; the speed knob makes the flip fast. Either way the wrist may be
-    /// half-turned ([`half_turned`]).
+    /// half-turned ([`half_turned`]). The hand's own pinch, placement and release are those of
+    /// [`BottleUpright::human_hold`].
     fn human_variant(
         &self,
         inst: &SceneInstance,
@@ -133,13 +161,63 @@ impl Task for BottleUpright {
         } else {
             plan
         };
-        // Not aimed with [`grip`]: the bottle turns in the pinch, and the re-aimed holds
-        // (placed for a still object) failed 6 of 10 demos at g = 0, the plain pinch 2.
-        half_turned(plan, gap, rng)
+        let yaw = UnitQuaternion::from_axis_angle(
+            &Vector3::z_axis(),
+            self.p.human_pinch_yaw_deg.to_radians(),
+        );
+        let plan = plan
+            .into_iter()
+            .map(|mut w| {
+                w.grasp.rotation *= yaw;
+                w
+            })
+            .collect();
+        self.human_hold(half_turned(plan, gap, rng))
     }
 }
 
 impl BottleUpright {
+    /// Where the hand holds the bottle, and how it lets go.
+    ///
+    /// Not re-aimed with [`crate::expert::human::grip`] (placed for a still object, those holds
+    /// failed 6 of 10 demos at g = 0): the wrist closes the pinch where the robot's plan puts
+    /// it, and the bottle settles between the stalled fingers. That puts it higher in the hand
+    /// than the fully closed pinch the wrist is aimed for, so:
+    /// - the lowering move is lowered by that offset (the pinch's grasp point where it stalls
+    ///   on the body, against the closed one): the base then meets the table instead of being
+    ///   dropped from 1–2 cm;
+    /// - the release opens the fingers in place, only until they clear the body, as a person
+    ///   lets go of something standing: with the wrist re-aimed for the open pinch, the hand
+    ///   slid while it opened and tipped over the just-placed bottle, the more so the faster
+    ///   the hand (2/20 own-body successes at g = 0.5, 18/20 with the hold here;
+    ///   `cargo run --release --example dev_bottle_human -- 0.5 0..20`).
+    fn human_hold(&self, mut plan: Vec<HumanWaypoint>) -> Vec<HumanWaypoint> {
+        let spec = HandSpec::default();
+        let width = self.body_width + PINCH_TIP_MARGIN;
+        let Some(d) = plan
+            .iter()
+            .rposition(|w| w.closure > contact_closure(&spec, w.synergy, width))
+        else {
+            return plan;
+        };
+        let down = plan[d];
+        let c = contact_closure(&spec, down.synergy, width);
+        let wrist = wrist_for_grasp(&spec, &down.grasp, down.synergy, down.closure).cast::<f64>();
+        let held = grasp_for_wrist(&spec, &wrist, down.synergy, c);
+        let dz = held.translation.z - down.grasp.translation.z;
+        for w in &mut plan[d..] {
+            w.grasp.translation.z -= dz;
+        }
+        let down = plan[d];
+        let wrist = wrist_for_grasp(&spec, &down.grasp, down.synergy, down.closure).cast::<f64>();
+        if let Some(release) = plan.get_mut(d + 1) {
+            let open = contact_closure(&spec, release.synergy, width + RELEASE_CLEARANCE);
+            release.closure = open;
+            release.grasp = grasp_for_wrist(&spec, &wrist, release.synergy, open);
+        }
+        plan
+    }
+
     /// The plan from `start` with grasp `noise`, the wrist half-turned if `flip`, and its
     /// smallest joint-limit margin along the way (−∞ if out of reach).
     fn plan_with(
