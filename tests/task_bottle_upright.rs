@@ -152,3 +152,82 @@ fn human_demos_at_gap_zero_are_robot_feasible() {
     }
     assert!(feasible >= 3, "{feasible}/4 feasible at g = 0");
 }
+
+/// Issue 4's "human ≥ 90 % in its own body" at g = 0.5 and 1, pinned on a few seeds (20/20 at
+/// each on seeds 0-19 with the turned pinch and the hold of `BottleUpright::human_hold`;
+/// 2/20 and 11/20 before, when the square pinch yawed the bottle in the hand and the release
+/// tipped it over;
+/// `cargo run --release --example dev_bottle_human -- <g> 0..20`).
+#[test]
+fn human_expert_stands_the_bottle_up_in_its_own_body_at_gap_half_and_full() {
+    use rayon::prelude::*;
+    use xdiffusion::embodiment::gap::Gap;
+    use xdiffusion::rollout::run_human_expert;
+    let t = task::by_name("bottle-upright").expect("task");
+    let cells: Vec<(f32, u64)> = [0.5f32, 1.0]
+        .iter()
+        .flat_map(|&g| (0..4).map(move |s| (g, s)))
+        .collect();
+    let failed: Vec<(f32, u64)> = cells
+        .into_par_iter()
+        .filter(|&(g, seed)| {
+            let gap = Gap::level(g).expect("gap");
+            !run_human_expert(t.as_ref(), &gap, seed)
+                .expect("hand")
+                .success
+        })
+        .collect();
+    assert!(failed.is_empty(), "failed (g, seed): {failed:?}");
+}
+
+/// The release opens in place: a full pinch opening with the wrist re-aimed for the open
+/// hand slid the hand across the just-placed bottle and tipped it (the g = 0.5 dip). With
+/// that release (and this pinch and placement) seeds 4 and 7 at g = 0.5 stood upright when
+/// placed and ended lying (90°).
+#[test]
+fn the_human_release_does_not_knock_over_the_placed_bottle() {
+    use xdiffusion::embodiment::gap::Gap;
+    use xdiffusion::rollout::run_human_expert;
+    let t = task::by_name("bottle-upright").expect("task");
+    let gap = Gap::level(0.5).expect("gap");
+    for seed in [4u64, 7] {
+        let r = run_human_expert(t.as_ref(), &gap, seed).expect("hand");
+        // Keypoints: base centre and neck tip; the axis is their difference.
+        let tilt = |k: usize| {
+            let kp = &r.observations[k].keypoints;
+            let (b, n) = (kp[0], kp[2]);
+            let a = nalgebra::Vector3::new(n[0] - b[0], n[1] - b[1], n[2] - b[2]);
+            (a.z / a.norm()).acos().to_degrees()
+        };
+        // The most upright the bottle got while low over the table (being placed).
+        let placed = (0..r.observations.len())
+            .filter(|&k| r.observations[k].keypoints[0][2] < 0.03)
+            .map(tilt)
+            .fold(f32::INFINITY, f32::min);
+        let end = tilt(r.observations.len() - 1);
+        println!("seed {seed}: placed at {placed:.1}°, ends at {end:.1}°");
+        assert!(
+            placed < 10.0,
+            "seed {seed}: never placed upright ({placed:.1}°)"
+        );
+        assert!(
+            end < 10.0,
+            "seed {seed}: knocked over after placing ({end:.1}°)"
+        );
+    }
+}
+
+#[test]
+fn a_pinch_yaw_past_45_degrees_is_rejected_by_field() {
+    let text = task::embedded_scene("bottle-upright").expect("embedded");
+    let bad = text.replace("human_pinch_yaw_deg = -15.0", "human_pinch_yaw_deg = 60.0");
+    assert_ne!(bad, text, "the scene sets the pinch yaw");
+    let err = task::from_scene_text("bottle-upright", &bad, "edited.toml")
+        .err()
+        .expect("rejected");
+    let msg = err.to_string();
+    assert!(
+        msg.contains("edited.toml") && msg.contains("human_pinch_yaw_deg"),
+        "{msg}"
+    );
+}

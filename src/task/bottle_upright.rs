@@ -75,7 +75,7 @@ impl BottleUpright {
                 problem: "must lie in (0, 90) degrees".into(),
             });
         }
-        if !(p.human_pinch_yaw_deg.abs() <= 45.0) {
+        if !(-45.0..=45.0).contains(&p.human_pinch_yaw_deg) {
             return Err(SceneError::Invalid {
                 file: file.into(),
                 field: "task.human_pinch_yaw_deg".into(),
@@ -184,13 +184,16 @@ impl BottleUpright {
     /// it, and the bottle settles between the stalled fingers. That puts it higher in the hand
     /// than the fully closed pinch the wrist is aimed for, so:
     /// - the lowering move is lowered by that offset (the pinch's grasp point where it stalls
-    ///   on the body, against the closed one): the base then meets the table instead of being
-    ///   dropped from 1–2 cm;
+    ///   on the body, against the closed one, ≈ 1 cm): the base then meets the table instead
+    ///   of being dropped from 1–2 cm;
     /// - the release opens the fingers in place, only until they clear the body, as a person
     ///   lets go of something standing: with the wrist re-aimed for the open pinch, the hand
     ///   slid while it opened and tipped over the just-placed bottle, the more so the faster
-    ///   the hand (2/20 own-body successes at g = 0.5, 18/20 with the hold here;
-    ///   `cargo run --release --example dev_bottle_human -- 0.5 0..20`).
+    ///   the hand.
+    ///
+    /// With the pinch turned −20°, seeds 0-19, own body at g = 0 / 0.5 / 1: neither 18/10/13, the
+    /// lowering alone 20/14/13, both 20/20/20 (`cargo run --release --example
+    /// dev_bottle_human -- <g> 0..20`).
     fn human_hold(&self, mut plan: Vec<HumanWaypoint>) -> Vec<HumanWaypoint> {
         let spec = HandSpec::default();
         let width = self.body_width + PINCH_TIP_MARGIN;
