@@ -161,6 +161,8 @@ impl Task for BottleUpright {
         } else {
             plan
         };
+        // The thumb set opposite the index–middle pair, not the index alone (see the scene's
+        // `human_pinch_yaw_deg`): a square pinch yaws the bottle in the hand on the lift.
         let yaw = UnitQuaternion::from_axis_angle(
             &Vector3::z_axis(),
             self.p.human_pinch_yaw_deg.to_radians(),
