@@ -174,7 +174,7 @@ impl Task for MugOnRack {
         } else {
             plan
         };
-        let plan = half_turned(plan, gap, rng);
+        let plan = half_turned(close_work(plan), gap, rng);
         grip_squeezed(
             &HandSpec::default(),
             &plan,
@@ -189,6 +189,24 @@ impl Task for MugOnRack {
             },
         )
     }
+}
+
+/// Which moves of [`MugOnRack::plan_from_grasp`] are close work: the descent onto the mug,
+/// the close, the lift off the table, the slide onto the peg, the hang, the release and the
+/// back-off from the rack. The approach, the carry and the final rise are free space.
+const CLOSE_WORK: [bool; 10] = [
+    false, true, true, true, false, true, true, true, true, false,
+];
+
+/// Mark the close-work moves of a human mug plan as in contact: people steady and slow the hand
+/// there. The mug is grasped 7 cm and hung 20 cm above the table, so [`mimic`]'s height rule
+/// (below 5 cm) finds none of them.
+fn close_work(mut plan: Vec<HumanWaypoint>) -> Vec<HumanWaypoint> {
+    debug_assert_eq!(plan.len(), CLOSE_WORK.len());
+    for (w, c) in plan.iter_mut().zip(CLOSE_WORK) {
+        w.contact |= c;
+    }
+    plan
 }
 
 impl MugOnRack {
