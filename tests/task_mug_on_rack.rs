@@ -169,3 +169,50 @@ fn human_demos_at_gap_zero_are_robot_feasible() {
     }
     assert!(feasible >= 3, "{feasible}/4 feasible at g = 0");
 }
+
+/// Own-body successes of the human expert under `gap` on `seeds` (in parallel; each demo is
+/// seeded, so the count does not depend on the thread count).
+fn human_successes(t: &MugOnRack, gap: &xdiffusion::embodiment::gap::Gap, seeds: u64) -> usize {
+    use rayon::prelude::*;
+    use xdiffusion::rollout::run_human_expert;
+    (0..seeds)
+        .into_par_iter()
+        .filter(|&s| run_human_expert(t, gap, s).expect("hand").success)
+        .count()
+}
+
+/// Grasping, lifting, threading the handle onto the peg and letting go are close work, where
+/// people steady the hand: with the gap's 3 mm tremor alone, shaking the pinch at ≈ 1 g while
+/// it closed knocked the mug out of it on 17 of 20 seeds before those moves were marked as in
+/// contact (the mug is grasped 7 cm and hung 20 cm above the table, above `mimic`'s 5 cm rule).
+#[test]
+fn the_human_steadies_its_tremor_while_grasping_and_hanging() {
+    use xdiffusion::embodiment::gap::Gap;
+    let t = task();
+    let mut gap = Gap::NONE;
+    gap.style.tremor_mm = Gap::FULL.style.tremor_mm;
+    let ok = human_successes(&t, &gap, 10);
+    assert!(ok >= 9, "{ok}/10 with the full tremor alone");
+}
+
+/// Issue 4's ≥ 90 % own-body success at g = 0.5, on 10 seeds (29/30 on seeds 0–29 with
+/// `cargo run --release --example dev_mug_human -- mug-on-rack 0.5 0..30`; 15/20 before the
+/// close-work steadying).
+#[test]
+fn the_human_at_gap_half_hangs_the_mug_in_its_own_body() {
+    let t = task();
+    let gap = xdiffusion::embodiment::gap::Gap::level(0.5).expect("gap");
+    let ok = human_successes(&t, &gap, 10);
+    assert!(ok >= 9, "{ok}/10 at g = 0.5");
+}
+
+/// A floor at g = 1, not the issue's 90 %: the side pinch still tilts the mug in the hand on
+/// the lift in about half of its demos (see README "Known gaps"). 5/8 on seeds 0–7 now, 2/20
+/// on seeds 0–19 before the close-work steadying.
+#[test]
+fn the_human_at_gap_one_hangs_the_mug_on_most_of_a_few_seeds() {
+    let t = task();
+    let gap = xdiffusion::embodiment::gap::Gap::level(1.0).expect("gap");
+    let ok = human_successes(&t, &gap, 8);
+    assert!(ok >= 5, "{ok}/8 at g = 1");
+}
