@@ -36,6 +36,7 @@ struct Params {
     insert_speed: f64,
     carry_time: f64,
     side_grasp_height: f64,
+    side_grasp_tilt: f64,
     pinch_squeeze: f64,
     grasp: GraspMoves,
 }
@@ -220,6 +221,8 @@ impl MugOnRack {
         let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(
             Matrix3::from_columns(&[x, y, z]),
         ));
+        // Tilt the approach downwards about the jaw line (see the scene's `side_grasp_tilt`).
+        let rot = rot * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), self.p.side_grasp_tilt);
         let at = mug0 * Point3::new(0.0, 0.0, self.p.side_grasp_height);
         Isometry3::from_parts(Translation3::from(at.coords), rot)
     }
