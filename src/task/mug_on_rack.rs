@@ -36,6 +36,7 @@ struct Params {
     insert_speed: f64,
     carry_time: f64,
     side_grasp_height: f64,
+    side_grasp_tilt: f64,
     pinch_squeeze: f64,
     grasp: GraspMoves,
 }
@@ -174,7 +175,7 @@ impl Task for MugOnRack {
         } else {
             plan
         };
-        let plan = half_turned(plan, gap, rng);
+        let plan = half_turned(close_work(plan), gap, rng);
         grip_squeezed(
             &HandSpec::default(),
             &plan,
@@ -191,6 +192,24 @@ impl Task for MugOnRack {
     }
 }
 
+/// Which moves of [`MugOnRack::plan_from_grasp`] are close work: the descent onto the mug,
+/// the close, the lift off the table, the slide onto the peg, the hang, the release and the
+/// back-off from the rack. The approach, the carry and the final rise are free space.
+const CLOSE_WORK: [bool; 10] = [
+    false, true, true, true, false, true, true, true, true, false,
+];
+
+/// Mark the close-work moves of a human mug plan as in contact: people steady and slow the hand
+/// there. The mug is grasped 7 cm and hung 20 cm above the table, so [`mimic`]'s height rule
+/// (below 5 cm) finds none of them.
+fn close_work(mut plan: Vec<HumanWaypoint>) -> Vec<HumanWaypoint> {
+    debug_assert_eq!(plan.len(), CLOSE_WORK.len());
+    for (w, c) in plan.iter_mut().zip(CLOSE_WORK) {
+        w.contact |= c;
+    }
+    plan
+}
+
 impl MugOnRack {
     /// The side grasp of [`Task::human_variant`]: grasp frame x down, y along mug −x (the jaw
     /// line across the x walls), z (the approach) along mug +y, towards the handle.
@@ -202,6 +221,8 @@ impl MugOnRack {
         let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(
             Matrix3::from_columns(&[x, y, z]),
         ));
+        // Tilt the approach downwards about the jaw line (see the scene's `side_grasp_tilt`).
+        let rot = rot * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), self.p.side_grasp_tilt);
         let at = mug0 * Point3::new(0.0, 0.0, self.p.side_grasp_height);
         Isometry3::from_parts(Translation3::from(at.coords), rot)
     }
