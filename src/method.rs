@@ -598,17 +598,7 @@ impl Prepared {
         progress: bool,
     ) -> Result<(TrainedActor, MethodReport)> {
         let t0 = Instant::now();
-        let Prepared {
-            method,
-            repr,
-            train: tc,
-            robot_windows: rw,
-            human_windows: hw,
-            human_gate,
-            norm,
-            switch_k,
-            mut report,
-        } = self;
+        let (tc, norm, mut report) = (&self.train, &self.norm, self.report);
         let fit =
             |set: TrainSet, dir: Option<&Path>, report: &mut MethodReport| -> Result<Policy> {
                 let mut tr = Trainer::new(tc.clone(), &set, norm.clone())?;
@@ -619,7 +609,8 @@ impl Prepared {
                 Ok(tr.into_policy())
             };
         let sub = |name: &str| out.map(|d| d.join(name));
-        let actor = match switch_k {
+        let (rw, hw) = (self.robot_windows, self.human_windows);
+        let actor = match self.switch_k {
             Some(switch_k) => {
                 let high = fit(TrainSet::ungated(hw), sub("high").as_deref(), &mut report)?;
                 let low = fit(TrainSet::ungated(rw), sub("low").as_deref(), &mut report)?;
@@ -630,9 +621,9 @@ impl Prepared {
                 }
             }
             None => {
-                let set = TrainSet::cotrain(rw, hw, human_gate);
+                let set = TrainSet::cotrain(rw, hw, self.human_gate);
                 let policy = fit(set, out, &mut report)?;
-                match repr {
+                match self.repr {
                     Some(r) => TrainedActor::Keyspace(Box::new(KeyspaceActor::new(policy, r)?)),
                     None => TrainedActor::One(policy),
                 }
@@ -641,11 +632,11 @@ impl Prepared {
         report.train_s = t0.elapsed().as_secs_f64();
         if let Some(dir) = out {
             let meta = MethodMeta {
-                method,
+                method: self.method,
                 task: task.to_string(),
                 gap,
-                switch_k,
-                representation: repr,
+                switch_k: self.switch_k,
+                representation: self.repr,
                 report: report.clone(),
             };
             let json = serde_json::to_vec_pretty(&meta).expect("method meta serializes");
