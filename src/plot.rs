@@ -307,15 +307,12 @@ impl Figure {
                 esc(&self.y_label)
             );
             let _ = writeln!(s, r#"<g clip-path="url(#clip{pi})">"#);
-            for (y, label) in &panel.hlines {
+            for (y, _) in &panel.hlines {
                 let yy = py(*y);
                 let _ = writeln!(
                     s,
-                    r##"<line x1="{ox:.1}" y1="{yy:.1}" x2="{:.1}" y2="{yy:.1}" stroke="#555" stroke-dasharray="5,4"/><text x="{:.1}" y="{:.1}" text-anchor="end" fill="#555" font-size="10">{}</text>"##,
+                    r##"<line x1="{ox:.1}" y1="{yy:.1}" x2="{:.1}" y2="{yy:.1}" stroke="#555" stroke-dasharray="5,4"/>"##,
                     ox + PANEL_W,
-                    ox + PANEL_W - 4.0,
-                    yy - 4.0,
-                    esc(label)
                 );
             }
             for series in &panel.series {
@@ -361,6 +358,17 @@ impl Figure {
                         }
                     }
                 }
+            }
+            // Reference labels last and haloed: every accuracy curve converges on chance at
+            // the right end, where it covered the label.
+            for (y, label) in &panel.hlines {
+                let _ = writeln!(
+                    s,
+                    r##"<text x="{:.1}" y="{:.1}" text-anchor="end" fill="#555" font-size="10" stroke="white" stroke-width="3" paint-order="stroke">{}</text>"##,
+                    ox + PANEL_W - 4.0,
+                    py(*y) - 4.0,
+                    esc(label)
+                );
             }
             let _ = writeln!(s, "</g></g>");
         }
