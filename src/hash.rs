@@ -1,5 +1,6 @@
 //! Content hashes that stay the same across platforms, releases and runs (unlike `std`'s
-//! hasher): FNV-1a/128 over bytes, and canonical JSON so that a value hashes the same whatever
+//! hasher): FNV-1a over bytes (128 bits for cache keys, 64 for checkpoint and dataset
+//! fingerprints), and canonical JSON so that a value hashes the same whatever
 //! the map order of the type it came from. The study's cache keys and the trainer-input
 //! fingerprints of [`crate::method::Prepared`] use them.
 
@@ -31,6 +32,40 @@ impl Fnv128 {
     pub fn finish(&self) -> u128 {
         self.0
     }
+}
+
+/// FNV-1a, 64 bits, fed in pieces (checkpoint files and the trainer's data fingerprint).
+#[derive(Clone, Copy, Debug)]
+pub struct Fnv64(u64);
+
+impl Default for Fnv64 {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Fnv64 {
+    pub fn new() -> Self {
+        Self(0xcbf2_9ce4_8422_2325)
+    }
+
+    pub fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 ^= b as u64;
+            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+
+    pub fn finish(&self) -> u64 {
+        self.0
+    }
+}
+
+/// FNV-1a/64 of `bytes`.
+pub fn fnv1a64(bytes: &[u8]) -> u64 {
+    let mut h = Fnv64::new();
+    h.write(bytes);
+    h.finish()
 }
 
 /// FNV-1a/128 of `bytes`.
@@ -91,6 +126,9 @@ mod tests {
         h.write(b"fo");
         h.write(b"obar");
         assert_eq!(h.finish(), fnv1a128(b"foobar"));
+        // FNV-1a/64 of "" and of "a".
+        assert_eq!(fnv1a64(b""), 0xcbf29ce484222325);
+        assert_eq!(fnv1a64(b"a"), 0xaf63dc4c8601ec8c);
     }
 
     #[test]

@@ -577,13 +577,13 @@ impl Trainer {
                 "no window is ever admitted",
             ));
         }
-        let mut fp_bytes: Vec<u8> =
-            Vec::with_capacity((obs.len() + act.len()) * 4 + set.k_min.len() * 4);
+        // Hashed as it is read, not through a byte copy of the whole training set.
+        let mut fp = crate::hash::Fnv64::new();
         for v in obs.iter().chain(&act) {
-            fp_bytes.extend_from_slice(&v.to_le_bytes());
+            fp.write(&v.to_le_bytes());
         }
         for g in &set.k_min {
-            fp_bytes.extend_from_slice(&g.map(|m| m as i32).unwrap_or(-1).to_le_bytes());
+            fp.write(&g.map(|m| m as i32).unwrap_or(-1).to_le_bytes());
         }
         if set.robot.len() != set.windows.len() {
             return Err(DiffusionError::data(
@@ -598,7 +598,7 @@ impl Trainer {
         let sampler = BatchSampler::new(pool, &set.robot, &set.k_min, &cfg);
         let den = cfg.net.build(shape, cfg.seed)?;
         Ok(Self {
-            fingerprint: super::fnv1a(&fp_bytes),
+            fingerprint: fp.finish(),
             cfg,
             den,
             norm,
