@@ -434,12 +434,10 @@ pub fn grip_squeezed(
                 });
             }
             (true, false) => {
-                // Open in place, just enough to let go.
-                let open =
-                    contact_closure(spec, w.synergy, width + RELEASE_CLEARANCE).max(w.closure);
-                let wrist = wrist_for_grasp(spec, &last_hold, w.synergy, full).cast::<f64>();
+                let (grasp, open) =
+                    release_in_place(spec, &last_hold, w.synergy, full, width, w.closure);
                 out.push(HumanWaypoint {
-                    grasp: grasp_for_wrist(spec, &wrist, w.synergy, open),
+                    grasp,
                     closure: open,
                     ..*w
                 });
@@ -453,6 +451,24 @@ pub fn grip_squeezed(
         held = closes;
     }
     out
+}
+
+/// A release that opens the fingers in place, just enough to let go of an object `width` (m)
+/// wide (`RELEASE_CLEARANCE` past it, and at least `min_closure` closed), from a hold whose
+/// grasp point is `hold` at `hold_closure`: the wrist stays where the hold put it. Returns the
+/// grasp point the open fingers then report, and their closure. A pinch opening fully sweeps
+/// its thumb through the object and knocks it off its support.
+pub fn release_in_place(
+    spec: &HandSpec,
+    hold: &Isometry3<f64>,
+    synergy: Synergy,
+    hold_closure: f64,
+    width: f64,
+    min_closure: f64,
+) -> (Isometry3<f64>, f64) {
+    let open = contact_closure(spec, synergy, width + RELEASE_CLEARANCE).max(min_closure);
+    let wrist = wrist_for_grasp(spec, hold, synergy, hold_closure).cast::<f64>();
+    (grasp_for_wrist(spec, &wrist, synergy, open), open)
 }
 
 /// Does this demo use the task's own human variant (side grasp, flat hand, …) instead of the

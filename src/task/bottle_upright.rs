@@ -11,8 +11,8 @@ use crate::embodiment::hand::HandSpec;
 use crate::embodiment::panda::PandaModel;
 use crate::expert::Waypoint;
 use crate::expert::human::{
-    HumanWaypoint, PINCH_TIP_MARGIN, RELEASE_CLEARANCE, contact_closure, grasp_for_wrist,
-    half_turned, mimic, takes_variant, wrist_for_grasp,
+    HumanWaypoint, PINCH_TIP_MARGIN, contact_closure, grasp_for_wrist, half_turned, mimic,
+    release_in_place, takes_variant, wrist_for_grasp,
 };
 use crate::expert::moves::{GraspMoves, backed_off, jitter, path_margin, shifted, top_down_at_yaw};
 use crate::sim::Sim;
@@ -214,11 +214,15 @@ impl BottleUpright {
             w.grasp.translation.z -= dz;
         }
         let down = plan[d];
-        let wrist = wrist_for_grasp(&spec, &down.grasp, down.synergy, down.closure).cast::<f64>();
         if let Some(release) = plan.get_mut(d + 1) {
-            let open = contact_closure(&spec, release.synergy, width + RELEASE_CLEARANCE);
-            release.closure = open;
-            release.grasp = grasp_for_wrist(&spec, &wrist, release.synergy, open);
+            (release.grasp, release.closure) = release_in_place(
+                &spec,
+                &down.grasp,
+                down.synergy,
+                down.closure,
+                width,
+                release.closure,
+            );
         }
         plan
     }
