@@ -28,8 +28,8 @@ fn robot_expert_succeeds_on_at_least_95_of_100_seeds_per_task() {
 
 /// Mug-on-rack on its own, so a failure names it: it fell to 81/100 after the Panda's speed
 /// limit, which turned out to be rapier's contact recycling, not the grasp: the closing pads
-/// stalled on contact points kept ~10 mm short of the mug's walls (`SimConfig::
-/// contact_recycle_m`; 96/100 since). Takes about 100 s on 2 cores (106 s measured).
+/// stalled on contact points kept ~10 mm short of the mug's walls (the links are exempt
+/// since: `Sim::exact_multibody_contacts`; 96–97/100). Takes about 100 s on 2 cores (106 s measured).
 #[test]
 fn mug_on_rack_robot_expert_succeeds_on_at_least_95_of_100_seeds() {
     let ok = successes("mug-on-rack");
