@@ -33,7 +33,9 @@ fn draws(gap: &Gap, seed: u64) -> String {
     use rand::Rng;
     let mut rng = episode_rng(seed, 2);
     let side = takes_variant(gap, &mut rng);
-    let turn = rng.random_bool((gap.grasp.wrist_offset_deg as f64 / 180.0).clamp(0.0, 1.0));
+    // Mug-on-rack half-turns only its top-down pinch.
+    let turn =
+        !side && rng.random_bool((gap.grasp.wrist_offset_deg as f64 / 180.0).clamp(0.0, 1.0));
     format!(
         "{seed}{}{}",
         if side { "s" } else { "" },

@@ -97,3 +97,30 @@ fn flat_hand_close_is_horizontal_and_succeeds() {
         );
     }
 }
+
+/// The fingertip push ignores the gap's wrist roll: a person keeps the closed tips square to
+/// the drawer front whatever the wrist does. Rolled, the closed pinch caught the front on the
+/// back-off and dragged the drawer 3 cm open again: with the full 90° roll alone it closed 33
+/// of seeds 0–49 (seed 5 among the failures), 50 now; at g = 0.5 44/50 before, 50/50 now
+/// (`cargo run --release --example expert_tables -- --tasks close-drawer --robot 0 --human 50`).
+#[test]
+fn the_fingertip_push_is_not_rolled_and_closes_the_drawer() {
+    let t = task();
+    let mut gap = Gap::NONE;
+    gap.grasp.wrist_offset_deg = Gap::FULL.grasp.wrist_offset_deg;
+    let model = Arc::new(PandaModel::embedded());
+    for seed in 0..3 {
+        let start = t.scene().draw_start(&mut episode_rng(seed, 0));
+        let scene = PandaScene::new(t.as_ref(), model.clone(), &start);
+        let plan = mimic(&t.robot_plan(&scene.inst, &mut episode_rng(seed, 1)));
+        let out = t.human_variant(&scene.inst, &gap, &mut episode_rng(seed, 2), plan);
+        assert!(
+            out.iter().all(|w| !w.rollable),
+            "seed {seed}: a rolled push"
+        );
+    }
+    for seed in 0..6 {
+        let rec = run_human_expert(t.as_ref(), &gap, seed).expect("hand builds");
+        assert!(rec.success, "seed {seed}: the drawer is left open");
+    }
+}

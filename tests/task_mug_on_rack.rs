@@ -206,15 +206,48 @@ fn the_human_at_gap_half_hangs_the_mug_in_its_own_body() {
     assert!(ok >= 9, "{ok}/10 at g = 0.5");
 }
 
-/// A regression guard at g = 1, not the issue's 90 % (which is missed: 22/50 with
-/// `cargo run --release --example expert_tables -- --tasks mug-on-rack --robot 0 --human 50`):
-/// the side pinch still tilts the mug in the hand on the lift in about half of its demos (see
-/// README "Known gaps"). Before the close-work steadying the hand hung 2 of 20; now 6 of
-/// seeds 0–11, so fewer than 4 means the steadying regressed.
+/// Issue 4's ≥ 90 % own-body success at g = 1, on 20 seeds (94/100 on seeds 0–99 with
+/// `cargo run --release --example dev_mug_human -- mug-on-rack 1 0..100`; 22/50 before the side
+/// pinch took the handshake posture, 2/20 before the close-work steadying). Four in five g = 1
+/// demos grasp from the side.
 #[test]
-fn the_human_at_gap_one_hangs_more_mugs_than_before_the_close_work_steadying() {
+fn the_human_at_gap_one_hangs_the_mug_in_its_own_body() {
     let t = task();
     let gap = xdiffusion::embodiment::gap::Gap::level(1.0).expect("gap");
-    let ok = human_successes(&t, &gap, 12);
-    assert!(ok >= 4, "{ok}/12 at g = 1");
+    let ok = human_successes(&t, &gap, 20);
+    assert!(ok >= 18, "{ok}/20 at g = 1");
+}
+
+/// Every demo a side grasp, nothing else of the gap: the pinch comes in thumb side up (the
+/// grasp frame's x, the hand's radial side, points up) with its approach tilted down and hangs
+/// the mug. Thumb side down, the same tilted pinch hung 17 of seeds 0–19 here, and under the
+/// whole g = 1 gap it lost 22 of its 24 side grasps on seeds 0–29 (thumb up: none).
+#[test]
+fn the_side_pinch_takes_the_mug_thumb_up_and_hangs_it() {
+    use nalgebra::Vector3;
+    use xdiffusion::embodiment::gap::Gap;
+    use xdiffusion::expert::human::mimic;
+    let t = task();
+    let mut gap = Gap::NONE;
+    gap.grasp.side_share = 1.0;
+    for seed in 0..3 {
+        let s = scene(&t, seed);
+        let plan = mimic(&t.robot_plan(&s.inst, &mut episode_rng(seed, 1)));
+        let side = t.human_variant(&s.inst, &gap, &mut episode_rng(seed, 2), plan);
+        // The first squeeze: the first waypoint that closes the fingers past half.
+        let grasp = side
+            .iter()
+            .find(|w| w.closure > 0.5)
+            .expect("a grasp")
+            .grasp;
+        let thumb_side = grasp.rotation * Vector3::x();
+        let approach = grasp.rotation * Vector3::z();
+        assert!(thumb_side.z > 0.3, "seed {seed}: thumb side {thumb_side:?}");
+        assert!(
+            approach.z < -0.5 && approach.xy().norm() > 0.3,
+            "seed {seed}: approach {approach:?}"
+        );
+    }
+    let ok = human_successes(&t, &gap, 10);
+    assert!(ok >= 9, "{ok}/10 side grasps hung");
 }

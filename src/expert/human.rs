@@ -505,6 +505,17 @@ pub fn half_turned(
         .collect()
 }
 
+/// The plan with the gap's wrist roll switched off on every waypoint: for fingertip pushes,
+/// where a person keeps the closed tips square to the push whatever the wrist does.
+pub fn unrolled(plan: Vec<HumanWaypoint>) -> Vec<HumanWaypoint> {
+    plan.into_iter()
+        .map(|w| HumanWaypoint {
+            rollable: false,
+            ..w
+        })
+        .collect()
+}
+
 /// How much wider than the held object (m) a release opens the thumb and index tips.
 pub const RELEASE_CLEARANCE: f64 = 0.02;
 

@@ -4,7 +4,7 @@ use super::scene::{Scene, SceneError, iso};
 use super::{SceneInstance, Task, object_pose};
 use crate::embodiment::hand::HandSpec;
 use crate::expert::Waypoint;
-use crate::expert::human::{HumanWaypoint, flat_hand_move, takes_variant};
+use crate::expert::human::{HumanWaypoint, flat_hand_move, takes_variant, unrolled};
 use crate::expert::tabletop::{FINGER_HALF_DEPTH, Push, PushTiming};
 use crate::sim::Sim;
 use nalgebra::{Point3, Vector3};
@@ -135,9 +135,9 @@ impl Task for CloseDrawer {
     /// and sits at the thumb–index midpoint, above and behind the palm's contact; a Panda that
     /// replays it pushes with its fingers pointing into the front, which often still works.
     /// Otherwise the human pushes with pinched fingertips like the robot; that push keeps
-    /// `contact = false`, so the gap's speed ratio applies in full (a quick shove), and the
-    /// gap's wrist roll about the vertical approach axis applies (the closed tips push the
-    /// wide front whatever their yaw).
+    /// `contact = false`, so the gap's speed ratio applies in full (a quick shove). The gap's
+    /// wrist roll does not apply: a person keeps the closed tips square to the front, and a
+    /// rolled pinch caught it on the back-off and dragged the drawer open again.
     fn human_variant(
         &self,
         inst: &SceneInstance,
@@ -146,7 +146,7 @@ impl Task for CloseDrawer {
         plan: Vec<HumanWaypoint>,
     ) -> Vec<HumanWaypoint> {
         if !takes_variant(gap, rng) {
-            return plan;
+            return unrolled(plan);
         }
         let spec = HandSpec::default();
         let push = self.push(inst, rng);

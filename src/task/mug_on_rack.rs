@@ -10,7 +10,7 @@ use super::{SceneInstance, Task, object_pose, support};
 use crate::embodiment::hand::HandSpec;
 use crate::expert::Waypoint;
 use crate::expert::human::{
-    HumanWaypoint, PINCH_TIP_MARGIN, grip_squeezed, half_turned, mimic, takes_variant,
+    HumanWaypoint, PINCH_TIP_MARGIN, grip_squeezed, half_turned, mimic, takes_variant, unrolled,
 };
 use crate::expert::moves::{GraspMoves, jitter, nearest_grasp_yaw, top_down_at_yaw};
 use crate::sim::{Sim, groups};
@@ -171,11 +171,12 @@ impl Task for MugOnRack {
     ) -> Vec<HumanWaypoint> {
         let side = takes_variant(gap, rng);
         let plan = if side {
-            mimic(&self.plan_from_grasp(inst, &self.side_grasp(inst)))
+            unrolled(close_work(mimic(
+                &self.plan_from_grasp(inst, &self.side_grasp(inst)),
+            )))
         } else {
-            plan
+            half_turned(close_work(plan), gap, rng)
         };
-        let plan = half_turned(close_work(plan), gap, rng);
         grip_squeezed(
             &HandSpec::default(),
             &plan,
@@ -211,18 +212,20 @@ fn close_work(mut plan: Vec<HumanWaypoint>) -> Vec<HumanWaypoint> {
 }
 
 impl MugOnRack {
-    /// The side grasp of [`Task::human_variant`]: grasp frame x down, y along mug −x (the jaw
-    /// line across the x walls), z (the approach) along mug +y, towards the handle.
+    /// The side grasp of [`Task::human_variant`]: grasp frame x (the hand's thumb side) up, y
+    /// along mug +x (the jaw line across the x walls), z (the approach) along mug +y, towards
+    /// the handle. That is a handshake posture: palm vertical, fingers across the far wall.
     fn side_grasp(&self, inst: &SceneInstance) -> Isometry3<f64> {
         let mug0 = iso(&inst.start.objects["mug"]);
-        let x = -Vector3::z();
-        let y = -(mug0.rotation * Vector3::x());
+        let x = Vector3::z();
+        let y = mug0.rotation * Vector3::x();
         let z = x.cross(&y);
         let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(
             Matrix3::from_columns(&[x, y, z]),
         ));
         // Tilt the approach downwards about the jaw line (see the scene's `side_grasp_tilt`).
-        let rot = rot * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), self.p.side_grasp_tilt);
+        let rot =
+            rot * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), -self.p.side_grasp_tilt);
         let at = mug0 * Point3::new(0.0, 0.0, self.p.side_grasp_height);
         Isometry3::from_parts(Translation3::from(at.coords), rot)
     }

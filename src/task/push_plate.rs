@@ -2,7 +2,7 @@
 
 use super::{SceneInstance, Task, object_pose, scene::Scene, scene::SceneError};
 use crate::expert::Waypoint;
-use crate::expert::human::{HumanWaypoint, flat_hand_move, takes_variant};
+use crate::expert::human::{HumanWaypoint, flat_hand_move, takes_variant, unrolled};
 use crate::expert::moves::top_down_at_yaw;
 use crate::sim::Sim;
 use nalgebra::{Isometry3, Vector3};
@@ -112,13 +112,7 @@ impl Task for PushPlate {
         plan: Vec<HumanWaypoint>,
     ) -> Vec<HumanWaypoint> {
         if !takes_variant(gap, rng) {
-            return plan
-                .into_iter()
-                .map(|w| HumanWaypoint {
-                    rollable: false,
-                    ..w
-                })
-                .collect();
+            return unrolled(plan);
         }
         let spec = crate::embodiment::hand::HandSpec::default();
         let start = &inst.start.objects["plate"];

@@ -4,7 +4,7 @@ use super::scene::{Geometry, Scene, SceneError};
 use super::{SceneInstance, Task, contact, object_pose};
 use crate::embodiment::hand::{HandSpec, Synergy};
 use crate::expert::Waypoint;
-use crate::expert::human::{HumanWaypoint, PINCH_TIP_MARGIN, grip, takes_variant};
+use crate::expert::human::{HumanWaypoint, PINCH_TIP_MARGIN, grip, half_turned, takes_variant};
 use crate::expert::moves::{nearest_grasp_yaw, top_down_at_yaw};
 use crate::expert::tabletop::{PickPlace, PickPlaceSpeeds};
 use crate::sim::Sim;
@@ -158,18 +158,7 @@ impl Task for ServeEgg {
             // rotation shows as a hand turned by a half turn (thumb on the far side) in a
             // share `wrist_offset_deg / 180°` of the serves, not as a roll that would pinch
             // the egg along its length. The Panda then needs joint 7 near or past its limits.
-            let turn = rng.random_bool((gap.grasp.wrist_offset_deg as f64 / 180.0).clamp(0.0, 1.0));
-            let half = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI);
-            let plan: Vec<HumanWaypoint> = plan
-                .into_iter()
-                .map(|mut w| {
-                    if turn {
-                        w.grasp.rotation *= half;
-                    }
-                    w.rollable = false;
-                    w
-                })
-                .collect();
+            let plan = half_turned(plan, gap, rng);
             return settle(grip(&spec, &plan, width), gap);
         }
         let pp = self.pick_place(inst, rng);
