@@ -640,7 +640,8 @@ impl Prepared {
                 report: report.clone(),
             };
             let json = serde_json::to_vec_pretty(&meta).expect("method meta serializes");
-            diffusion::write_atomic(&dir.join(METHOD_FILE), &json)?;
+            crate::fsutil::write_atomic(dir.join(METHOD_FILE), &json)
+                .map_err(DiffusionError::from)?;
         }
         Ok((actor, report))
     }

@@ -134,7 +134,7 @@ pub fn write(dir: &Path, mut meta: CheckpointMeta, blobs: &[(String, Vec<u8>)]) 
     meta.files.clear();
     for (name, bytes) in blobs {
         let file = format!("{name}.safetensors");
-        write_atomic(&dir.join(&file), bytes)?;
+        write_atomic(dir.join(&file), bytes)?;
         meta.files.push(FileEntry {
             name: name.clone(),
             file,
@@ -147,7 +147,7 @@ pub fn write(dir: &Path, mut meta: CheckpointMeta, blobs: &[(String, Vec<u8>)]) 
         path: path.clone(),
         source,
     })?;
-    write_atomic(&path, &json)
+    Ok(write_atomic(&path, &json)?)
 }
 
 /// Reads and parses `checkpoint.json`.

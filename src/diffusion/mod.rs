@@ -63,6 +63,9 @@ pub enum DiffusionError {
         #[source]
         source: std::io::Error,
     },
+    /// An atomic write failed; the previous file, if any, is intact.
+    #[error(transparent)]
+    Write(#[from] crate::fsutil::FsError),
     /// A checkpoint file is damaged or not what the JSON says it is.
     #[error("corrupt checkpoint file {path}: {reason}")]
     Corrupt { path: PathBuf, reason: String },
@@ -103,26 +106,8 @@ impl DiffusionError {
 /// Result alias for the diffusion core.
 pub type Result<T, E = DiffusionError> = std::result::Result<T, E>;
 
-/// Writes `bytes` to `path` atomically: a sibling temp file, fsync, then rename, so a reader
-/// never sees a half-written file and a crash leaves the previous version intact.
-pub fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> Result<()> {
-    use std::io::Write;
-    let io = |source| DiffusionError::Io {
-        path: path.to_path_buf(),
-        source,
-    };
-    let file_name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "out".into());
-    let tmp = path.with_file_name(format!(".{file_name}.{}.tmp", std::process::id()));
-    {
-        let mut f = std::fs::File::create(&tmp).map_err(io)?;
-        f.write_all(bytes).map_err(io)?;
-        f.sync_all().map_err(io)?;
-    }
-    std::fs::rename(&tmp, path).map_err(io)
-}
+/// Atomic file writes (temp file, fsync, rename), shared with the rest of the crate.
+pub(crate) use crate::fsutil::write_atomic;
 
 /// FNV-1a 64-bit hash: a dependency-free fingerprint for checkpoint files and datasets.
 pub(crate) use crate::hash::fnv1a64 as fnv1a;

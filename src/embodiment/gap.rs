@@ -39,6 +39,8 @@ pub enum GapError {
     Level(f32),
     #[error("unknown gap preset {name:?}; known presets: {known}")]
     UnknownPreset { name: String, known: String },
+    #[error("cannot write gap file: {0}")]
+    Write(#[from] crate::fsutil::FsError),
     #[error("cannot read gap file {path}: {source}")]
     Io {
         path: String,
@@ -325,20 +327,14 @@ impl Gap {
         all.get(name)
     }
 
-    /// Write this gap as TOML (atomically: temp file + rename).
+    /// Write this gap as TOML, atomically.
     pub fn save(&self, path: impl AsRef<Path>) -> Result<(), GapError> {
         let path = path.as_ref();
-        let io = |source| GapError::Io {
-            path: path.display().to_string(),
-            source,
-        };
         let text = toml::to_string_pretty(self).map_err(|e| GapError::Parse {
             path: path.display().to_string(),
             message: e.to_string(),
         })?;
-        let tmp = path.with_extension("toml.tmp");
-        std::fs::write(&tmp, text).map_err(io)?;
-        std::fs::rename(&tmp, path).map_err(io)
+        Ok(crate::fsutil::write_atomic(path, text.as_bytes())?)
     }
 
     /// Read one gap file written by [`Gap::save`] (or by hand).
