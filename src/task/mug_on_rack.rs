@@ -155,13 +155,16 @@ impl Task for MugOnRack {
     }
 
     /// Humans also take the mug from the side: with probability `gap.grasp.side_share` a pinch
-    /// turned on its side (palm vertical, thumb below the index) closes across the mug's x
-    /// walls at `side_grasp_height`, the hand coming in horizontally from the side opposite
-    /// the handle, and it carries, inserts and hangs the mug that way. The retargeted grasp
-    /// frame then approaches horizontally a few centimetres over the table, where the Panda's
-    /// hand would lie on its side in the table. Either way the wrist may be half-turned (thumb
-    /// on the far side, past joint 7 for many starts; [`half_turned`]), and the pinch is aimed
-    /// where its fingers stall on the walls ([`grip_squeezed`]).
+    /// in a handshake posture (palm vertical, thumb side up) closes across the mug's x walls
+    /// at `side_grasp_height`, the hand reaching down over the side opposite the handle,
+    /// `side_grasp_tilt` below horizontal, and it carries, inserts and hangs the mug that way.
+    /// For the Panda that grasp is its own top-down one tipped about the jaw line (33° from
+    /// vertical at the scene's 1 rad), low on the mug, where its hand leans into the mug's
+    /// wall and the table.
+    /// The robot-like top-down pinch may instead be half-turned (thumb on the far side, past
+    /// joint 7 for many starts; [`half_turned`]); a side pinch is not, because thumb side down
+    /// it lost 22 of 24 mugs at g = 1. Either way the pinch is aimed where its fingers stall
+    /// on the walls ([`grip_squeezed`]).
     fn human_variant(
         &self,
         inst: &SceneInstance,
