@@ -63,8 +63,13 @@ fn main() {
         let obj = t.scene().objects[0].name.clone();
         let mut scene = xdiffusion::rollout::PandaScene::new(t.as_ref(), model.clone(), &r.start);
         let mut latch = xdiffusion::replay::GripLatch::new();
+        let widths: Vec<f64> = r.observations[1..]
+            .iter()
+            .map(|o| o.proprio.width as f64)
+            .collect();
         for (i, o) in r.observations.iter().skip(1).enumerate() {
-            let target = xdiffusion::replay::action_target_latched(&o.proprio, &mut latch);
+            let ahead = xdiffusion::replay::widths_ahead(&widths, i);
+            let target = xdiffusion::replay::action_target_ahead(&o.proprio, &mut latch, ahead);
             let f = scene.act(target);
             let tcp = scene.panda.tcp_pose(&scene.sim).translation.vector;
             let e = xdiffusion::task::object_pose(&scene.sim, &scene.inst, &obj)

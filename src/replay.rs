@@ -69,9 +69,21 @@ pub const GRIP_SQUEEZE: f64 = 0.02;
 
 /// How far (m) an action's width must rise above its lowest value since the gripper last
 /// closed to read as a release, and fall below its highest since then to read as a close.
-/// A held width drifts by ≤ 3 mm over a carry (the human's pinch on the egg: 4.12–4.40 cm) and
-/// tremor adds ≤ 3 mm; a human release opens 1.7–1.8 cm past the held width.
+/// At g = 0 a held width drifts by ≤ 3 mm over a carry (the human's pinch on the egg:
+/// 4.12–4.40 cm) and tremor adds ≤ 3 mm; a human release opens 1.7–1.8 cm past the held
+/// width. At larger gaps the compliant pinch wanders further while it holds (serve-egg at
+/// g = 0.75, seed 1: 3.2–4.8 cm), and a replay tells that from a release by looking ahead
+/// ([`PRY_LOOKAHEAD`]).
 pub const GRIP_TURN: f64 = 0.01;
+
+/// How many actions (1 s at 10 Hz) a replay looks ahead before it reads a rising width as a
+/// release: a width that falls back to the held one within them was the jaw levered open by
+/// the object, or a hold wandering, never a release. The mug robot expert's slide along the
+/// peg pries its fingers from 5.7 cm to the full 8 cm and they close back to 6.2 cm 0.6 s
+/// later (seed 0); read as a release, the Panda dropped the mug off the peg (own replay
+/// 61/100, 92/100 with the look-ahead). Human holds that wander past [`GRIP_TURN`] had been
+/// dropped the same way (bottle-upright at g = 0.5: 38/100 robot-feasible, 69/100 now).
+pub const PRY_LOOKAHEAD: usize = 10;
 
 /// The gripper command for a closing or holding action's width (m): [`GRIP_SQUEEZE`] less than
 /// the width up to [`GRIP_HELD_MAX`] (the full grip force on anything held), then linear up to
@@ -105,7 +117,10 @@ pub fn grip_command(width: f64) -> f64 {
 /// widths close or hold, the width itself once they open by more than [`GRIP_TURN`] from their
 /// lowest, until they close by more than [`GRIP_TURN`] from their highest again. A parallel
 /// jaw opened to a person's release width clears whatever that person let go of, so a demo
-/// that lets go just enough is as feasible for the Panda as one that opens fully.
+/// that lets go just enough is as feasible for the Panda as one that opens fully. A replay
+/// also knows the widths that follow ([`GripLatch::command_ahead`]), so a jaw that an object
+/// levered open and that closes back within [`PRY_LOOKAHEAD`] is not read as a release; a
+/// policy rollout, which does not know its future widths, uses [`GripLatch::command`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GripLatch {
     opening: bool,
@@ -131,6 +146,14 @@ impl GripLatch {
 
     /// The gripper command for the next action's `width` (m).
     pub fn command(&mut self, width: f64) -> f64 {
+        self.command_ahead(width, &[])
+    }
+
+    /// The gripper command for the next action's `width` (m), knowing the widths of the
+    /// actions after it: a rise that falls back to the held width within `ahead` is not a
+    /// release, and the held width keeps being squeezed ([`PRY_LOOKAHEAD`]). With no `ahead`
+    /// this is [`GripLatch::command`].
+    pub fn command_ahead(&mut self, width: f64, ahead: &[f64]) -> f64 {
         let open = crate::embodiment::proprio::MAX_WIDTH as f64;
         let w = width.clamp(0.0, open);
         if self.opening {
@@ -141,6 +164,13 @@ impl GripLatch {
         } else {
             self.extreme = self.extreme.min(w);
             if w > self.extreme + GRIP_TURN {
+                let held = self.extreme;
+                if ahead
+                    .iter()
+                    .any(|&a| a.clamp(0.0, open) <= held + GRIP_TURN)
+                {
+                    return grip_command(held);
+                }
                 (self.opening, self.extreme) = (true, w);
             }
         }
@@ -159,12 +189,29 @@ pub fn action_target_latched(
     a: &crate::embodiment::Proprio,
     latch: &mut GripLatch,
 ) -> CartesianTarget {
+    action_target_ahead(a, latch, &[])
+}
+
+/// The [`PRY_LOOKAHEAD`] widths that follow action `t` of a replayed sequence (fewer at its
+/// end, none past it).
+pub fn widths_ahead(widths: &[f64], t: usize) -> &[f64] {
+    let ahead = widths.get(t + 1..).unwrap_or_default();
+    &ahead[..ahead.len().min(PRY_LOOKAHEAD)]
+}
+
+/// [`action_target_latched`] with the widths of the actions that follow `a`
+/// ([`GripLatch::command_ahead`]).
+pub fn action_target_ahead(
+    a: &crate::embodiment::Proprio,
+    latch: &mut GripLatch,
+    ahead: &[f64],
+) -> CartesianTarget {
     CartesianTarget {
         tcp: Isometry3::from_parts(
             a.position().cast::<f64>().into(),
             a.rotation().cast::<f64>(),
         ),
-        width: latch.command(a.width as f64),
+        width: latch.command_ahead(a.width as f64, ahead),
     }
 }
 
@@ -241,12 +288,14 @@ pub fn replay_actions(
     let mut prev = scene.panda.tcp_pose(&scene.sim).translation.vector;
     let mut peak = 0.0f64;
     let mut latch = GripLatch::new();
-    for a in actions
+    let widths: Vec<f64> = actions.iter().map(|a| a.width as f64).collect();
+    for (t, a) in actions
         .iter()
         .copied()
         .chain(std::iter::repeat_n(last, settle).flatten())
+        .enumerate()
     {
-        let target = action_target_latched(&a, &mut latch);
+        let target = action_target_ahead(&a, &mut latch, widths_ahead(&widths, t));
         let flags = scene.act(target);
         unreachable += flags.unreachable as usize;
         limited += flags.velocity_limited as usize;

@@ -2,9 +2,12 @@
 //! bottle demos slipped out on the lift at 13–14 N (self-replay 5/10) because a held width
 //! commanded too little squeeze; a steeper map then kept a human's release from opening past
 //! the object, and the constant squeeze kept the human's release (1.8 cm past the egg's free
-//! gap) from opening at all until the latch told a release from a hold.
+//! gap) from opening at all until the latch told a release from a hold. On the peg, the mug
+//! levered the robot's fingers open and the latch read that as a release.
 
-use xdiffusion::replay::{GRIP_HELD_MAX, GRIP_SQUEEZE, GRIP_TURN, GripLatch, grip_command};
+use xdiffusion::replay::{
+    GRIP_HELD_MAX, GRIP_SQUEEZE, GRIP_TURN, GripLatch, PRY_LOOKAHEAD, grip_command, widths_ahead,
+};
 
 /// 2 · 20 N / 2000 N/m: the gripper's force limit over its finger gain (embodiment::panda).
 const FORCE_LIMIT_ERROR: f64 = 2.0 * 20.0 / 2000.0;
@@ -92,4 +95,57 @@ fn a_fresh_latch_commands_the_width_map() {
         let w = k as f64 * 1e-3;
         assert_eq!(GripLatch::new().command(w), grip_command(w));
     }
+}
+
+/// Widths of the mug robot expert's hang and release, seed 0 (steps 103–147; the trace of
+/// `examples/dev_mug_replay.rs`'s replay): held at 5.7 cm, levered open to the full 8 cm by the
+/// slide along the peg while the gripper squeezes, back to 5.9–6.5 cm, then the release.
+const MUG_HANG: [f64; 45] = [
+    0.057, 0.057, 0.057, 0.057, 0.057, 0.057, 0.057, 0.061, 0.070, 0.080, 0.080, 0.080, 0.062,
+    0.062, 0.062, 0.062, 0.062, 0.063, 0.064, 0.064, 0.064, 0.065, 0.065, 0.064, 0.061, 0.060,
+    0.059, 0.059, 0.059, 0.059, 0.059, 0.059, 0.059, 0.059, 0.059, 0.059, 0.060, 0.069, 0.079,
+    0.080, 0.080, 0.080, 0.080, 0.080, 0.080,
+];
+
+/// The replay's commands for `widths`, each knowing the next [`PRY_LOOKAHEAD`] widths.
+fn replayed(widths: &[f64]) -> Vec<f64> {
+    let mut latch = GripLatch::new();
+    (0..widths.len())
+        .map(|t| latch.command_ahead(widths[t], widths_ahead(widths, t)))
+        .collect()
+}
+
+#[test]
+fn a_jaw_levered_open_that_closes_back_keeps_squeezing_and_the_release_still_opens() {
+    let release = MUG_HANG.iter().position(|&w| w == 0.069).unwrap();
+    // Without looking ahead the latch lets go on the peg: the regression.
+    let mut blind = GripLatch::new();
+    let blind: Vec<f64> = MUG_HANG.iter().map(|&w| blind.command(w)).collect();
+    assert_eq!(blind[8], 0.070);
+    let cmds = replayed(&MUG_HANG);
+    for (t, &c) in cmds.iter().enumerate().take(release) {
+        assert!(
+            MUG_HANG[t] - c >= FORCE_LIMIT_ERROR - 1e-12,
+            "step {t}: command {c} for width {} lets the mug go",
+            MUG_HANG[t]
+        );
+    }
+    assert_eq!(cmds[release], 0.069);
+    assert!(cmds[release + 1..].iter().all(|&c| c >= 0.079));
+}
+
+#[test]
+fn a_release_is_read_at_once_when_the_jaw_stays_open() {
+    // The g = 0 human's egg release: open to 6.0 cm and stay there.
+    let mut w = HUMAN_EGG_SERVE.to_vec();
+    w.extend([0.0602; 20]);
+    let cmds = replayed(&w);
+    assert_eq!(cmds[9], 0.0595);
+    // A jaw that stays open past the look-ahead was released, and its close is a new grasp.
+    let mut w = vec![0.05; 5];
+    w.extend(vec![0.075; PRY_LOOKAHEAD + 1]);
+    w.extend([0.05; 5]);
+    let cmds = replayed(&w);
+    assert_eq!(cmds[5], 0.075);
+    assert_eq!(cmds[6 + PRY_LOOKAHEAD], grip_command(0.05));
 }

@@ -170,6 +170,27 @@ fn human_demos_at_gap_zero_are_robot_feasible() {
     assert!(feasible >= 3, "{feasible}/4 feasible at g = 0");
 }
 
+/// The robot's own demos replay on the Panda: the ceiling of every mug feasibility label. The
+/// slide along the peg levers the fingers open while the expert squeezes on, and a replay that
+/// read that as a release dropped the mug off the peg (3 of 10 replayed, seeds 0–9; 9 of 10
+/// once the replay looks ahead, `replay::PRY_LOOKAHEAD`).
+#[test]
+fn the_robot_experts_own_demos_replay_on_the_panda() {
+    use rayon::prelude::*;
+    use xdiffusion::replay::replay_on_panda;
+    use xdiffusion::rollout::run_robot_expert;
+    let t = task();
+    let model = Arc::new(PandaModel::embedded());
+    let replayed = (0..10u64)
+        .into_par_iter()
+        .filter(|&seed| {
+            let r = run_robot_expert(&t, model.clone(), seed);
+            r.success && replay_on_panda(&t, model.clone(), &r).feasible
+        })
+        .count();
+    assert!(replayed >= 8, "{replayed}/10 own demos replayed");
+}
+
 /// Own-body successes of the human expert under `gap` on `seeds` (in parallel; each demo is
 /// seeded, so the count does not depend on the thread count).
 fn human_successes(t: &MugOnRack, gap: &xdiffusion::embodiment::gap::Gap, seeds: u64) -> usize {
