@@ -41,7 +41,8 @@ pub fn closure_for_width(width: f64) -> f64 {
     (1.0 - width / crate::embodiment::proprio::MAX_WIDTH as f64).clamp(0.0, 1.0)
 }
 
-/// The robot plan as a human pinch, with no gap applied.
+/// The robot plan as a human pinch, with no gap applied. A move is in contact where the plan
+/// marks it as close work or it ends within 5 cm of the table.
 pub fn mimic(plan: &[Waypoint]) -> Vec<HumanWaypoint> {
     plan.iter()
         .map(|w| HumanWaypoint {
@@ -52,7 +53,7 @@ pub fn mimic(plan: &[Waypoint]) -> Vec<HumanWaypoint> {
             min_duration: w.min_duration,
             dwell: w.dwell,
             rollable: true,
-            contact: w.tcp.translation.z < 0.05,
+            contact: w.close_work || w.tcp.translation.z < 0.05,
         })
         .collect()
 }

@@ -16,6 +16,10 @@ pub struct Waypoint {
     pub min_duration: f64,
     /// Time to stay at the waypoint afterwards (s).
     pub dwell: f64,
+    /// The move is close work on an object (grasping, inserting, releasing) even where it is
+    /// high above the table: a human mimicking the plan steadies and slows the hand there
+    /// ([`crate::expert::human::mimic`]). The robot's script ignores it.
+    pub close_work: bool,
 }
 
 impl Waypoint {
@@ -26,7 +30,14 @@ impl Waypoint {
             peak_speed,
             min_duration: 0.3,
             dwell: 0.0,
+            close_work: false,
         }
+    }
+
+    /// This move as close work ([`Waypoint::close_work`]).
+    pub fn close_work(mut self) -> Self {
+        self.close_work = true;
+        self
     }
 
     pub fn dwell(mut self, seconds: f64) -> Self {

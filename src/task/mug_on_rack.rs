@@ -174,11 +174,9 @@ impl Task for MugOnRack {
     ) -> Vec<HumanWaypoint> {
         let side = takes_variant(gap, rng);
         let plan = if side {
-            unrolled(close_work(mimic(
-                &self.plan_from_grasp(inst, &self.side_grasp(inst)),
-            )))
+            unrolled(mimic(&self.plan_from_grasp(inst, &self.side_grasp(inst))))
         } else {
-            half_turned(close_work(plan), gap, rng)
+            half_turned(plan, gap, rng)
         };
         grip_squeezed(
             &HandSpec::default(),
@@ -194,24 +192,6 @@ impl Task for MugOnRack {
             },
         )
     }
-}
-
-/// Which moves of [`MugOnRack::plan_from_grasp`] are close work: the descent onto the mug,
-/// the close, the lift off the table, the slide onto the peg, the hang, the release and the
-/// back-off from the rack. The approach, the carry and the final rise are free space.
-const CLOSE_WORK: [bool; 10] = [
-    false, true, true, true, false, true, true, true, true, false,
-];
-
-/// Mark the close-work moves of a human mug plan as in contact: people steady and slow the hand
-/// there. The mug is grasped 7 cm and hung 20 cm above the table, so [`mimic`]'s height rule
-/// (below 5 cm) finds none of them.
-fn close_work(mut plan: Vec<HumanWaypoint>) -> Vec<HumanWaypoint> {
-    debug_assert_eq!(plan.len(), CLOSE_WORK.len());
-    for (w, c) in plan.iter_mut().zip(CLOSE_WORK) {
-        w.contact |= c;
-    }
-    plan
 }
 
 impl MugOnRack {
@@ -243,7 +223,12 @@ impl MugOnRack {
         let rack = iso(&inst.start.objects["rack"]);
         // The operator sees where the mug sits in the hand: keep that relation for the rest.
         let in_hand = mug0.inverse() * grasp;
+        // Close work, where people steady and slow the hand: the descent onto the mug, the
+        // close, the lift off the table, the slide onto the peg, the hang, the release and the
+        // back-off from the rack. The mug is grasped 7 cm and hung 20 cm above the table, so
+        // `mimic`'s height rule (below 5 cm) finds none of them.
         let mut plan = g.grasp_and_lift(&grasp);
+        plan[1..].iter_mut().for_each(|w| w.close_work = true);
 
         // Mug poses with the hole centre on the peg axis, the hole's axis (mug x) along the peg
         // and the top bar `lift` above the peg top; `s` is the distance from the post face.
@@ -277,13 +262,18 @@ impl MugOnRack {
                 .dwell(0.3),
         );
         // Insert: slide the handle loop over the peg, slowly.
-        plan.push(Waypoint::new(inserted, 0.0, p.insert_speed).dwell(0.2));
+        plan.push(
+            Waypoint::new(inserted, 0.0, p.insert_speed)
+                .dwell(0.2)
+                .close_work(),
+        );
         // Hang: lower the top bar onto the peg.
-        plan.push(Waypoint::new(hung, 0.0, 0.05).dwell(0.2));
-        // Release and rise; the mug swings under the peg and settles.
+        plan.push(Waypoint::new(hung, 0.0, 0.05).dwell(0.2).close_work());
+        // Release, back off and rise; the mug swings under the peg and settles.
         let mut out = g.release_and_retreat(&hung, 0.08, 0.0);
-        if let Some(last) = out.last_mut() {
-            *last = last.dwell(1.5);
+        if let Some((rise, close)) = out.split_last_mut() {
+            close.iter_mut().for_each(|w| w.close_work = true);
+            *rise = rise.dwell(1.5);
         }
         plan.extend(out);
         plan
