@@ -3,7 +3,7 @@
 //! `cargo run --release --example dev_mug_replay -- 0 20`
 use std::sync::Arc;
 use xdiffusion::embodiment::panda::PandaModel;
-use xdiffusion::replay::{GripLatch, action_target_ahead, replay_on_panda, widths_ahead};
+use xdiffusion::replay::{recorded_actions, replay_on_panda, replay_targets};
 use xdiffusion::rollout::{PandaScene, run_robot_expert};
 use xdiffusion::task;
 
@@ -22,17 +22,8 @@ fn main() {
         ok += out.feasible as usize;
         let mut s = PandaScene::new(t.as_ref(), model.clone(), &rec.start);
         let mut first = None;
-        let mut latch = GripLatch::new();
-        let widths: Vec<f64> = rec.observations[1..]
-            .iter()
-            .map(|o| o.proprio.width as f64)
-            .collect();
-        for (k, o) in rec.observations.iter().skip(1).enumerate() {
-            s.act(action_target_ahead(
-                &o.proprio,
-                &mut latch,
-                widths_ahead(&widths, k),
-            ));
+        for (k, target) in replay_targets(&recorded_actions(&rec), 0).enumerate() {
+            s.act(target);
             if first.is_none() {
                 for obj in ["mug", "rack"] {
                     for l in s.links_touching(s.inst.body(obj)) {

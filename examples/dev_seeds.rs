@@ -62,23 +62,21 @@ fn main() {
         };
         let obj = t.scene().objects[0].name.clone();
         let mut scene = xdiffusion::rollout::PandaScene::new(t.as_ref(), model.clone(), &r.start);
-        let mut latch = xdiffusion::replay::GripLatch::new();
-        let widths: Vec<f64> = r.observations[1..]
+        let actions = xdiffusion::replay::recorded_actions(&r);
+        for (i, (action, target)) in actions
             .iter()
-            .map(|o| o.proprio.width as f64)
-            .collect();
-        for (i, o) in r.observations.iter().skip(1).enumerate() {
-            let ahead = xdiffusion::replay::widths_ahead(&widths, i);
-            let target = xdiffusion::replay::action_target_ahead(&o.proprio, &mut latch, ahead);
+            .zip(xdiffusion::replay::replay_targets(&actions, 0))
+            .enumerate()
+        {
             let f = scene.act(target);
             let tcp = scene.panda.tcp_pose(&scene.sim).translation.vector;
             let e = xdiffusion::task::object_pose(&scene.sim, &scene.inst, &obj)
                 .translation
                 .vector;
-            let a = o.proprio.position();
+            let a = action.position();
             println!(
                 "{i:3} a.w {:.4} cmd {:.4} panda.w {:.4} a.z {:.3} tcp {:.3} {:.3} {:.3} {obj} {:.3} {:.3} {:.3} unr {} lim {}",
-                o.proprio.width,
+                action.width,
                 target.width,
                 scene.panda.width(&scene.sim),
                 a.z,

@@ -201,7 +201,7 @@ pub fn widths_ahead(widths: &[f64], t: usize) -> &[f64] {
 
 /// [`action_target_latched`] with the widths of the actions that follow `a`
 /// ([`GripLatch::command_ahead`]).
-pub fn action_target_ahead(
+fn action_target_ahead(
     a: &crate::embodiment::Proprio,
     latch: &mut GripLatch,
     ahead: &[f64],
@@ -215,9 +215,14 @@ pub fn action_target_ahead(
     }
 }
 
+/// A recording's actions: the action at step t is the proprio observed at t + 1.
+pub fn recorded_actions(rec: &Recording) -> Vec<Proprio> {
+    rec.observations.iter().skip(1).map(|o| o.proprio).collect()
+}
+
 /// Replay a recording's actions on the Panda from its recorded start state.
 pub fn replay_on_panda(task: &dyn Task, model: Arc<PandaModel>, rec: &Recording) -> ReplayOutcome {
-    let actions: Vec<Proprio> = rec.observations.iter().skip(1).map(|o| o.proprio).collect();
+    let actions = recorded_actions(rec);
     replay_actions(task, model, &rec.start, &actions)
 }
 
@@ -272,6 +277,23 @@ pub fn replay_episode(
     Ok(replay_actions(task, model, &start, &actions))
 }
 
+/// The Cartesian targets a replay commands: one per action, then `settle` more that hold the
+/// last, the gripper's from one [`GripLatch`] that sees the next [`PRY_LOOKAHEAD`] widths.
+pub fn replay_targets(
+    actions: &[Proprio],
+    settle: usize,
+) -> impl Iterator<Item = CartesianTarget> + '_ {
+    let widths: Vec<f64> = actions.iter().map(|a| a.width as f64).collect();
+    let mut latch = GripLatch::new();
+    let last = actions.last().copied();
+    actions
+        .iter()
+        .copied()
+        .chain(std::iter::repeat_n(last, settle).flatten())
+        .enumerate()
+        .map(move |(t, a)| action_target_ahead(&a, &mut latch, widths_ahead(&widths, t)))
+}
+
 /// Execute `actions` (one per 10 Hz step) on the Panda from `start`, then hold the last one
 /// for [`SETTLE_S`], and judge the task.
 pub fn replay_actions(
@@ -284,18 +306,9 @@ pub fn replay_actions(
     let (mut unreachable, mut collision, mut limited, mut max_err) = (0, 0, 0, 0.0f64);
     let mut closed_on_nothing = false;
     let settle = (SETTLE_S * crate::rollout::CONTROL_HZ) as usize;
-    let last = actions.last().copied();
     let mut prev = scene.panda.tcp_pose(&scene.sim).translation.vector;
     let mut peak = 0.0f64;
-    let mut latch = GripLatch::new();
-    let widths: Vec<f64> = actions.iter().map(|a| a.width as f64).collect();
-    for (t, a) in actions
-        .iter()
-        .copied()
-        .chain(std::iter::repeat_n(last, settle).flatten())
-        .enumerate()
-    {
-        let target = action_target_ahead(&a, &mut latch, widths_ahead(&widths, t));
+    for target in replay_targets(actions, settle) {
         let flags = scene.act(target);
         unreachable += flags.unreachable as usize;
         limited += flags.velocity_limited as usize;
