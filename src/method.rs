@@ -26,8 +26,9 @@ use crate::diffusion::{
 use crate::eval::ChunkActor;
 use crate::keyspace::{Codec, KeyspaceActor, KeyspaceError, Representation};
 use crate::policy_data::from_episode;
-use crate::xdiff::classifier::{Classifier, ClassifierConfig, XdiffError};
-use crate::xdiff::kstar::{self, KstarConfig, KstarSummary};
+use crate::xdiff::classifier::{ClassifierConfig, XdiffError};
+use crate::xdiff::crossfit::{self, ClassifierSummary};
+use crate::xdiff::kstar::{self, KstarConfig, KstarRule, KstarSummary};
 
 /// The methods of the study, in the order tables list them.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -200,16 +201,43 @@ impl MethodConfig {
 /// What x-diffusion measured before training its policy.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct KstarReport {
-    /// The k\* distribution at the training threshold.
+    /// The rule that gave `kstar`.
+    pub rule: KstarRule,
+    /// The human k\* distribution that gates training.
     pub summary: KstarSummary,
-    /// The same at each of [`MethodConfig::report_taus`].
+    /// The robot null's own k\* distribution, by the same rule: held-out robot windows scored
+    /// as the humans are. Human k\* ≈ null k\* means the humans pass for robots.
+    pub robot_null: KstarSummary,
+    /// The human k\* at each of [`MethodConfig::report_taus`] (τ rule, same curves).
     pub by_tau: Vec<KstarSummary>,
-    /// `[K]`: the classifier's balanced held-out accuracy at each k.
+    /// `[K]`: the cross-fitted classifiers' balanced held-out accuracy at each k (linear
+    /// between the steps of `classifier.ks`).
     pub accuracy_by_k: Vec<f64>,
-    /// k\* per human window, in window order (`None`: never crosses τ).
+    /// What the cross-fitted classifiers measured (recalls, mean P(robot), failure).
+    pub classifier: ClassifierSummary,
+    /// Set when the classifier failed: what x-diffusion trained on instead.
+    pub fallback: Option<String>,
+    /// k\* per human window, in window order (`None`: never robot-like, never trained on).
     pub kstar: Vec<Option<u16>>,
     pub classifier_s: f64,
     pub kstar_s: f64,
+}
+
+/// `values` measured at the steps `ks`, linearly interpolated onto `0..k_steps`.
+fn on_every_step(ks: &[usize], values: &[f64], k_steps: usize) -> Vec<f64> {
+    (0..k_steps)
+        .map(|k| {
+            let j = ks.partition_point(|&g| g < k);
+            match (j.checked_sub(1), ks.get(j)) {
+                (_, Some(&g)) if g == k => values[j],
+                (Some(i), Some(&g)) => {
+                    let t = (k - ks[i]) as f64 / (g - ks[i]) as f64;
+                    values[i] + t * (values[j] - values[i])
+                }
+                _ => values.get(j.min(values.len().saturating_sub(1))).copied().unwrap_or(0.0),
+            }
+        })
+        .collect()
 }
 
 /// X-diffusion's k\* for a dataset, exactly as [`train`] computes it (same windows and
@@ -235,7 +263,8 @@ pub fn kstar_for(
     Ok((r, hw.iter().map(|w| (w.episode, w.current)).collect()))
 }
 
-/// Trains the classifier on robot + human windows and returns k\* per human window.
+/// Cross-fits the classifier on robot + human windows ([`crossfit::cross_fit`]) and returns
+/// k\* per human window, with the robot null's own k\* beside it.
 pub fn compute_kstar(
     cfg: &MethodConfig,
     robot: &[Window],
@@ -243,20 +272,56 @@ pub fn compute_kstar(
     norm: &ObsActNormalizer,
 ) -> Result<KstarReport> {
     let schedule = diffusion::NoiseSchedule::new(cfg.train.schedule, diffusion::K)?;
-    let both: Vec<Window> = robot.iter().chain(human).cloned().collect();
-    let t0 = Instant::now();
-    let (clf, crep) = Classifier::train(&cfg.classifier, &both, norm, &schedule)?;
-    let classifier_s = t0.elapsed().as_secs_f64();
+    let kc = &cfg.kstar;
+    let fit = crossfit::cross_fit(&cfg.classifier, kc, robot, human, norm, &schedule)?;
     let t1 = Instant::now();
-    let curves = kstar::curves(&clf, human, norm, &schedule, &cfg.kstar)?;
-    let ks = kstar::kstars(&curves, cfg.kstar.tau());
+    let ks = &fit.summary.ks;
+    let rule_of = |curves: &[Vec<f32>]| -> Vec<Option<u16>> {
+        match kc.rule {
+            KstarRule::RobotNull => {
+                let level = kstar::null_levels(&fit.robot, kc.null_quantile);
+                curves
+                    .iter()
+                    .map(|c| kstar::kstar_vs_null(c, &level, ks))
+                    .collect()
+            }
+            KstarRule::Tau => curves
+                .iter()
+                .map(|c| kstar::kstar_tau_on_grid(c, kc.tau(), ks))
+                .collect(),
+        }
+    };
+    let null = rule_of(&fit.robot);
+    let (human_k, fallback) = if fit.summary.failed {
+        // Human data the classifier could not vet is never trained on.
+        (vec![None; human.len()], Some("robot-only".to_string()))
+    } else {
+        (rule_of(&fit.human), None)
+    };
+    let k_steps = diffusion::K;
+    let tau_summary = |t: f32| {
+        let v: Vec<Option<u16>> = fit
+            .human
+            .iter()
+            .map(|c| kstar::kstar_tau_on_grid(c, t, ks))
+            .collect();
+        kstar::summarize(&v, t, k_steps)
+    };
+    let level_tau = match kc.rule {
+        KstarRule::RobotNull => f32::NAN,
+        KstarRule::Tau => kc.tau(),
+    };
     Ok(KstarReport {
-        summary: kstar::summarize(&ks, cfg.kstar.tau(), diffusion::K),
-        by_tau: kstar::summaries(&curves, &cfg.report_taus),
-        accuracy_by_k: crep.accuracy_by_k,
-        kstar: ks,
-        classifier_s,
-        kstar_s: t1.elapsed().as_secs_f64(),
+        rule: kc.rule,
+        summary: kstar::summarize(&human_k, level_tau, k_steps),
+        robot_null: kstar::summarize(&null, level_tau, k_steps),
+        by_tau: cfg.report_taus.iter().map(|&t| tau_summary(t)).collect(),
+        accuracy_by_k: on_every_step(ks, &fit.summary.accuracy_by_k, k_steps),
+        classifier_s: fit.summary.fit_s,
+        kstar_s: fit.summary.curves_s + t1.elapsed().as_secs_f64(),
+        classifier: fit.summary,
+        fallback,
+        kstar: human_k,
     })
 }
 

@@ -108,6 +108,8 @@ impl CellRunner for HashRunner {
             seeds: [100_000, 100_000 + n as u64 - 1],
             successes,
             kstar: xd.then(|| kstar(med)),
+            robot_null: None,
+            classifier: None,
             kstar_by_tau: xd.then_some(serde_json::Value::Object(by_tau)),
             admitted_by_k: xd.then(|| {
                 (0..K)
@@ -572,7 +574,9 @@ fn made(
         seeds: [100_000, 100_000 + n as u64 - 1],
         successes: (0..n).map(|i| i < k).collect(),
         kstar: kstar.map(|m| serde_json::json!({"p25": m - 3.0, "p50": m, "p75": m + 3.0})),
-        kstar_by_tau: None,
+        robot_null: None,
+            classifier: None,
+            kstar_by_tau: None,
         admitted_by_k: None,
         accuracy_by_k: None,
         replay_feasible_share: None,

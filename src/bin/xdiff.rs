@@ -78,12 +78,22 @@ enum Command {
         robot_demos: usize,
         #[arg(long, default_value_t = 100)]
         human_demos: usize,
-        /// ε of the threshold τ = 0.5 − ε.
+        /// How curves become k*: robot-null (first k from which the monotone-fitted curve stays
+        /// at or above the null quantile of held-out robot windows) or tau (stays ≥ 0.5 − ε).
+        #[arg(long, value_enum, default_value_t = RuleArg::RobotNull)]
+        rule: RuleArg,
+        /// q of the robot null, in (0, 0.5].
+        #[arg(long, default_value_t = 0.1)]
+        null_quantile: f32,
+        /// ε of the threshold τ = 0.5 − ε (the tau rule and the sensitivity lines).
         #[arg(long, default_value_t = 0.05)]
         tau_eps: f32,
         /// Noise draws averaged per step.
-        #[arg(long, default_value_t = 8)]
+        #[arg(long, default_value_t = 16)]
         draws: usize,
+        /// Cross-fitting folds (≥ 3).
+        #[arg(long, default_value_t = 5)]
+        folds: usize,
         /// Also write the human demos, with k* per window in their labels, to this MCAP file.
         #[arg(long)]
         out: Option<PathBuf>,
@@ -254,15 +264,26 @@ fn run(cli: Cli) -> Result<i32> {
             gap,
             robot_demos,
             human_demos,
+            rule,
+            null_quantile,
             tau_eps,
             draws,
+            folds,
             out,
             json,
         } => kstar_cmd(
             &task,
             gap,
             (robot_demos, human_demos),
-            (tau_eps, draws),
+            xdiffusion::xdiff::kstar::KstarConfig {
+                rule: rule.into(),
+                null_quantile,
+                tau_eps,
+                draws,
+                folds,
+                seed: cli.seed,
+                ..Default::default()
+            },
             cli.seed,
             out.as_deref(),
             json,
@@ -491,11 +512,27 @@ fn train_cmd(a: TrainArgs, seed: u64) -> Result<i32> {
     Ok(0)
 }
 
+/// `--rule` values.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum RuleArg {
+    RobotNull,
+    Tau,
+}
+
+impl From<RuleArg> for xdiffusion::xdiff::kstar::KstarRule {
+    fn from(r: RuleArg) -> Self {
+        match r {
+            RuleArg::RobotNull => Self::RobotNull,
+            RuleArg::Tau => Self::Tau,
+        }
+    }
+}
+
 fn kstar_cmd(
     task: &str,
     gap: f32,
     (robot_demos, human_demos): (usize, usize),
-    (tau_eps, draws): (f32, usize),
+    kstar: xdiffusion::xdiff::kstar::KstarConfig,
     seed: u64,
     out: Option<&std::path::Path>,
     json: bool,
@@ -517,8 +554,7 @@ fn kstar_cmd(
         seed,
         ..TrainConfig::quick()
     });
-    cfg.kstar.tau_eps = tau_eps;
-    cfg.kstar.draws = draws;
+    cfg.kstar = kstar;
     let (r, at) = method::kstar_for(
         &robot.episodes.iter().collect::<Vec<_>>(),
         &human.episodes.iter().collect::<Vec<_>>(),
@@ -540,40 +576,69 @@ fn kstar_cmd(
         println!(
             "{}",
             serde_json::json!({
-                "task": task, "gap": gap, "tau": s.tau, "samples": s.samples,
+                "task": task, "gap": gap, "rule": r.rule, "samples": s.samples,
                 "kstar": s.kstar, "never_share": s.never_share,
-                "admitted_by_k": s.admitted_by_k, "accuracy_by_k": r.accuracy_by_k,
+                "admitted_by_k": s.admitted_by_k,
+                "robot_null": {
+                    "samples": r.robot_null.samples, "kstar": r.robot_null.kstar,
+                    "never_share": r.robot_null.never_share,
+                    "admitted_by_k": r.robot_null.admitted_by_k,
+                },
+                "classifier": r.classifier, "fallback": r.fallback,
+                "accuracy_by_k": r.accuracy_by_k,
                 "by_tau": r.by_tau, "classifier_s": r.classifier_s, "kstar_s": r.kstar_s,
             })
         );
     } else {
         let q = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.0}"));
-        println!(
-            "{task} g = {gap}: k* over {} human windows at τ = {:.2}: p10 {} p25 {} median {} p75 {} p90 {}; never {:.0}%",
-            s.samples,
-            s.tau,
-            q(s.kstar.p10),
-            q(s.kstar.p25),
-            q(s.kstar.p50),
-            q(s.kstar.p75),
-            q(s.kstar.p90),
-            100.0 * s.never_share
-        );
+        let line = |who: &str, k: &xdiffusion::xdiff::kstar::KstarSummary| {
+            println!(
+                "  {who:10} {:5} windows: k* p10 {} p25 {} median {} p75 {} p90 {}; never {:.0}%",
+                k.samples,
+                q(k.kstar.p10),
+                q(k.kstar.p25),
+                q(k.kstar.p50),
+                q(k.kstar.p75),
+                q(k.kstar.p90),
+                100.0 * k.never_share
+            );
+        };
+        println!("{task} g = {gap}, rule {:?}:", r.rule);
+        line("human", s);
+        line("robot null", &r.robot_null);
         for b in &r.by_tau {
             println!(
-                "  τ = {:.2}: median {} never {:.0}%",
+                "  τ = {:.2}: human median {} never {:.0}%",
                 b.tau,
                 q(b.kstar.p50),
                 100.0 * b.never_share
             );
         }
-        let acc = |k: usize| r.accuracy_by_k.get(k).copied().unwrap_or(f64::NAN);
+        let c = &r.classifier;
+        let at = |v: &[f64], k: usize| {
+            let j = c.ks.partition_point(|&g| g < k).min(v.len().saturating_sub(1));
+            v.get(j).copied().unwrap_or(f64::NAN)
+        };
+        for k in [0, 24, 48, 96] {
+            println!(
+                "  k = {k:2}: held-out recall robot {:.2} human {:.2}, mean P(robot) robot {:.2} human {:.2}",
+                at(&c.recall_robot_by_k, k),
+                at(&c.recall_human_by_k, k),
+                at(&c.mean_p_robot_by_k, k),
+                at(&c.mean_p_human_by_k, k),
+            );
+        }
         println!(
-            "  classifier held-out accuracy: k=0 {:.2}, k=25 {:.2}, k=50 {:.2}, k=99 {:.2} ({:.1} s; k* {:.1} s)",
-            acc(0),
-            acc(25),
-            acc(50),
-            acc(99),
+            "  classifier: {} folds, fit accuracy {:?}{} ({:.1} s; curves {:.1} s)",
+            c.folds,
+            c.fit_accuracy
+                .iter()
+                .map(|a| (a * 100.0).round() / 100.0)
+                .collect::<Vec<_>>(),
+            match &r.fallback {
+                Some(f) => format!(", FAILED: falls back to {f}"),
+                None => String::new(),
+            },
             r.classifier_s,
             r.kstar_s
         );

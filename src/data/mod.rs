@@ -22,4 +22,4 @@ pub use mcap::{
     DataError, DatasetWriter, decode_dataset, encode_dataset, read_dataset, update_meta,
     write_dataset,
 };
-pub use summary::{DatasetSummary, EpisodeSummary, KstarSummary};
+pub use summary::{DatasetSummary, EpisodeSummary, KstarSummary, quantile_sorted};

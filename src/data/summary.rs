@@ -67,7 +67,7 @@ pub struct DatasetSummary {
 }
 
 /// Quantile `q` ∈ [0, 1] of sorted `v` by linear interpolation between order statistics.
-fn quantile(sorted: &[f64], q: f64) -> Option<f64> {
+pub fn quantile_sorted(sorted: &[f64], q: f64) -> Option<f64> {
     let n = sorted.len();
     if n == 0 {
         return None;
@@ -100,11 +100,11 @@ impl KstarSummary {
         Some(Self {
             samples: n,
             never_share: (n - crossed.len()) as f64 / n as f64,
-            p10: quantile(&crossed, 0.10),
-            p25: quantile(&crossed, 0.25),
-            p50: quantile(&crossed, 0.50),
-            p75: quantile(&crossed, 0.75),
-            p90: quantile(&crossed, 0.90),
+            p10: quantile_sorted(&crossed, 0.10),
+            p25: quantile_sorted(&crossed, 0.25),
+            p50: quantile_sorted(&crossed, 0.50),
+            p75: quantile_sorted(&crossed, 0.75),
+            p90: quantile_sorted(&crossed, 0.90),
         })
     }
 }

@@ -143,10 +143,32 @@ pub struct ClassifierConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct KstarConfig {
-    /// ε in τ = 0.5 − ε, in [0, 0.5).
+    /// The rule that gates training: `robot-null` (the default) or `tau`.
+    #[serde(default)]
+    pub rule: crate::xdiff::kstar::KstarRule,
+    /// q of the robot null, in (0, 0.5].
+    #[serde(default = "default_null_quantile")]
+    pub null_quantile: f32,
+    /// Cross-fitting folds (≥ 3).
+    #[serde(default = "default_folds")]
+    pub folds: usize,
+    /// Curves every `k_stride` steps (≥ 1).
+    #[serde(default = "default_k_stride")]
+    pub k_stride: usize,
+    /// ε in τ = 0.5 − ε, in [0, 0.5), for the τ rule.
     pub tau_eps: f64,
     /// Thresholds of the sensitivity table, each in (0, 1).
     pub taus: Vec<f64>,
+}
+
+fn default_null_quantile() -> f32 {
+    crate::xdiff::kstar::KstarConfig::default().null_quantile
+}
+fn default_folds() -> usize {
+    crate::xdiff::kstar::KstarConfig::default().folds
+}
+fn default_k_stride() -> usize {
+    crate::xdiff::kstar::KstarConfig::default().k_stride
 }
 
 impl KstarConfig {
@@ -342,6 +364,24 @@ impl StudyConfig {
             return bad(
                 "kstar.tau_eps",
                 format!("must be in [0, 0.5), got {}", self.kstar.tau_eps),
+            );
+        }
+        if !(self.kstar.null_quantile > 0.0 && self.kstar.null_quantile <= 0.5) {
+            return bad(
+                "kstar.null_quantile",
+                format!("must be in (0, 0.5], got {}", self.kstar.null_quantile),
+            );
+        }
+        if self.kstar.folds < 3 {
+            return bad(
+                "kstar.folds",
+                format!("must be ≥ 3 (train, select, score), got {}", self.kstar.folds),
+            );
+        }
+        if self.kstar.k_stride == 0 || self.kstar.k_stride >= crate::diffusion::K {
+            return bad(
+                "kstar.k_stride",
+                format!("must be in 1..{}, got {}", crate::diffusion::K, self.kstar.k_stride),
             );
         }
         if self.kstar.taus.is_empty() {

@@ -121,6 +121,15 @@ pub struct CellOutcome {
     pub kstar: Option<serde_json::Value>,
     /// τ (as `format!("{τ}")`, e.g. `"0.45"`) → the same object, for τ ∈ `kstar.taus`.
     pub kstar_by_tau: Option<serde_json::Value>,
+    /// The robot null's k\* by the same rule, in the shape of `kstar`: held-out robot
+    /// windows scored as the humans are.
+    #[serde(default)]
+    pub robot_null: Option<serde_json::Value>,
+    /// The cross-fitted classifiers: `failed`, `fallback`, `ks`, `recall_robot_by_k`,
+    /// `recall_human_by_k`, `mean_p_robot_by_k`, `mean_p_human_by_k`, `fit_accuracy`,
+    /// `selected_step` (`xdiffusion::xdiff::crossfit::ClassifierSummary`).
+    #[serde(default)]
+    pub classifier: Option<serde_json::Value>,
     /// Share of human samples admitted at each k (k ≥ k*), length K.
     pub admitted_by_k: Option<Vec<f64>>,
     /// Classifier accuracy at each k, length K.

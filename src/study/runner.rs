@@ -83,8 +83,23 @@ pub fn method_config(cfg: &StudyConfig, seed: u64) -> Result<MethodConfig, Study
     mc.classifier.steps = cfg.classifier.steps;
     mc.kstar.draws = cfg.classifier.draws;
     mc.kstar.tau_eps = cfg.kstar.tau_eps as f32;
+    mc.kstar.rule = cfg.kstar.rule;
+    mc.kstar.null_quantile = cfg.kstar.null_quantile;
+    mc.kstar.folds = cfg.kstar.folds;
+    mc.kstar.k_stride = cfg.kstar.k_stride;
     mc.report_taus = cfg.kstar.taus.iter().map(|&t| t as f32).collect();
     Ok(mc)
+}
+
+/// The classifier summary of a k\* report, with its fallback, for `results.json`.
+fn classifier_json(k: &KstarReport) -> serde_json::Value {
+    let mut v = serde_json::to_value(&k.classifier).unwrap_or_default();
+    if let Some(o) = v.as_object_mut() {
+        o.insert("fallback".into(), serde_json::json!(k.fallback));
+        o.remove("fit_s");
+        o.remove("curves_s");
+    }
+    v
 }
 
 fn quantiles_json(s: &crate::xdiff::kstar::KstarSummary) -> serde_json::Value {
@@ -228,6 +243,8 @@ impl XdiffRunner {
             successes: ev.successes,
             kstar: kstar_json,
             kstar_by_tau: by_tau,
+            robot_null: kstar.as_ref().map(|k| quantiles_json(&k.robot_null)),
+            classifier: kstar.as_ref().map(classifier_json),
             admitted_by_k: admitted,
             accuracy_by_k: accuracy,
             replay_feasible_share: feasible_share,

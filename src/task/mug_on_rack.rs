@@ -10,7 +10,7 @@ use super::{SceneInstance, Task, object_pose, support};
 use crate::embodiment::hand::HandSpec;
 use crate::expert::Waypoint;
 use crate::expert::human::{
-    HumanWaypoint, PINCH_TIP_MARGIN, grip_squeezed, half_turned, mimic, takes_variant, unrolled,
+    HumanWaypoint, half_turned, mimic, takes_variant, unrolled,
 };
 use crate::expert::moves::{GraspMoves, jitter, nearest_grasp_yaw, top_down_at_yaw};
 use crate::sim::{Sim, groups};
@@ -178,19 +178,7 @@ impl Task for MugOnRack {
         } else {
             half_turned(plan, gap, rng)
         };
-        grip_squeezed(
-            &HandSpec::default(),
-            &plan,
-            self.wall_width + PINCH_TIP_MARGIN,
-            // The side pinch carries the mug's weight along the fingers and needs the full
-            // squeeze (at 0.15 past contact the mug slipped out of it on 12 of 12 demos at
-            // g = 1); the top-down pinch rolls the mug if it curls on.
-            if side {
-                f64::INFINITY
-            } else {
-                self.p.pinch_squeeze
-            },
-        )
+        plan
     }
 }
 

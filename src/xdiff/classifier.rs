@@ -296,6 +296,46 @@ pub struct ClassifierReport {
     pub heldout_windows: [usize; 2],
 }
 
+/// What one [`Classifier::fit`] did.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct FitReport {
+    /// Mean BCE over the last 10 % of steps.
+    pub final_loss: f64,
+    /// BCE per step.
+    pub losses: Vec<f32>,
+    /// Training wall time (s).
+    pub train_s: f64,
+    /// `(step, balanced BCE on the selection windows)` at every selection point.
+    pub heldout_bce: Vec<(u64, f64)>,
+    /// Optimizer steps behind the kept weights.
+    pub selected_step: u64,
+    /// Windows trained on, robot / human.
+    pub train_windows: [usize; 2],
+    /// Balanced accuracy at k = 0 of the *last* weights on (up to 512 per embodiment of) their
+    /// own training windows: whether the network could fit its data at all. A classifier that
+    /// cannot has failed; one that fits its training windows but not held-out ones has found
+    /// the embodiments indistinguishable.
+    pub fit_accuracy: f64,
+}
+
+/// Every tag is robot or human.
+fn check_tags(windows: &[Window], field: &str) -> Result<()> {
+    match windows
+        .iter()
+        .enumerate()
+        .find(|(_, w)| w.tag != ROBOT_TAG && w.tag != HUMAN_TAG)
+    {
+        Some((i, w)) => Err(XdiffError::data(
+            &format!("{field}[{i}].tag"),
+            format!(
+                "tag {} is neither robot ({ROBOT_TAG}) nor human ({HUMAN_TAG})",
+                w.tag
+            ),
+        )),
+        None => Ok(()),
+    }
+}
+
 // ---------------------------------------------------------------- networks
 
 /// Step embedding `[B, dsed]` by lookup: the sinusoid and its MLP run on the K distinct steps
@@ -785,9 +825,51 @@ impl SelectSet {
 /// What the training loop hands back.
 struct Trained<N> {
     net: N,
+    rest: TrainedRest,
+}
+
+struct TrainedRest {
     losses: Vec<f32>,
     heldout_bce: Vec<(u64, f64)>,
     selected_step: u64,
+    fit_accuracy: f64,
+}
+
+/// Windows per embodiment in [`TrainedRest::fit_accuracy`].
+const FIT_WINDOWS: usize = 512;
+
+/// Balanced accuracy at k = 0 (threshold 0.5) of `net` on up to [`FIT_WINDOWS`] evenly spaced
+/// windows of each of `data = [robot, human]`, noise-free.
+fn fit_accuracy<N: ClsNet>(net: &N, data: &[Normalized; 2], s: Shape3) -> Result<f64> {
+    let d = infer_device();
+    let (nc, no) = (s.chunk_len(), s.cond_dim);
+    let mut recall = [0.0f64; 2];
+    for (c, dd) in data.iter().enumerate() {
+        let idx: Vec<usize> = (0..dd.n).collect();
+        let idx = spread(&idx, FIT_WINDOWS);
+        let b = idx.len();
+        if b == 0 {
+            continue;
+        }
+        let mut x = Vec::with_capacity(b * nc);
+        let mut o = Vec::with_capacity(b * no);
+        for &i in &idx {
+            x.extend_from_slice(&dd.act[i * nc..(i + 1) * nc]);
+            o.extend_from_slice(&dd.obs[i * no..(i + 1) * no]);
+        }
+        let z = net
+            .logits(
+                tensor(&x, [b, s.horizon, s.action_dim], &d),
+                tensor(&vec![0.0; b], [b], &d),
+                tensor(&o, [b, no], &d),
+            )
+            .into_data()
+            .try_to_vec::<f32>()
+            .map_err(|e| XdiffError::data("classifier.output", format!("{e:?}")))?;
+        let hits = z.iter().filter(|&&v| (v >= 0.0) == (c == 0)).count();
+        recall[c] = hits as f64 / b as f64;
+    }
+    Ok(0.5 * (recall[0] + recall[1]))
 }
 
 /// A ChaCha8 stream for one (window, k) pair of a P grid: its M draws come from it in order,
@@ -814,38 +896,17 @@ pub struct Classifier {
 
 impl Classifier {
     /// Trains on `windows` (raw units; tag [`ROBOT_TAG`] or [`HUMAN_TAG`]) normalized by `norm`
-    /// and noised by `schedule`, then measures the held-out accuracy curve.
+    /// and noised by `schedule`, holding out `cfg.heldout_share` of the episodes of each
+    /// embodiment for checkpoint selection and the reported `accuracy_by_k`. (The k\* pipeline
+    /// cross-fits instead, so that the curve it reports was not used to select: see
+    /// [`super::crossfit`].)
     pub fn train(
         cfg: &ClassifierConfig,
         windows: &[Window],
         norm: &ObsActNormalizer,
         schedule: &NoiseSchedule,
     ) -> Result<(Self, ClassifierReport)> {
-        if let Some((i, w)) = windows
-            .iter()
-            .enumerate()
-            .find(|(_, w)| w.tag != ROBOT_TAG && w.tag != HUMAN_TAG)
-        {
-            return Err(XdiffError::data(
-                &format!("windows[{i}].tag"),
-                format!(
-                    "tag {} is neither robot ({ROBOT_TAG}) nor human ({HUMAN_TAG})",
-                    w.tag
-                ),
-            ));
-        }
-        for (tag, which) in [(ROBOT_TAG, "robot"), (HUMAN_TAG, "human")] {
-            if !windows.iter().any(|w| w.tag == tag) {
-                return Err(XdiffError::MissingEmbodiment {
-                    which,
-                    tag,
-                    field: "windows".into(),
-                });
-            }
-        }
-        let all: Vec<&Window> = windows.iter().collect();
-        let shape = window_shape(&all, norm, "windows")?;
-        cfg.validate(shape.horizon)?;
+        check_tags(windows, "windows")?;
         let held = heldout_episodes(windows, cfg.heldout_share)?;
         let pick = |tag: u32, heldout: bool| -> Vec<&Window> {
             windows
@@ -853,23 +914,73 @@ impl Classifier {
                 .filter(|w| w.tag == tag && held.contains(&(w.tag, w.episode)) == heldout)
                 .collect()
         };
-        let train = [
-            normalize(&pick(ROBOT_TAG, false), norm),
-            normalize(&pick(HUMAN_TAG, false), norm),
-        ];
+        let train: Vec<&Window> = [pick(ROBOT_TAG, false), pick(HUMAN_TAG, false)].concat();
         let eval = [
             spread(&pick(ROBOT_TAG, true), cfg.eval_windows),
             spread(&pick(HUMAN_TAG, true), cfg.eval_windows),
         ];
+        let select = (!eval[0].is_empty() && !eval[1].is_empty())
+            .then(|| [eval[0].as_slice(), eval[1].as_slice()]);
+        let (clf, fit) = Self::fit(cfg, &train, select, norm, schedule)?;
+        let t1 = Instant::now();
+        let accuracy_by_k = match select {
+            Some(_) => clf.balanced_accuracy(&eval, norm)?,
+            None => Vec::new(),
+        };
+        let report = ClassifierReport {
+            final_loss: fit.final_loss,
+            steps: cfg.steps,
+            train_s: fit.train_s,
+            steps_per_s: cfg.steps as f64 / fit.train_s.max(1e-9),
+            eval_s: t1.elapsed().as_secs_f64(),
+            accuracy_by_k,
+            params: clf.net.num_params(),
+            heldout_bce: fit.heldout_bce,
+            selected_step: fit.selected_step,
+            train_windows: fit.train_windows,
+            heldout_windows: [eval[0].len(), eval[1].len()],
+            losses: fit.losses,
+        };
+        Ok((clf, report))
+    }
 
-        let select = (!eval[0].is_empty() && !eval[1].is_empty()).then(|| {
-            let d = [normalize(&eval[0], norm), normalize(&eval[1], norm)];
+    /// Trains on `train` (both embodiments) and, when `select = [robot, human]` is given, keeps
+    /// the weights with the lowest balanced BCE on those windows (`cfg.select_every`).
+    pub fn fit(
+        cfg: &ClassifierConfig,
+        train: &[&Window],
+        select: Option<[&[&Window]; 2]>,
+        norm: &ObsActNormalizer,
+        schedule: &NoiseSchedule,
+    ) -> Result<(Self, FitReport)> {
+        let owned: Vec<Window> = train.iter().map(|w| (*w).clone()).collect();
+        check_tags(&owned, "windows")?;
+        for (tag, which) in [(ROBOT_TAG, "robot"), (HUMAN_TAG, "human")] {
+            if !train.iter().any(|w| w.tag == tag) {
+                return Err(XdiffError::MissingEmbodiment {
+                    which,
+                    tag,
+                    field: "windows".into(),
+                });
+            }
+        }
+        let shape = window_shape(train, norm, "windows")?;
+        cfg.validate(shape.horizon)?;
+        let by_tag = |tag: u32| -> Vec<&Window> {
+            train.iter().filter(|w| w.tag == tag).copied().collect()
+        };
+        let train = [
+            normalize(&by_tag(ROBOT_TAG), norm),
+            normalize(&by_tag(HUMAN_TAG), norm),
+        ];
+        let select = select.map(|[r, h]| {
+            let d = [normalize(r, norm), normalize(h, norm)];
             SelectSet::new(&d, schedule, cfg)
         });
         let select = select.as_ref();
         let dsed = cfg.step_embed_dim;
         let t0 = Instant::now();
-        let (net, (losses, heldout_bce, selected_step)) = match &cfg.arch {
+        let (net, t) = match &cfg.arch {
             ClassifierArch::Mlp { hidden, blocks } => {
                 let net = with_seeded_init(cfg.seed, |d| {
                     init_now(MlpCls::new(
@@ -882,7 +993,7 @@ impl Classifier {
                     ))
                 });
                 let t = solo(|| train_net(net, cfg, &train, select, shape, schedule))??;
-                (Net::Mlp(t.net), (t.losses, t.heldout_bce, t.selected_step))
+                (Net::Mlp(t.net), t.rest)
             }
             ClassifierArch::UnetDown { down_dims, kernel } => {
                 let net = with_seeded_init(cfg.seed, |d| {
@@ -896,13 +1007,11 @@ impl Classifier {
                     ))
                 });
                 let t = solo(|| train_net(net, cfg, &train, select, shape, schedule))??;
-                (
-                    Net::UnetDown(t.net),
-                    (t.losses, t.heldout_bce, t.selected_step),
-                )
+                (Net::UnetDown(t.net), t.rest)
             }
         };
         let train_s = t0.elapsed().as_secs_f64();
+        let losses = t.losses;
         let tail = (losses.len() / 10).max(1);
         let final_loss = losses[losses.len() - tail..]
             .iter()
@@ -915,24 +1024,13 @@ impl Classifier {
             schedule: schedule.clone(),
             net,
         };
-        let t1 = Instant::now();
-        let accuracy_by_k = if eval[0].is_empty() || eval[1].is_empty() {
-            Vec::new()
-        } else {
-            clf.balanced_accuracy(&eval, norm)?
-        };
-        let report = ClassifierReport {
+        let report = FitReport {
             final_loss,
-            steps: cfg.steps,
             train_s,
-            steps_per_s: cfg.steps as f64 / train_s.max(1e-9),
-            eval_s: t1.elapsed().as_secs_f64(),
-            accuracy_by_k,
-            params: clf.net.num_params(),
-            heldout_bce,
-            selected_step,
+            heldout_bce: t.heldout_bce,
+            selected_step: t.selected_step,
             train_windows: [train[0].n, train[1].n],
-            heldout_windows: [eval[0].len(), eval[1].len()],
+            fit_accuracy: t.fit_accuracy,
             losses,
         };
         Ok((clf, report))
@@ -1187,18 +1285,19 @@ fn train_net<N: ClsNet>(
         net = adamw_apply(net, &mut grads, &mut adam_m, &mut adam_v, step + 1, gn, &hp);
         losses.push(loss_val);
     }
-    Ok(match best {
-        Some((_, step, v)) => Trained {
-            net: v,
+    let last = net.valid();
+    let fit_accuracy = fit_accuracy(&last, train, s)?;
+    let (net, selected_step) = match best {
+        Some((_, step, v)) => (v, step),
+        None => (last, cfg.steps),
+    };
+    Ok(Trained {
+        net,
+        rest: TrainedRest {
             losses,
             heldout_bce,
-            selected_step: step,
-        },
-        None => Trained {
-            net: net.valid(),
-            losses,
-            heldout_bce,
-            selected_step: cfg.steps,
+            selected_step,
+            fit_accuracy,
         },
     })
 }

@@ -22,15 +22,41 @@ use crate::diffusion::{NoiseSchedule, ObsActNormalizer, Window};
 /// The thresholds studies report k* at (DESIGN §5).
 pub const REPORT_TAUS: [f32; 3] = [0.5, 0.45, 0.4];
 
+/// How a window's curve becomes its k\*.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum KstarRule {
+    /// Against the robot null ([`null_levels`]): k\* is the first k from which the window's
+    /// curve, fitted monotone in k, stays at or above the `null_quantile` of the held-out
+    /// robot windows' P(robot) at the same k ([`kstar_vs_null`]).
+    #[default]
+    RobotNull,
+    /// The paper's fixed threshold, made usable: the first k from which the raw averaged curve
+    /// stays ≥ τ = 0.5 − ε ([`kstar_from_curve`]).
+    Tau,
+}
+
 /// Knobs of the k* computation. Missing fields deserialize to the defaults.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct KstarConfig {
-    /// ε of τ = 0.5 − ε, in [0, 0.5). 0.05 as in Ambient Diffusion Omni.
+    /// Which rule turns curves into k\*.
+    pub rule: KstarRule,
+    /// q of the robot null: "robot-like at k" means a P(robot) at or above the q-quantile of
+    /// the held-out robot windows' at k. In (0, 0.5]. 0.1: nine robot windows in ten pass.
+    pub null_quantile: f32,
+    /// ε of τ = 0.5 − ε for the τ rule and the sensitivity report, in [0, 0.5). 0.05 as in
+    /// Ambient Diffusion Omni.
     pub tau_eps: f32,
-    /// Noise draws M averaged per (window, k). 8: the averaged curve's standard error near
-    /// P ≈ 0.5 is then ≲ 0.1 for a classifier whose single-draw outputs spread over [0, 1].
+    /// Noise draws M averaged per (window, k). 16: the averaged curve's standard error is a
+    /// quarter of one draw's spread.
     pub draws: usize,
+    /// Cross-fitting folds (episodes dealt round-robin); ≥ 3, capped by the episode count of
+    /// either body. 5: with 5 robot demos, one robot episode scored per fold.
+    pub folds: usize,
+    /// Curves are measured every `k_stride` steps (and at K − 1); k\* between grid points is
+    /// interpolated on the monotone fit. 4 keeps M = 16 at the cost of M = 4 on every step.
+    pub k_stride: usize,
     /// Seed of the noise draws.
     pub seed: u64,
     /// Classifier rows per forward call (each a (window, k, draw) triple). 4096 keeps the
@@ -41,8 +67,12 @@ pub struct KstarConfig {
 impl Default for KstarConfig {
     fn default() -> Self {
         Self {
+            rule: KstarRule::RobotNull,
+            null_quantile: 0.1,
             tau_eps: 0.05,
-            draws: 8,
+            draws: 16,
+            folds: 5,
+            k_stride: 4,
             seed: 0,
             batch: 4096,
         }
@@ -61,6 +91,21 @@ impl KstarConfig {
             return Err(XdiffError::config(
                 "kstar.tau_eps",
                 format!("must be in [0, 0.5), got {}", self.tau_eps),
+            ));
+        }
+        if !(self.null_quantile > 0.0 && self.null_quantile <= 0.5) {
+            return Err(XdiffError::config(
+                "kstar.null_quantile",
+                format!("must be in (0, 0.5], got {}", self.null_quantile),
+            ));
+        }
+        if self.folds < 3 || self.k_stride == 0 {
+            return Err(XdiffError::config(
+                "kstar.folds/k_stride",
+                format!(
+                    "folds must be ≥ 3 and k_stride ≥ 1, got {} / {}",
+                    self.folds, self.k_stride
+                ),
             ));
         }
         if self.draws == 0 || self.batch == 0 {
@@ -319,4 +364,68 @@ pub fn summaries(curves: &[Vec<f32>], taus: &[f32]) -> Vec<KstarSummary> {
     taus.iter()
         .map(|&t| summarize(&kstars(curves, t), t, k_steps))
         .collect()
+}
+
+/// `[|ks|]`: the `q`-quantile (linear interpolation) of the robot null curves at each step.
+pub fn null_levels(robot: &[Vec<f32>], q: f32) -> Vec<f32> {
+    let nk = robot.first().map_or(0, Vec::len);
+    (0..nk)
+        .map(|k| {
+            let mut v: Vec<f64> = robot.iter().map(|c| c[k] as f64).collect();
+            v.sort_by(f64::total_cmp);
+            crate::data::quantile_sorted(&v, q as f64).unwrap_or(0.5) as f32
+        })
+        .collect()
+}
+
+/// The non-decreasing least-squares fit of `v` (pool adjacent violators).
+pub fn isotonic_increasing(v: &[f64]) -> Vec<f64> {
+    // Blocks of (mean, weight), merged while the last two are out of order.
+    let mut blocks: Vec<(f64, usize)> = Vec::with_capacity(v.len());
+    for &x in v {
+        blocks.push((x, 1));
+        while blocks.len() > 1 {
+            let (b, nb) = blocks[blocks.len() - 1];
+            let (a, na) = blocks[blocks.len() - 2];
+            if a <= b {
+                break;
+            }
+            blocks.pop();
+            let n = na + nb;
+            *blocks.last_mut().expect("two blocks") = ((a * na as f64 + b * nb as f64) / n as f64, n);
+        }
+    }
+    blocks
+        .into_iter()
+        .flat_map(|(m, n)| std::iter::repeat_n(m, n))
+        .collect()
+}
+
+/// k\* of one curve against the robot null: the margin `curve − level` on the grid `ks`,
+/// fitted non-decreasing in k so that one late dip does not decide, first reaches 0; between
+/// two grid points the fitted margin is interpolated linearly. `None` if the fitted margin is
+/// still below 0 at the last step (never robot-like). NaN counts as not passing.
+pub fn kstar_vs_null(curve: &[f32], level: &[f32], ks: &[usize]) -> Option<u16> {
+    if curve.is_empty() || curve.len() != level.len() || curve.len() != ks.len() {
+        return None;
+    }
+    let margin: Vec<f64> = curve
+        .iter()
+        .zip(level)
+        .map(|(&c, &l)| if c.is_nan() { -1.0 } else { (c - l) as f64 })
+        .collect();
+    let fit = isotonic_increasing(&margin);
+    let j = fit.iter().position(|&m| m >= 0.0)?;
+    if j == 0 {
+        return Some(ks[0] as u16);
+    }
+    let (a, b) = (fit[j - 1], fit[j]);
+    let t = -a / (b - a).max(1e-12);
+    let k = ks[j - 1] as f64 + t * (ks[j] - ks[j - 1]) as f64;
+    Some((k.ceil() as usize).clamp(ks[j - 1] + 1, ks[j]) as u16)
+}
+
+/// k\* of one grid curve at the τ rule, in steps (not grid indices).
+pub fn kstar_tau_on_grid(curve: &[f32], tau: f32, ks: &[usize]) -> Option<u16> {
+    kstar_from_curve(curve, tau).map(|j| ks[j as usize] as u16)
 }

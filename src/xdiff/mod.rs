@@ -8,4 +8,5 @@
 //! - [`kstar`]: M-averaged curves over all K steps, k* at τ = 0.5 − ε, and summaries.
 
 pub mod classifier;
+pub mod crossfit;
 pub mod kstar;
