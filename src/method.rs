@@ -234,7 +234,10 @@ fn on_every_step(ks: &[usize], values: &[f64], k_steps: usize) -> Vec<f64> {
                     let t = (k - ks[i]) as f64 / (g - ks[i]) as f64;
                     values[i] + t * (values[j] - values[i])
                 }
-                _ => values.get(j.min(values.len().saturating_sub(1))).copied().unwrap_or(0.0),
+                _ => values
+                    .get(j.min(values.len().saturating_sub(1)))
+                    .copied()
+                    .unwrap_or(0.0),
             }
         })
         .collect()

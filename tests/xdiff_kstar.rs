@@ -490,3 +490,157 @@ fn diverging_training_is_a_typed_error_and_bad_values_name_the_window() {
         .unwrap();
     assert!(e.to_string().contains("windows[4]"), "{e}");
 }
+
+// ------------------------------------------------------------- cross-fitting and the null
+
+use xdiffusion::xdiff::crossfit::{self, k_grid};
+use xdiffusion::xdiff::kstar::{isotonic_increasing, kstar_vs_null, null_levels};
+
+#[test]
+fn isotonic_fit_pools_adjacent_violators() {
+    // Worked by hand: [1, 3, 2, 4] pools 3 and 2 into 2.5; [3, 2, 1] pools to its mean 2.
+    assert_eq!(
+        isotonic_increasing(&[1.0, 3.0, 2.0, 4.0]),
+        vec![1.0, 2.5, 2.5, 4.0]
+    );
+    assert_eq!(isotonic_increasing(&[3.0, 2.0, 1.0]), vec![2.0, 2.0, 2.0]);
+    assert_eq!(isotonic_increasing(&[]), Vec::<f64>::new());
+    let v = [0.2, -0.1, 0.4, 0.3, 0.9];
+    let f = isotonic_increasing(&v);
+    assert!(f.windows(2).all(|w| w[0] <= w[1]), "{f:?}");
+    let (a, b): (f64, f64) = (v.iter().sum(), f.iter().sum());
+    assert!((a - b).abs() < 1e-12, "PAV keeps the sum: {a} vs {b}");
+}
+
+#[test]
+fn kstar_against_the_null_ignores_one_late_dip_and_interpolates() {
+    let ks = k_grid(K, 10); // 0, 10, …, 90, 99
+    let level = vec![0.5f32; ks.len()];
+    // Below the level up to k = 30, above from 40 on, with one dip at 70: the raw curve's
+    // last crossing would be after 70; the monotone fit keeps the crossing near 40.
+    let mut curve: Vec<f32> = ks
+        .iter()
+        .map(|&k| if k <= 30 { 0.3 } else { 0.6 })
+        .collect();
+    curve[7] = 0.45;
+    let k = kstar_vs_null(&curve, &level, &ks).unwrap();
+    assert!((31..=40).contains(&k), "k* = {k}");
+    assert_eq!(
+        kstar_from_curve(&curve, 0.5).map(|j| ks[j as usize]),
+        Some(80)
+    );
+    // Never above: None. Always above: the first grid step.
+    assert_eq!(kstar_vs_null(&vec![0.1; ks.len()], &level, &ks), None);
+    assert_eq!(kstar_vs_null(&vec![0.9; ks.len()], &level, &ks), Some(0));
+    // NaN never passes; shapes that disagree give None.
+    assert_eq!(kstar_vs_null(&vec![f32::NAN; ks.len()], &level, &ks), None);
+    assert_eq!(kstar_vs_null(&curve[1..], &level, &ks), None);
+}
+
+#[test]
+fn null_levels_are_the_quantile_at_each_step() {
+    // numpy.quantile([0.1, 0.2, 0.3, 0.4, 0.5], 0.1) = 0.14.
+    let robot: Vec<Vec<f32>> = (1..=5).map(|i| vec![i as f32 / 10.0, 0.5]).collect();
+    let l = null_levels(&robot, 0.1);
+    assert!((l[0] - 0.14).abs() < 1e-6, "{l:?}");
+    assert!((l[1] - 0.5).abs() < 1e-6, "{l:?}");
+}
+
+/// 10 robot and 20 human episodes, human chunks shifted by `offset`, cross-fitted.
+fn cross(offset: f32, cls: &ClassifierConfig, k: &KstarConfig) -> crossfit::CrossFit {
+    let robot = synth(ROBOT_TAG, 10, 40, 0, 0.0, 11);
+    let human = synth(HUMAN_TAG, 20, 40, 10, offset, 12);
+    let norm = robot_norm(&robot);
+    crossfit::cross_fit(cls, k, &robot, &human, &norm, &cosine()).unwrap()
+}
+
+fn null_medians(c: &crossfit::CrossFit, k: &KstarConfig) -> (f64, f64) {
+    let level = null_levels(&c.robot, k.null_quantile);
+    let med = |curves: &[Vec<f32>]| {
+        median(
+            curves
+                .iter()
+                .map(|cv| kstar_vs_null(cv, &level, &c.summary.ks).map_or(K as f64, |v| v as f64))
+                .collect(),
+        )
+    };
+    (med(&c.human), med(&c.robot))
+}
+
+#[test]
+fn cross_fitted_humans_from_the_robot_distribution_match_the_null() {
+    // Same distribution: held-out humans and held-out robots are scored alike, so their k*
+    // distributions agree (both medians 0), the held-out accuracy stays near chance, and the
+    // classifiers have not failed (they fit their own training windows).
+    let k = KstarConfig {
+        draws: 8,
+        ..KstarConfig::default()
+    };
+    let c = cross(0.0, &test_cfg(3), &k);
+    let (h, r) = null_medians(&c, &k);
+    let acc0 = c.summary.accuracy_by_k[0];
+    eprintln!(
+        "same distribution: human median k* {h}, null {r}, held-out acc k=0 {acc0:.3}, fit {:?}",
+        c.summary.fit_accuracy
+    );
+    assert!(!c.summary.failed, "{:?}", c.summary.fit_accuracy);
+    assert_eq!((h, r), (0.0, 0.0));
+    assert!(acc0 < 0.6, "held-out accuracy at k = 0: {acc0}");
+    assert_eq!(c.summary.recall_robot_by_k.len(), c.summary.ks.len());
+    assert_eq!(c.robot.len() + c.human.len(), 30 * 40);
+}
+
+#[test]
+fn cross_fitted_shifted_humans_sit_above_the_null() {
+    let k = KstarConfig {
+        draws: 8,
+        ..KstarConfig::default()
+    };
+    let c = cross(0.4, &test_cfg(5), &k);
+    let (h, r) = null_medians(&c, &k);
+    eprintln!(
+        "offset 0.4: human median k* {h}, null {r}, recall k=0 robot {:.2} human {:.2}",
+        c.summary.recall_robot_by_k[0], c.summary.recall_human_by_k[0]
+    );
+    assert!(h >= r + 30.0, "human {h} vs null {r}");
+    assert!(c.summary.recall_human_by_k[0] > 0.8);
+}
+
+#[test]
+fn a_classifier_that_cannot_fit_is_reported_failed() {
+    // One optimizer step at a tiny learning rate: the zero-initialised head barely moves, so
+    // the classifier cannot tell its own training windows apart.
+    let cls = ClassifierConfig {
+        steps: 1,
+        lr: 1e-9,
+        ..test_cfg(7)
+    };
+    let k = KstarConfig {
+        draws: 2,
+        k_stride: 25,
+        ..KstarConfig::default()
+    };
+    let c = cross(0.4, &cls, &k);
+    assert!(
+        c.summary.failed,
+        "fit accuracy {:?}",
+        c.summary.fit_accuracy
+    );
+}
+
+#[test]
+fn cross_fitting_needs_three_episodes_of_each_body() {
+    let robot = synth(ROBOT_TAG, 2, 10, 0, 0.0, 1);
+    let human = synth(HUMAN_TAG, 5, 10, 2, 0.0, 2);
+    let norm = robot_norm(&robot);
+    let e = crossfit::cross_fit(
+        &test_cfg(1),
+        &KstarConfig::default(),
+        &robot,
+        &human,
+        &norm,
+        &cosine(),
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("kstar.folds"), "{e}");
+}

@@ -616,7 +616,9 @@ fn kstar_cmd(
         }
         let c = &r.classifier;
         let at = |v: &[f64], k: usize| {
-            let j = c.ks.partition_point(|&g| g < k).min(v.len().saturating_sub(1));
+            let j =
+                c.ks.partition_point(|&g| g < k)
+                    .min(v.len().saturating_sub(1));
             v.get(j).copied().unwrap_or(f64::NAN)
         };
         for k in [0, 24, 48, 96] {

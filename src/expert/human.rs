@@ -158,10 +158,13 @@ pub struct HumanDriver {
     spec: HandSpec,
     plan: Vec<HumanWaypoint>,
     script: Script,
+    /// Where the hand begins (the script's start).
+    at0: Isometry3<f64>,
     tick: usize,
-    /// The current 10 Hz target, approached linearly from where the last one had got to.
-    from: Isometry3<f64>,
-    to: Isometry3<f64>,
+    /// Sim time of the first tick (the script's t = 0) and of the current one. Between two
+    /// 10 Hz targets the grasp point follows the script itself, where the Panda's controller
+    /// interpolates linearly: the same poses at every tick, without the corners.
+    start: Option<f64>,
     tick_start: f64,
     /// Width mode: the commanded width of this tick and the rate-limited reference (m).
     width_target: f64,
@@ -180,6 +183,11 @@ pub struct HumanDriver {
     /// the hand moves on from where it let go, since opening wide in place pushes what it
     /// just released.
     open_wide: bool,
+    /// The width the fingers last held an object at (while squeezing), and the cap a release
+    /// from it opens to ([`crate::embodiment::gap::StyleGap::narrow_release`]).
+    held_width: Option<f64>,
+    release_cap: Option<f64>,
+    narrow_release: f64,
     gaps: GapTable,
     tremor_mm: f64,
     tremor_phase: [f64; 3],
@@ -360,9 +368,9 @@ impl HumanDriver {
             spec,
             plan: plan.to_vec(),
             script,
+            at0,
             tick: 0,
-            from: at0,
-            to: at0,
+            start: None,
             tick_start: 0.0,
             width_target: width0,
             width_ref: width0,
@@ -374,6 +382,9 @@ impl HumanDriver {
             width_rate: GRIPPER_SPEED * gap.speed.ratio as f64,
             width_trim: 0.0,
             open_wide: true,
+            held_width: None,
+            release_cap: None,
+            narrow_release: gap.style.narrow_release as f64,
             gaps,
             tremor_mm: gap.style.tremor_mm as f64,
             tremor_phase,
@@ -400,22 +411,21 @@ impl HumanDriver {
         let kp = HandKeypoints::from_sim(&self.hand, sim);
         let wrist = self.hand.wrist_pose(sim);
         let mid = (kp.thumb_tip() + kp.index_tip()) / 2.0;
-        let inv = Isometry3::from_parts(
-            Translation3::from(wrist.inverse_transform_point(&mid.into()).coords),
-            hand_to_grasp(),
-        )
-        .inverse();
+        let mid_in_wrist = wrist.inverse_transform_point(&mid.into()).coords;
+        let inv =
+            Isometry3::from_parts(Translation3::from(mid_in_wrist), hand_to_grasp()).inverse();
         // The fingers: width mode rate-limits the width as the Panda's jaw does, and trims the
         // closure until the measured gap is the commanded one; 0 squeezes.
         let closure = if self.width_mode {
             let max = self.width_rate * dt;
             self.width_ref += (self.width_target - self.width_ref).clamp(-max, max);
             if self.width_target <= 0.0 && self.width_ref <= 0.0 {
+                self.held_width = Some(self.retarget.width(&kp) as f64);
                 1.0
             } else {
                 let e = self.retarget.width(&kp) as f64 - self.width_ref;
-                let tracking = self.width_ref
-                    < crate::embodiment::proprio::MAX_WIDTH as f64 - OPEN_BLEND;
+                let tracking =
+                    self.width_ref < crate::embodiment::proprio::MAX_WIDTH as f64 - OPEN_BLEND;
                 if tracking && e.abs() < 0.02 {
                     self.width_trim =
                         (self.width_trim + WIDTH_TRIM_GAIN * e * dt).clamp(-WIDTH_TRIM, WIDTH_TRIM);
@@ -437,9 +447,10 @@ impl HumanDriver {
         };
         // The servo: the wrist that puts the grasp point on the target, now and one step ahead
         // (the controller's velocity feed-forward).
+        let t0 = self.start.unwrap_or(now);
         let at = |t: f64| {
-            let s = ((t - self.tick_start) * CONTROL_HZ).clamp(0.0, 1.0);
-            self.from.lerp_slerp(&self.to, s).cast::<f32>() * inv
+            let g = self.script.sample(t - t0).map_or(self.at0, |(g, _)| g);
+            g.cast::<f32>() * inv
         };
         let (w0, w1) = (at(now + dt), at(now + 2.0 * dt));
         self.ctrl.command(
@@ -475,14 +486,12 @@ impl HumanDriver {
             return false;
         }
         let now = sim.time();
-        let s = ((now - self.tick_start) * CONTROL_HZ).clamp(0.0, 1.0);
-        self.from = self.from.lerp_slerp(&self.to, s);
+        self.start.get_or_insert(now);
         self.tick_start = now;
         let t = (self.tick + 1) as f64 / CONTROL_HZ;
-        let Some(((to, width), (i, s))) = self.script.sample(t).zip(self.script.progress(t)) else {
+        let Some(((_, width), (i, s))) = self.script.sample(t).zip(self.script.progress(t)) else {
             return false;
         };
-        self.to = to;
         let w = self.plan[i];
         let prev = i.checked_sub(1).map(|p| self.plan[p]);
         self.contact = w.contact || prev.is_some_and(|p| p.contact);
@@ -494,33 +503,36 @@ impl HumanDriver {
             // The jaw's full opening opens the hand all the way only once the hand moves on
             // from where it let go: opening wide in place pushes what it just released.
             self.open_wide = prev.is_some_and(|p| p.width.is_some_and(|v| v >= full));
-            self.width_target = width;
+            if width < self.width_target || width <= 0.0 {
+                // Closing again: a new grasp ends the last release.
+                self.release_cap = None;
+            } else if self.width_target <= 0.0 && width > 0.0 {
+                // A release from a hold: the style's narrowing of the opening.
+                self.release_cap = self.held_width.take().map(|h| {
+                    let narrow = (h + RELEASE_CLEARANCE).min(full);
+                    full - self.narrow_release * (full - narrow)
+                });
+            }
+            self.width_target = self.release_cap.map_or(width, |c| width.min(c));
+            if self.release_cap.is_some_and(|c| c < full) {
+                self.open_wide = false;
+            }
         } else {
             // A synergy change happens from an open hand.
             let from = match prev {
                 Some(p) if p.synergy == w.synergy => p.closure,
                 _ => 0.0,
             };
-            self.closure_from = if old_synergy == w.synergy { old_closure } else { from };
+            self.closure_from = if old_synergy == w.synergy {
+                old_closure
+            } else {
+                from
+            };
             self.closure_to = from + (w.closure - from) * s;
             // Keep the width reference where the fingers are, for a later width-mode move.
             self.width_ref = pinch_gap_at(&self.spec, &self.retarget, w.synergy, self.closure_to)
                 .min(crate::embodiment::proprio::MAX_WIDTH as f64);
             self.width_target = self.width_ref;
-        }
-        if std::env::var("XD_DBG").is_ok() {
-            eprintln!(
-                "tick {} gap_sim {:.4} gap_model_q {:.4} wp {i} s {s:.2} width_mode {} target {:.4} ref {:.4} closure {:.3} g0 {:.4} q {:?}",
-                self.tick,
-                self.retarget.pinch_gap(&HandKeypoints::from_sim(&self.hand, sim)),
-                self.retarget.pinch_gap(&HandKeypoints::from_model(&self.spec, &Isometry3::identity(), &self.hand.finger_angles(sim))),
-                self.width_mode,
-                self.width_target,
-                self.width_ref,
-                self.gaps.closure_for(self.synergy, self.width_ref),
-                self.gaps.by_synergy[1].1[0],
-                self.hand.finger_angles(sim).iter().map(|v| (v*1000.0).round()).collect::<Vec<_>>()
-            );
         }
         self.tick += 1;
         true
@@ -571,7 +583,11 @@ pub const RELEASE_CLEARANCE: f64 = 0.02;
 /// (m) wide ([`RELEASE_CLEARANCE`] past it), and stay there until the next grasp: a pinch
 /// opening fully sweeps its thumb through a small object and rolls it off its support. For a
 /// task's own hand shapes (side pinches); width-driven moves open as the plan says.
-pub fn narrow_releases(spec: &HandSpec, plan: Vec<HumanWaypoint>, width: f64) -> Vec<HumanWaypoint> {
+pub fn narrow_releases(
+    spec: &HandSpec,
+    plan: Vec<HumanWaypoint>,
+    width: f64,
+) -> Vec<HumanWaypoint> {
     let mut held = false;
     let mut open_at: Option<f64> = None;
     plan.into_iter()

@@ -36,7 +36,8 @@ impl TwinReport {
 pub fn compare(robot: &Recording, human: &Recording) -> TwinReport {
     let (r, h) = (&robot.observations, &human.observations);
     let n = r.len().max(h.len());
-    let at = |v: &[crate::rollout::Observation], t: usize| v[t.min(v.len().saturating_sub(1))].proprio;
+    let at =
+        |v: &[crate::rollout::Observation], t: usize| v[t.min(v.len().saturating_sub(1))].proprio;
     let (mut dist, mut dw2, mut da2) = (Vec::with_capacity(n), 0.0, 0.0);
     for t in 0..n {
         if r.is_empty() || h.is_empty() {
@@ -45,7 +46,9 @@ pub fn compare(robot: &Recording, human: &Recording) -> TwinReport {
         let (a, b) = (at(r, t), at(h, t));
         dist.push(1e3 * (a.position() - b.position()).norm() as f64);
         dw2 += (1e3 * (a.width - b.width) as f64).powi(2);
-        da2 += (a.rotation().angle_to(&b.rotation()) as f64).to_degrees().powi(2);
+        da2 += (a.rotation().angle_to(&b.rotation()) as f64)
+            .to_degrees()
+            .powi(2);
     }
     let m = dist.len().max(1) as f64;
     let mean_mm = dist.iter().sum::<f64>() / m;

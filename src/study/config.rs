@@ -375,13 +375,20 @@ impl StudyConfig {
         if self.kstar.folds < 3 {
             return bad(
                 "kstar.folds",
-                format!("must be ≥ 3 (train, select, score), got {}", self.kstar.folds),
+                format!(
+                    "must be ≥ 3 (train, select, score), got {}",
+                    self.kstar.folds
+                ),
             );
         }
         if self.kstar.k_stride == 0 || self.kstar.k_stride >= crate::diffusion::K {
             return bad(
                 "kstar.k_stride",
-                format!("must be in 1..{}, got {}", crate::diffusion::K, self.kstar.k_stride),
+                format!(
+                    "must be in 1..{}, got {}",
+                    crate::diffusion::K,
+                    self.kstar.k_stride
+                ),
             );
         }
         if self.kstar.taus.is_empty() {

@@ -5,14 +5,11 @@
 //! the TCP 90° about the finger axis so the bottle hangs vertical; `lower` it onto its base;
 //! release and back off along the now horizontal approach axis.
 
-use super::scene::{Geometry, Scene, SceneError, iso};
+use super::scene::{Scene, SceneError, iso};
 use super::{SceneInstance, Task, object_pose, support};
-use crate::embodiment::hand::HandSpec;
 use crate::embodiment::panda::PandaModel;
 use crate::expert::Waypoint;
-use crate::expert::human::{
-    HumanWaypoint, half_turned, mimic, takes_variant,
-};
+use crate::expert::human::{HumanWaypoint, half_turned, mimic, takes_variant};
 use crate::expert::moves::{GraspMoves, backed_off, jitter, path_margin, shifted, top_down_at_yaw};
 use crate::sim::Sim;
 use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
@@ -40,7 +37,6 @@ pub struct BottleUpright {
     scene: Scene,
     p: Params,
     /// Across the flats of the bottle's body (m): where a pinch stalls on it.
-    body_width: f64,
     /// The arm whose joint limits decide between the two equivalent grasps.
     model: PandaModel,
 }
@@ -56,17 +52,6 @@ impl BottleUpright {
                 problem: "the bottle must be dynamic".into(),
             });
         }
-        // The body is the first prism; the pinch closes across two of its faces.
-        let Some(body_width) = bottle.shapes.iter().find_map(|s| match s.geometry {
-            Geometry::Prism { apothem, .. } => Some(2.0 * apothem),
-            _ => None,
-        }) else {
-            return Err(SceneError::Invalid {
-                file: file.into(),
-                field: "objects.bottle.shapes".into(),
-                problem: "the bottle's body must be a prism (the pinch grips its faces)".into(),
-            });
-        };
         if !(p.tilt_tolerance_deg > 0.0 && p.tilt_tolerance_deg < 90.0) {
             return Err(SceneError::Invalid {
                 file: file.into(),
@@ -84,7 +69,6 @@ impl BottleUpright {
         Ok(Self {
             scene,
             p,
-            body_width,
             model: PandaModel::embedded(),
         })
     }
@@ -178,7 +162,6 @@ impl Task for BottleUpright {
 }
 
 impl BottleUpright {
-
     /// The plan from `start` with grasp `noise`, the wrist half-turned if `flip`, and its
     /// smallest joint-limit margin along the way (−∞ if out of reach).
     fn plan_with(

@@ -966,9 +966,8 @@ impl Classifier {
         }
         let shape = window_shape(train, norm, "windows")?;
         cfg.validate(shape.horizon)?;
-        let by_tag = |tag: u32| -> Vec<&Window> {
-            train.iter().filter(|w| w.tag == tag).copied().collect()
-        };
+        let by_tag =
+            |tag: u32| -> Vec<&Window> { train.iter().filter(|w| w.tag == tag).copied().collect() };
         let train = [
             normalize(&by_tag(ROBOT_TAG), norm),
             normalize(&by_tag(HUMAN_TAG), norm),

@@ -111,9 +111,7 @@ pub fn cross_fit(
 ) -> Result<CrossFit> {
     kcfg.validate()?;
     let all: Vec<Window> = robot.iter().chain(human).cloned().collect();
-    let count = |tag| {
-        folds_of(&all, tag, 1).len()
-    };
+    let count = |tag| folds_of(&all, tag, 1).len();
     let (nr, nh) = (count(ROBOT_TAG), count(HUMAN_TAG));
     let f = kcfg.folds.min(nr).min(nh);
     if f < 3 {

@@ -392,7 +392,8 @@ pub fn isotonic_increasing(v: &[f64]) -> Vec<f64> {
             }
             blocks.pop();
             let n = na + nb;
-            *blocks.last_mut().expect("two blocks") = ((a * na as f64 + b * nb as f64) / n as f64, n);
+            *blocks.last_mut().expect("two blocks") =
+                ((a * na as f64 + b * nb as f64) / n as f64, n);
         }
     }
     blocks
