@@ -240,7 +240,8 @@ fn full_run_writes_every_output() {
     for needle in [
         "## 1. Success rate at g = 0.5",
         "Claim 5",
-        "k\\* at τ = 0.45 (trained)",
+        "k\\* at τ = 0.45 |",
+        "k* of the humans beside the robot null",
         "| evaluation (rollouts) |",
         "Last run: ",
     ] {

@@ -97,3 +97,61 @@ fn the_twin_report_measures_what_it_says() {
     assert!((c.width_rms_mm - 2.0).abs() < 0.1, "{c:?}");
     assert_eq!(c.length_gap(), 1);
 }
+
+/// 40 robot and 40 human demos at g = 0 (the same coverage of the start range): the
+/// cross-fitted classifier cannot tell the held-out windows apart at k = 0.
+fn equal_coverage(task: &str) -> f64 {
+    use xdiffusion::diffusion::TrainConfig;
+    use xdiffusion::generate::{DemoSpec, demos};
+    use xdiffusion::method::{MethodConfig, kstar_for};
+    let t = xdiffusion::task::by_name(task).unwrap();
+    let spec = DemoSpec {
+        task: task.into(),
+        gap_level: 0.0,
+        robot: 40,
+        human: 40,
+        seed: 0,
+        replay: false,
+    };
+    let (robot, human) = demos(t.as_ref(), Arc::new(PandaModel::embedded()), &spec, false).unwrap();
+    let cfg = MethodConfig::new(TrainConfig::quick());
+    let (r, _) = kstar_for(
+        &robot.episodes.iter().collect::<Vec<_>>(),
+        &human.episodes.iter().collect::<Vec<_>>(),
+        &cfg,
+    )
+    .unwrap();
+    let acc0 = r.accuracy_by_k[0];
+    eprintln!(
+        "{task}: held-out accuracy at k = 0 {acc0:.3}, human k* {:?}, null {:?}, failed {}",
+        r.summary.kstar, r.robot_null.kstar, r.classifier.failed
+    );
+    assert!(
+        !r.classifier.failed,
+        "{task}: {:?}",
+        r.classifier.fit_accuracy
+    );
+    acc0
+}
+
+#[test]
+fn with_equal_coverage_at_gap_zero_the_classifier_is_at_chance() {
+    let acc0 = equal_coverage("push-plate");
+    assert!(
+        acc0 <= 0.6,
+        "push-plate: held-out accuracy at k = 0 is {acc0:.3}"
+    );
+}
+
+/// The same on every task (`cargo test --release --test twin -- --ignored`, ≈ 10 min).
+#[test]
+#[ignore]
+fn with_equal_coverage_at_gap_zero_the_classifier_is_at_chance_on_every_task() {
+    for task in xdiffusion::task::NAMES {
+        let acc0 = equal_coverage(task);
+        assert!(
+            acc0 <= 0.6,
+            "{task}: held-out accuracy at k = 0 is {acc0:.3}"
+        );
+    }
+}

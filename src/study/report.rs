@@ -102,10 +102,11 @@ comparison over all (task, gap), **does not hold** when X-Diffusion is below in 
 **holds** when it is never below and above in at least one (the study had the power to show a \
 gain); **inconclusive** when every cell overlaps. Claim 3 holds when both of its comparisons \
 hold, and does not hold when either does not.
-5. At g = 0, X-Diffusion ≈ naive (k* ≈ 0): **does not hold** when the two are apart in some \
-task at g = 0, or the median k* at g = 0 exceeds K/10 in some task; **holds** otherwise \
-(an overlap of wide intervals is weak evidence: read the intervals); **inconclusive** when \
-g = 0 or a method is not in the study.";
+5. At g = 0 the humans pass for robots (human k* ≈ robot-null k*): **does not hold** when in \
+some task at g = 0 the human median k* exceeds the robot null's by more than K/10, or the \
+classifier failed; **holds** when every task's human median lies within K/10 of its null's \
+(X-Diffusion then trains as naive does; its success beside naive's is listed as evidence); \
+**inconclusive** when g = 0 is not in the grid or no cell reported the null.";
 
 fn need_methods(s: &Summary, names: &[&str]) -> Option<String> {
     let missing: Vec<&str> = names
@@ -347,14 +348,7 @@ fn claim4(s: &Summary) -> Claim {
 }
 
 fn claim5(s: &Summary) -> Claim {
-    let statement = "At g = 0, X-Diffusion ≈ naive (k* ≈ 0).";
-    if let Some(m) = need_methods(s, &["x-diffusion", "naive"]) {
-        return Claim {
-            statement,
-            verdict: Verdict::Inconclusive,
-            evidence: vec![m],
-        };
-    }
+    let statement = "At g = 0 the humans pass for robots: human k* ≈ robot-null k*.";
     let Some(g0) = s.config.gaps.iter().position(|&g| g == 0.0) else {
         return Claim {
             statement,
@@ -364,37 +358,35 @@ fn claim5(s: &Summary) -> Claim {
     };
     let k_limit = s.k_steps() as f64 / 10.0;
     let mut ev = Vec::new();
-    let mut apart = false;
-    let mut any = false;
+    let (mut apart, mut any) = (false, false);
     for (t, task) in s.config.tasks.iter().enumerate() {
-        if let (Some(x), Some(n)) = (s.get(t, g0, "x-diffusion"), s.get(t, g0, "naive")) {
-            any = true;
-            let c = compare(x, n);
-            apart |= c != Comparison::Overlap;
-            ev.push(format!(
-                "{task}: x-diffusion {} vs naive {}: {}",
-                fmt_rate(x),
-                fmt_rate(n),
-                if c == Comparison::Overlap {
-                    "overlap"
-                } else {
-                    "apart"
-                }
-            ));
-        }
-        match &s.per_gap[t][g0].kstar {
-            Some(k) => {
-                let high = k.p50 > k_limit;
-                apart |= high;
+        let gs = &s.per_gap[t][g0];
+        match (&gs.kstar, &gs.robot_null) {
+            (Some(h), Some(n)) => {
+                any = true;
+                let far = !(h.p50 <= n.p50 + k_limit);
+                apart |= far;
                 ev.push(format!(
-                    "{task}: median k* at g = 0 is {} (limit K/10 = {k_limit:.1}){}",
-                    fmt_k(k.p50),
-                    if high { ": not ≈ 0" } else { "" }
+                    "{task}: median k* at g = 0: humans {}, robot null {} (margin K/10 = {k_limit:.1}){}",
+                    fmt_kstar(h),
+                    fmt_kstar(n),
+                    if far { ": humans above the null" } else { "" }
                 ));
             }
-            None => ev.push(format!(
-                "{task}: no k* reported at g = 0 (judged on success only)"
-            )),
+            _ => ev.push(format!("{task}: no k* or robot null reported at g = 0")),
+        }
+        if let Some((f, n)) = gs.classifier_failed
+            && f > 0
+        {
+            apart = true;
+            ev.push(format!("{task}: the classifier failed in {f} of {n} cells"));
+        }
+        if let (Some(x), Some(n)) = (s.get(t, g0, "x-diffusion"), s.get(t, g0, "naive")) {
+            ev.push(format!(
+                "{task}: x-diffusion {} vs naive {}",
+                fmt_rate(x),
+                fmt_rate(n)
+            ));
         }
     }
     let verdict = if !any {
@@ -677,12 +669,48 @@ pub fn report_md(s: &Summary, missing: &[super::Cell], plots: &[PlotFile]) -> St
         r.push('\n');
     }
 
-    // (c) τ sensitivity.
-    let tau0 = cfg.kstar.tau();
-    let _ = writeln!(r, "## 3. Sensitivity to the threshold τ\n");
+    // (b') The humans beside the robot null.
     let _ = writeln!(
         r,
-        "Median k* [IQR] and the never-crossing share at each τ (from the x-diffusion cells), and x-diffusion's success when trained at that τ. The study trains at τ = {tau0}; success at the other thresholds is shown only where the runner measured it (`extra.success_by_tau`).\n"
+        "### k* of the humans beside the robot null\n\nMedian k* [IQR] of the human windows and of the held-out robot windows scored the same way (the robot null), per task and gap; `failed`: cells whose classifier could not fit its own data (x-diffusion then trains robot-only).\n"
+    );
+    let mut head = String::from("| task |");
+    let mut sep = String::from("|---|");
+    for &g in &cfg.gaps {
+        let _ = write!(head, " humans {} | null {} |", gap_label(g), gap_label(g));
+        sep.push_str("---|---|");
+    }
+    let _ = writeln!(r, "{head}\n{sep}");
+    for (t, task) in cfg.tasks.iter().enumerate() {
+        let mut row = format!("| {task} |");
+        for gs in &s.per_gap[t] {
+            let f = |k: &Option<KstarSummary>| k.as_ref().map_or("–".into(), fmt_kstar);
+            let failed = match gs.classifier_failed {
+                Some((n, _)) if n > 0 => " (failed)",
+                _ => "",
+            };
+            let _ = write!(row, " {}{failed} | {} |", f(&gs.kstar), f(&gs.robot_null));
+        }
+        let _ = writeln!(r, "{row}");
+    }
+    r.push('\n');
+
+    // (c) τ sensitivity.
+    let trains_at_tau = cfg.kstar.rule == crate::xdiff::kstar::KstarRule::Tau;
+    let tau0 = if trains_at_tau {
+        cfg.kstar.tau()
+    } else {
+        f64::NAN
+    };
+    let _ = writeln!(r, "## 3. Sensitivity to the threshold τ\n");
+    let how = if trains_at_tau {
+        format!("The study trains at τ = {tau0}")
+    } else {
+        "The study trains by the robot null (`kstar.rule = \"robot-null\"`, the table above); these are the τ rule's k* on the same curves, for comparison with the paper's fixed threshold".to_string()
+    };
+    let _ = writeln!(
+        r,
+        "Median k* [IQR] and the never-crossing share at each τ (from the x-diffusion cells), and x-diffusion's success when trained at that τ. {how}; success at other thresholds is shown only where the runner measured it (`extra.success_by_tau`).\n"
     );
     let mut header = String::from("| task | g |");
     let mut sep = String::from("|---|---|");

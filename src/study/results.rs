@@ -325,6 +325,10 @@ pub struct KstarSummary {
 #[derive(Clone, Debug, Default)]
 pub struct GapSummary {
     pub kstar: Option<KstarSummary>,
+    /// The robot null's k\* (held-out robot windows, same rule), averaged like `kstar`.
+    pub robot_null: Option<KstarSummary>,
+    /// Cells whose classifier failed (and fell back), of those reporting one.
+    pub classifier_failed: Option<(usize, usize)>,
     /// τ → k* at τ (from `kstar_by_tau`).
     pub kstar_by_tau: Vec<(f64, KstarSummary)>,
     pub admitted_by_k: Option<Vec<f64>>,
@@ -548,8 +552,17 @@ impl Summary {
                 })
                 .filter(|(_, p)| p.rollouts > 0)
                 .collect();
+                let nulls: Vec<&serde_json::Value> =
+                    src.iter().filter_map(|o| o.robot_null.as_ref()).collect();
+                let failed: Vec<bool> = src
+                    .iter()
+                    .filter_map(|o| o.classifier.as_ref()?.get("failed")?.as_bool())
+                    .collect();
                 g_t.push(GapSummary {
                     kstar: kstar_summary(&kobjs),
+                    robot_null: kstar_summary(&nulls),
+                    classifier_failed: (!failed.is_empty())
+                        .then(|| (failed.iter().filter(|&&f| f).count(), failed.len())),
                     kstar_by_tau,
                     admitted_by_k: mean_curves(&adm),
                     accuracy_by_k: mean_curves(&acc),

@@ -316,6 +316,22 @@ pub struct FitReport {
     /// cannot has failed; one that fits its training windows but not held-out ones has found
     /// the embodiments indistinguishable.
     pub fit_accuracy: f64,
+    /// Windows behind `fit_accuracy`, robot / human.
+    pub fit_windows: [usize; 2],
+}
+
+/// Both embodiments are present.
+fn check_both<'a>(windows: impl Iterator<Item = &'a Window> + Clone) -> Result<()> {
+    for (tag, which) in [(ROBOT_TAG, "robot"), (HUMAN_TAG, "human")] {
+        if !windows.clone().any(|w| w.tag == tag) {
+            return Err(XdiffError::MissingEmbodiment {
+                which,
+                tag,
+                field: "windows".into(),
+            });
+        }
+    }
+    Ok(())
 }
 
 /// Every tag is robot or human.
@@ -832,7 +848,7 @@ struct TrainedRest {
     losses: Vec<f32>,
     heldout_bce: Vec<(u64, f64)>,
     selected_step: u64,
-    fit_accuracy: f64,
+    fit_accuracy: (f64, [usize; 2]),
 }
 
 /// Windows per embodiment in [`TrainedRest::fit_accuracy`].
@@ -840,14 +856,20 @@ const FIT_WINDOWS: usize = 512;
 
 /// Balanced accuracy at k = 0 (threshold 0.5) of `net` on up to [`FIT_WINDOWS`] evenly spaced
 /// windows of each of `data = [robot, human]`, noise-free.
-fn fit_accuracy<N: ClsNet>(net: &N, data: &[Normalized; 2], s: Shape3) -> Result<f64> {
+fn fit_accuracy<N: ClsNet>(
+    net: &N,
+    data: &[Normalized; 2],
+    s: Shape3,
+) -> Result<(f64, [usize; 2])> {
     let d = infer_device();
     let (nc, no) = (s.chunk_len(), s.cond_dim);
     let mut recall = [0.0f64; 2];
+    let mut counts = [0usize; 2];
     for (c, dd) in data.iter().enumerate() {
         let idx: Vec<usize> = (0..dd.n).collect();
         let idx = spread(&idx, FIT_WINDOWS);
         let b = idx.len();
+        counts[c] = b;
         if b == 0 {
             continue;
         }
@@ -869,7 +891,7 @@ fn fit_accuracy<N: ClsNet>(net: &N, data: &[Normalized; 2], s: Shape3) -> Result
         let hits = z.iter().filter(|&&v| (v >= 0.0) == (c == 0)).count();
         recall[c] = hits as f64 / b as f64;
     }
-    Ok(0.5 * (recall[0] + recall[1]))
+    Ok((0.5 * (recall[0] + recall[1]), counts))
 }
 
 /// A ChaCha8 stream for one (window, k) pair of a P grid: its M draws come from it in order,
@@ -907,6 +929,7 @@ impl Classifier {
         schedule: &NoiseSchedule,
     ) -> Result<(Self, ClassifierReport)> {
         check_tags(windows, "windows")?;
+        check_both(windows.iter())?;
         let held = heldout_episodes(windows, cfg.heldout_share)?;
         let pick = |tag: u32, heldout: bool| -> Vec<&Window> {
             windows
@@ -955,15 +978,7 @@ impl Classifier {
     ) -> Result<(Self, FitReport)> {
         let owned: Vec<Window> = train.iter().map(|w| (*w).clone()).collect();
         check_tags(&owned, "windows")?;
-        for (tag, which) in [(ROBOT_TAG, "robot"), (HUMAN_TAG, "human")] {
-            if !train.iter().any(|w| w.tag == tag) {
-                return Err(XdiffError::MissingEmbodiment {
-                    which,
-                    tag,
-                    field: "windows".into(),
-                });
-            }
-        }
+        check_both(train.iter().copied())?;
         let shape = window_shape(train, norm, "windows")?;
         cfg.validate(shape.horizon)?;
         let by_tag =
@@ -1029,7 +1044,8 @@ impl Classifier {
             heldout_bce: t.heldout_bce,
             selected_step: t.selected_step,
             train_windows: [train[0].n, train[1].n],
-            fit_accuracy: t.fit_accuracy,
+            fit_accuracy: t.fit_accuracy.0,
+            fit_windows: t.fit_accuracy.1,
             losses,
         };
         Ok((clf, report))

@@ -23,9 +23,12 @@ use super::kstar::KstarConfig;
 use crate::diffusion::{NoiseSchedule, ObsActNormalizer, Window};
 use crate::policy_data::{HUMAN_TAG, ROBOT_TAG};
 
-/// Balanced accuracy on its own training windows (at k = 0) below which a classifier counts as
-/// failed: it could not even fit its data, so its "cannot tell" says nothing about the bodies.
-pub const FIT_CHANCE: f64 = 0.6;
+/// How many standard errors above chance the classifiers' balanced accuracy on their own
+/// training windows (at k = 0, pooled over folds) must lie. Below that they could not even
+/// fit their data, and their "cannot tell" says nothing about the bodies: they have failed.
+/// A classifier that fits its training windows but not held-out ones has found the bodies
+/// indistinguishable, which is a result, not a failure.
+pub const FIT_Z: f64 = 3.0;
 
 const DOMAIN_NULL: u64 = 0x5844_4946_4b02;
 const DOMAIN_HUMAN: u64 = 0x5844_4946_4b01;
@@ -35,8 +38,9 @@ const DOMAIN_HUMAN: u64 = 0x5844_4946_4b01;
 pub struct ClassifierSummary {
     /// Folds (one classifier each).
     pub folds: usize,
-    /// The classifiers could not fit their own training windows (mean fit accuracy below
-    /// [`FIT_CHANCE`]): the method falls back (see `fallback` in the k\* report).
+    /// The classifiers could not fit their own training windows (pooled fit accuracy less
+    /// than [`FIT_Z`] standard errors above chance): the method falls back (see `fallback` in
+    /// the k\* report).
     pub failed: bool,
     /// Per fold: balanced accuracy at k = 0 on its own training windows.
     pub fit_accuracy: Vec<f64>,
@@ -229,10 +233,21 @@ pub fn cross_fit(
 
     let fit_accuracy: Vec<f64> = reports.iter().map(|r| r.fit_accuracy).collect();
     let mean_fit = fit_accuracy.iter().sum::<f64>() / f as f64;
+    // Balanced accuracy of a chance classifier: variance ≤ (1/4)(1/(4 n_r) + 1/(4 n_h)) per
+    // fold; the pooled mean's is the mean of those over F.
+    let var = reports
+        .iter()
+        .map(|r| {
+            let [a, b] = r.fit_windows.map(|n| n.max(1) as f64);
+            0.0625 * (1.0 / a + 1.0 / b)
+        })
+        .sum::<f64>()
+        / (f * f) as f64;
+    let fit_z = (mean_fit - 0.5) / var.sqrt().max(1e-12);
     let (recall_robot_by_k, recall_human_by_k) = (acc.recall(0), acc.recall(1));
     let summary = ClassifierSummary {
         folds: f,
-        failed: !(mean_fit >= FIT_CHANCE),
+        failed: !(fit_z >= FIT_Z),
         selected_step: reports.iter().map(|r| r.selected_step).collect(),
         fit_accuracy,
         accuracy_by_k: recall_robot_by_k

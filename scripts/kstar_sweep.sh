@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# The instrument's k* sweep: `xdiff kstar --json` (default 5 robot + 100 human demos) for every
+# task at every gap, two at a time, one JSON file per cell in OUT (kept: a rerun skips them).
+# Usage: bash scripts/kstar_sweep.sh OUT [GAPS...]   (default gaps: 0 0.25 0.5 0.75 1)
+set -euo pipefail
+out=${1:?usage: kstar_sweep.sh OUT [GAPS...]}
+shift
+gaps=("${@:-0 0.25 0.5 0.75 1}")
+[ $# -gt 0 ] && gaps=("$@") || gaps=(0 0.25 0.5 0.75 1)
+cd "$(dirname "$0")/.."
+cargo build --release --quiet
+mkdir -p "$out"
+cells=()
+for g in "${gaps[@]}"; do
+  for t in close-drawer serve-egg push-plate mug-on-rack bottle-upright; do
+    cells+=("$t $g")
+  done
+done
+run() {
+  local t=$1 g=$2 f="$out/kstar_${1}_g${2}.json"
+  [ -s "$f" ] && return 0
+  ./target/release/xdiff kstar --task "$t" --gap "$g" --json > "$f.tmp" && mv "$f.tmp" "$f"
+}
+export -f run; export out
+printf '%s\n' "${cells[@]}" | xargs -P 2 -L 1 bash -c 'run $0 $1'
+python3 - "$out" <<'PY'
+import json, sys, glob, os
+rows = []
+for f in sorted(glob.glob(os.path.join(sys.argv[1], "kstar_*.json"))):
+    d = json.load(open(f))
+    c = d["classifier"]
+    rows.append((d["task"], d["gap"], d["kstar"]["p50"], d["robot_null"]["kstar"]["p50"],
+                 d["never_share"], c["accuracy_by_k"][0], c["failed"]))
+print("| task | g | human median k* | robot-null median k* | human never | held-out acc k=0 | failed |")
+print("|---|---|---|---|---|---|---|")
+for r in sorted(rows):
+    f = lambda v: "-" if v is None else f"{v:.0f}"
+    print(f"| {r[0]} | {r[1]} | {f(r[2])} | {f(r[3])} | {100*r[4]:.0f} % | {r[5]:.2f} | {r[6]} |")
+PY
