@@ -4,9 +4,7 @@ use super::scene::{Geometry, Scene, SceneError};
 use super::{SceneInstance, Task, contact, object_pose};
 use crate::embodiment::hand::{HandSpec, Synergy};
 use crate::expert::Waypoint;
-use crate::expert::human::{
-    HumanWaypoint, PINCH_TIP_MARGIN, half_turned, narrow_releases, takes_variant,
-};
+use crate::expert::human::{HumanWaypoint, PINCH_TIP_MARGIN, grip, half_turned, takes_variant};
 use crate::expert::moves::{nearest_grasp_yaw, top_down_at_yaw};
 use crate::expert::tabletop::{PickPlace, PickPlaceSpeeds};
 use crate::sim::Sim;
@@ -153,13 +151,15 @@ impl Task for ServeEgg {
         rng: &mut dyn rand::RngCore,
         plan: Vec<HumanWaypoint>,
     ) -> Vec<HumanWaypoint> {
+        let spec = HandSpec::default();
+        let width = 2.0 * self.egg_radius + PINCH_TIP_MARGIN;
         if !takes_variant(gap, rng) {
             // A pinch across the egg's waist works either way round, so the gap's wrist
             // rotation shows as a hand turned by a half turn (thumb on the far side) in a
             // share `wrist_offset_deg / 180°` of the serves, not as a roll that would pinch
             // the egg along its length. The Panda then needs joint 7 near or past its limits.
             let plan = half_turned(plan, gap, rng);
-            return settle(plan, gap);
+            return settle(grip(&spec, &plan, width), gap);
         }
         let pp = self.pick_place(inst, rng);
         let s = pp.speeds;
@@ -193,7 +193,6 @@ impl Task for ServeEgg {
             grasp: pose(p),
             synergy: Synergy::Pinch,
             closure,
-            width: None,
             peak_speed,
             min_duration,
             dwell,
@@ -220,8 +219,7 @@ impl Task for ServeEgg {
             ),
             wp(hover(back(place)), 0.0, s.vertical, 0.0, 0.0, false),
         ];
-        let width = 2.0 * self.egg_radius + PINCH_TIP_MARGIN;
-        settle(narrow_releases(&HandSpec::default(), side, width), gap)
+        settle(grip(&spec, &side, width), gap)
     }
 }
 
