@@ -109,10 +109,24 @@ pub fn evaluate(
 ) -> crate::diffusion::Result<EvalReport> {
     let h = policy.horizons();
     let shape = policy.shape();
+    crate::limits::MAX_ROLLOUTS.check_usize("rollouts", rollouts)?;
+    let (_, last_seed) = crate::limits::seed_range("first_seed", first_seed, rollouts as u64)?;
+    // Every re-plan executes T_a ≥ 1 actions taken from inside the predicted chunk; a policy
+    // whose horizons break that (a damaged checkpoint) is an error here, not a panic below.
+    h.validate()?;
+    if h.t_p != shape.horizon {
+        return Err(crate::diffusion::DiffusionError::config(
+            "horizons.t_p",
+            format!(
+                "T_p = {} but the network predicts {} actions per chunk",
+                h.t_p, shape.horizon
+            ),
+        ));
+    }
     let max_steps = (task.scene().max_seconds * CONTROL_HZ) as usize;
     let mut live: Vec<Live> = (0..rollouts as u64)
         .map(|i| {
-            let seed = first_seed + i;
+            let seed = first_seed + i; // ≤ last_seed: checked above
             let start = task.scene().draw_start(&mut episode_rng(seed, 0));
             let scene = PandaScene::new(task, model.clone(), &start);
             let s = scene.observe(task).state();
@@ -176,6 +190,7 @@ pub fn evaluate(
             }
         }
         live.par_iter_mut().filter(|l| !l.done).for_each(|l| {
+            // A live rollout was just re-planned with T_a ≥ 1 actions (validated above).
             let a = l.plan.pop().expect("planned");
             l.scene.act(action_target_latched(&a, &mut l.latch));
             l.steps += 1;
@@ -200,7 +215,7 @@ pub fn evaluate(
         success_rate: k as f64 / rollouts.max(1) as f64,
         ci95: wilson95(k, rollouts),
         rollouts,
-        seeds: [first_seed, first_seed + rollouts.saturating_sub(1) as u64],
+        seeds: [first_seed, last_seed],
         steps: live.iter().map(|l| l.steps).collect(),
         non_finite_actions: live.iter().filter(|l| l.non_finite).count(),
         successes,

@@ -35,6 +35,8 @@ pub enum GenerateError {
     SeedRange { first: u64, last: u64, max: u64 },
     #[error("demo spec: {0}")]
     DemoSpec(String),
+    #[error(transparent)]
+    Limit(#[from] crate::limits::LimitError),
 }
 
 /// Run the experts and return the dataset, in seed order.
@@ -44,7 +46,13 @@ pub fn generate(
     cfg: &GenerateConfig,
     progress: Option<indicatif::ProgressBar>,
 ) -> Result<Dataset, GenerateError> {
-    let last = cfg.seed + cfg.episodes.max(1) as u64 - 1;
+    if cfg.episodes == 0 {
+        // What a caller asking for no demos of one body gets (e.g. `train --robot-data`).
+        return Ok(Dataset::new(Vec::new()));
+    }
+    crate::limits::MAX_EPISODES.check_usize("episodes", cfg.episodes)?;
+    // Checked: a wrapped range would end below the test seeds and pass the check below.
+    let (_, last) = crate::limits::seed_range("seed", cfg.seed, cfg.episodes as u64)?;
     if last >= crate::eval::FIRST_TEST_SEED {
         return Err(GenerateError::SeedRange {
             first: cfg.seed,
@@ -101,10 +109,14 @@ pub struct DemoSpec {
 impl DemoSpec {
     /// First seed of the robot and the human demos.
     pub fn first_seeds(&self) -> Result<(u64, u64), GenerateError> {
-        if self.seed >= 50 || self.robot > 1000 || self.human > 1000 {
+        let max = crate::limits::MAX_DEMOS.max;
+        if self.seed >= 50 || self.robot as u64 > max || self.human as u64 > max {
             return Err(GenerateError::DemoSpec(format!(
-                "need seed < 50 and at most 1000 demos per body, got seed {} with {} robot and {} human",
-                self.seed, self.robot, self.human
+                "need seed < 50 and at most {max} demos per body (limit {}), got seed {} with {} robot and {} human",
+                crate::limits::MAX_DEMOS.name,
+                self.seed,
+                self.robot,
+                self.human
             )));
         }
         Ok((1000 * self.seed, 50_000 + 1000 * self.seed))

@@ -16,6 +16,7 @@ pub mod generate;
 pub mod geometry;
 pub mod hash;
 pub mod keyspace;
+pub mod limits;
 pub mod method;
 pub mod plot;
 pub mod policy_data;

@@ -265,6 +265,9 @@ pub fn replay_episode(
         .and_then(|v| {
             serde_json::from_value(v).map_err(|e| bad(format!("bad `start` label: {e}")))
         })?;
+    task.scene()
+        .check_start(&start)
+        .map_err(|p| bad(format!("`start` label {p}")))?;
     let actions = ep
         .steps
         .iter()

@@ -9,7 +9,9 @@ use std::sync::Arc;
 use xdiffusion::data::{DatasetSummary, Embodiment, read_dataset, write_dataset};
 use xdiffusion::embodiment::panda::{IkError, N_JOINTS, PandaModel};
 use xdiffusion::expert::pick::{PickConfig, run_pick};
+use xdiffusion::fsutil::TempDir;
 use xdiffusion::generate::{GenerateConfig, generate};
+use xdiffusion::limits::{MAX_DRAWS, MAX_EPISODES, MAX_ROLLOUTS};
 use xdiffusion::replay::{ReplayOutcome, replay_episode};
 use xdiffusion::task;
 
@@ -121,17 +123,22 @@ struct TrainArgs {
     /// robot-only, naive, filtered, demo-diffusion, point-policy, motion-tracks or x-diffusion.
     #[arg(long, default_value = "robot-only")]
     method: String,
-    /// Embodiment-gap level g in [0, 1] of the human demos.
-    #[arg(long, default_value_t = 0.5)]
-    gap: f32,
-    #[arg(long, default_value_t = 5)]
+    /// Embodiment-gap level g in [0, 1] of the human demos [default: the --human-data file's,
+    /// else 0.5]. Must match the --human-data file's.
+    #[arg(long)]
+    gap: Option<f32>,
+    /// Robot demos to generate (not with --robot-data, which gives them).
+    #[arg(long, default_value_t = 5, conflicts_with = "robot_data")]
     robot_demos: usize,
-    #[arg(long, default_value_t = 100)]
+    /// Human demos to generate (not with --human-data, which gives them).
+    #[arg(long, default_value_t = 100, conflicts_with = "human_data")]
     human_demos: usize,
-    /// Use these robot demos (MCAP from `xdiff generate`) instead of generating them.
+    /// Use these robot demos (MCAP from `xdiff generate`) instead of generating them. Every
+    /// episode must be a robot episode of --task.
     #[arg(long)]
     robot_data: Option<PathBuf>,
-    /// Use these human demos instead of generating them (filtered needs them replayed).
+    /// Use these human demos instead of generating them (filtered needs them replayed). Every
+    /// episode must be a human episode of --task at --gap.
     #[arg(long)]
     human_data: Option<PathBuf>,
     /// The quick training profile (tests, quick study) instead of the paper one.
@@ -146,8 +153,13 @@ struct TrainArgs {
     /// Override the profile's peak learning rate.
     #[arg(long)]
     lr: Option<f64>,
+    /// Output directory. It is written whole at the end (a kill leaves the old one intact);
+    /// a non-empty one is only replaced with --overwrite.
     #[arg(long)]
     out: PathBuf,
+    /// Replace a non-empty --out that holds an earlier `xdiff train` result.
+    #[arg(long)]
+    overwrite: bool,
     #[arg(long)]
     json: bool,
 }
@@ -207,19 +219,28 @@ fn main() {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
     let cli = Cli::parse();
-    if let Some(n) = cli.threads {
-        // Only the global pool's size changes: results are independent of it by design.
-        let _ = rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build_global();
-    }
-    match run(cli) {
+    let started = match cli.threads {
+        Some(n) => init_threads(n),
+        None => Ok(()),
+    };
+    match started.and_then(|()| run(cli)) {
         Ok(code) => std::process::exit(code),
         Err(e) => {
             eprintln!("error: {e:#}");
             std::process::exit(1);
         }
     }
+}
+
+/// Sizes the global pool (only speed changes: results are independent of it by design). The
+/// count is bounded, and a pool that cannot start is an error here: ignored, rayon would
+/// panic later with `GlobalPoolAlreadyInitialized` on first use.
+fn init_threads(n: usize) -> Result<()> {
+    xdiffusion::limits::max_threads().check_usize("--threads", n)?;
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .build_global()
+        .with_context(|| format!("--threads {n}: cannot start the worker threads"))
 }
 
 fn run(cli: Cli) -> Result<i32> {
@@ -329,6 +350,11 @@ fn progress(n: usize, what: &str) -> indicatif::ProgressBar {
 
 fn generate_cmd(task: &str, cfg: GenerateConfig, out: &std::path::Path, json: bool) -> Result<i32> {
     let t = task::by_name(task)?;
+    MAX_EPISODES.check_usize("--episodes", cfg.episodes)?;
+    if out.is_dir() {
+        // Found before the episodes are generated, not when the file is written.
+        bail!("--out {}: is a directory; give a file path", out.display());
+    }
     let model = Arc::new(PandaModel::embedded());
     let bar = (!json).then(|| {
         progress(
@@ -428,6 +454,33 @@ fn train_cmd(a: TrainArgs, seed: u64) -> Result<i32> {
     use xdiffusion::method::{self, Method, MethodConfig};
     let m: Method = a.method.parse()?;
     let t = task::by_name(&a.task)?;
+    // Read (and checked against the flags) before anything is trained.
+    let given = |f: &Option<PathBuf>| -> Result<Option<xdiffusion::data::Dataset>> {
+        f.as_ref()
+            .map(|f| read_dataset(f).with_context(|| format!("reading {}", f.display())))
+            .transpose()
+    };
+    let (robot_data, human_data) = (given(&a.robot_data)?, given(&a.human_data)?);
+    let file_gap = human_data
+        .as_ref()
+        .and_then(|d| d.episodes.first())
+        .map(|e| e.meta.gap_level);
+    let gap = a.gap.or(file_gap).unwrap_or(0.5);
+    let check = |d: &Option<xdiffusion::data::Dataset>, f: &Option<PathBuf>, body, gap| match (d, f)
+    {
+        (Some(d), Some(f)) => d.check_labels(&a.task, body, gap).with_context(|| {
+            format!(
+                "{} does not match --task {} --gap {}",
+                f.display(),
+                a.task,
+                gap.map_or("-".into(), |g: f32| g.to_string())
+            )
+        }),
+        _ => Ok(()),
+    };
+    check(&robot_data, &a.robot_data, Embodiment::Robot, None)?;
+    check(&human_data, &a.human_data, Embodiment::Human, Some(gap))?;
+    let out = train_out(&a.out, a.overwrite)?;
     let model = Arc::new(PandaModel::embedded());
     let mut tc = TrainConfig::profile(if a.quick {
         Profile::Quick
@@ -446,7 +499,7 @@ fn train_cmd(a: TrainArgs, seed: u64) -> Result<i32> {
     }
     let spec = xdiffusion::generate::DemoSpec {
         task: a.task.clone(),
-        gap_level: a.gap,
+        gap_level: gap,
         robot: if a.robot_data.is_some() {
             0
         } else {
@@ -460,17 +513,25 @@ fn train_cmd(a: TrainArgs, seed: u64) -> Result<i32> {
         seed,
         replay: m == Method::Filtered,
     };
-    let (mut robot, mut human) = xdiffusion::generate::demos(t.as_ref(), model, &spec, !a.json)?;
-    if let Some(f) = &a.robot_data {
-        robot = read_dataset(f).with_context(|| format!("reading {}", f.display()))?;
-    }
-    if let Some(f) = &a.human_data {
-        human = read_dataset(f).with_context(|| format!("reading {}", f.display()))?;
-    }
+    let (robot, human) = xdiffusion::generate::demos(t.as_ref(), model, &spec, !a.json)?;
+    let robot = robot_data.unwrap_or(robot);
+    let human = human_data.unwrap_or(human);
     let (r, _) = method::split(&robot.episodes);
     let (_, h) = method::split(&human.episodes);
     let cfg = MethodConfig::new(tc);
-    let (_, report) = method::train(m, &r, &h, &cfg, None, &a.task, a.gap, Some(&a.out), !a.json)?;
+    let (_, report) = method::train(
+        m,
+        &r,
+        &h,
+        &cfg,
+        None,
+        &a.task,
+        gap,
+        Some(out.temp_path()),
+        !a.json,
+    )?;
+    out.commit()
+        .with_context(|| format!("moving the trained method into {}", a.out.display()))?;
     if a.json {
         println!("{}", serde_json::to_string(&report)?);
     } else {
@@ -478,7 +539,7 @@ fn train_cmd(a: TrainArgs, seed: u64) -> Result<i32> {
             "{} on {} (g = {}): {} robot + {} of {} human demos, {} steps in {:.1} s, final loss {:.4}; saved to {}",
             report.method,
             a.task,
-            a.gap,
+            gap,
             report.robot_episodes,
             report.human_episodes_used,
             report.human_episodes,
@@ -489,6 +550,41 @@ fn train_cmd(a: TrainArgs, seed: u64) -> Result<i32> {
         );
     }
     Ok(0)
+}
+
+/// The temp directory `train` writes into, swapped into `out` at the end ([`TempDir`]): a
+/// kill never leaves new weights beside an old `method.json`. A non-empty `out` is replaced
+/// only with `--overwrite`, and only if an earlier `xdiff train` wrote it.
+fn train_out(out: &std::path::Path, overwrite: bool) -> Result<TempDir> {
+    use xdiffusion::method::METHOD_FILE;
+    if out.exists() {
+        if !out.is_dir() {
+            bail!("--out {}: is a file, not a directory", out.display());
+        }
+        let empty = std::fs::read_dir(out)
+            .with_context(|| format!("--out {}", out.display()))?
+            .next()
+            .is_none();
+        if !empty && !overwrite {
+            bail!(
+                "--out {} is not empty; pass --overwrite to replace it (the old contents stay \
+                 until the new training has finished)",
+                out.display()
+            );
+        }
+        if !empty && !out.join(METHOD_FILE).is_file() {
+            bail!(
+                "--out {} holds no {METHOD_FILE}: --overwrite only replaces a directory \
+                 `xdiff train` wrote",
+                out.display()
+            );
+        }
+    }
+    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("creating {}", parent.display()))?;
+    }
+    Ok(TempDir::create(out)?)
 }
 
 fn kstar_cmd(
@@ -503,6 +599,7 @@ fn kstar_cmd(
     use xdiffusion::diffusion::TrainConfig;
     use xdiffusion::method::{self, MethodConfig};
     let t = task::by_name(task)?;
+    MAX_DRAWS.check_usize("--draws", draws)?;
     let spec = xdiffusion::generate::DemoSpec {
         task: task.into(),
         gap_level: gap,
@@ -589,6 +686,9 @@ fn eval_cmd(dir: &std::path::Path, rollouts: usize, first_seed: u64, json: bool)
             xdiffusion::eval::FIRST_TEST_SEED
         );
     }
+    MAX_ROLLOUTS.check_usize("--rollouts", rollouts)?;
+    // Checked, so the test seeds cannot wrap around to the training seeds from 0.
+    xdiffusion::limits::seed_range("--first-seed/--rollouts", first_seed, rollouts as u64)?;
     let (actor, meta) = TrainedActor::load(dir)?;
     let t = task::by_name(&meta.task)?;
     let bar = (!json).then(|| progress(rollouts, &format!("{} rollouts", meta.task)));
@@ -625,6 +725,13 @@ fn eval_cmd(dir: &std::path::Path, rollouts: usize, first_seed: u64, json: bool)
             r.seeds[1],
             eval_s
         );
+        if r.non_finite_actions > 0 {
+            eprintln!(
+                "warning: {} of {} rollouts ended on a non-finite action (NaN or infinite); \
+                 the policy is broken, not just unsuccessful",
+                r.non_finite_actions, r.rollouts
+            );
+        }
     }
     Ok(0)
 }

@@ -294,4 +294,42 @@ impl Dataset {
     pub fn total_steps(&self) -> usize {
         self.episodes.iter().map(|e| e.steps.len()).sum()
     }
+
+    /// Checks that every episode is an `embodiment` episode of `task`, at gap level `gap` when
+    /// one is given. A dataset handed to a command must be the one its flags describe:
+    /// otherwise a policy trains on another task's demos, or records a gap it never saw.
+    pub fn check_labels(
+        &self,
+        task: &str,
+        embodiment: Embodiment,
+        gap: Option<f32>,
+    ) -> Result<(), super::DataError> {
+        let mismatch = |episode, label, found: String, expected: String| {
+            Err(super::DataError::Label {
+                episode,
+                label,
+                found,
+                expected,
+            })
+        };
+        for (i, e) in self.episodes.iter().enumerate() {
+            if e.meta.task != task {
+                return mismatch(i, "task", e.meta.task.clone(), task.into());
+            }
+            if e.meta.embodiment != embodiment {
+                return mismatch(
+                    i,
+                    "embodiment",
+                    e.meta.embodiment.to_string(),
+                    embodiment.to_string(),
+                );
+            }
+            if let Some(g) = gap
+                && e.meta.gap_level != g
+            {
+                return mismatch(i, "gap_level", e.meta.gap_level.to_string(), g.to_string());
+            }
+        }
+        Ok(())
+    }
 }

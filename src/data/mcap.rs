@@ -105,6 +105,13 @@ pub enum DataError {
     Labels { episode: u32, detail: String },
     #[error("inconsistent dataset file: {0}")]
     Corrupt(String),
+    #[error("episode {episode} is labelled {label} = {found}, but {expected} was asked for")]
+    Label {
+        episode: usize,
+        label: &'static str,
+        found: String,
+        expected: String,
+    },
     #[error("episode {episode}, {field}: {reason}")]
     Invalid {
         episode: usize,
@@ -122,7 +129,8 @@ impl DataError {
         }
     }
 
-    fn in_file(self, path: &Path) -> Self {
+    /// The error with the file it is about, for messages.
+    pub fn in_file(self, path: &Path) -> Self {
         DataError::File {
             path: path.to_path_buf(),
             error: Box::new(self),
@@ -716,6 +724,15 @@ pub fn decode_dataset(bytes: &[u8]) -> Result<Dataset, DataError> {
         )));
     }
 
+    // Step counts come from the file: check them against the messages actually present before
+    // reserving memory for them (a record claiming 4·10⁹ steps would otherwise abort).
+    let claimed: u64 = heads.values().map(|h| u64::from(h.steps)).sum();
+    if claimed != steps.len() as u64 {
+        return Err(DataError::Corrupt(format!(
+            "the episode records claim {claimed} steps in all, the file holds {} step messages",
+            steps.len()
+        )));
+    }
     let mut episodes: Vec<Episode> = Vec::with_capacity(heads.len());
     for (k, (&index, head)) in heads.iter().enumerate() {
         if index as usize != k {

@@ -167,7 +167,127 @@ pub fn read_meta(dir: &Path) -> Result<CheckpointMeta> {
             expected: FORMAT_VERSION.to_string(),
         });
     }
+    validate_meta(&meta).map_err(|reason| DiffusionError::Corrupt { path, reason })?;
     Ok(meta)
+}
+
+/// The checks a loaded `checkpoint.json` must pass before anything is built from it: the
+/// network fits its limits, the horizons select actions inside the predicted chunk, and the
+/// normalizer has one entry per state and action dimension. A hand-edited or damaged file
+/// would otherwise allocate without bound, panic on a slice, or (a normalizer cut short)
+/// silently wrap its statistics around the wrong dimensions.
+pub fn validate_meta(meta: &CheckpointMeta) -> std::result::Result<(), String> {
+    let cfg = &meta.config;
+    cfg.validate().map_err(|e| e.to_string())?;
+    let shape = meta.shape;
+    cfg.net.validate(&shape).map_err(|e| e.to_string())?;
+    let h = cfg.horizons;
+    if shape.horizon != h.t_p {
+        return Err(format!(
+            "shape.horizon is {} but config.horizons.t_p is {}",
+            shape.horizon, h.t_p
+        ));
+    }
+    if !shape.cond_dim.is_multiple_of(h.t_o) {
+        return Err(format!(
+            "shape.cond_dim {} is not T_o = {} whole observation frames",
+            shape.cond_dim, h.t_o
+        ));
+    }
+    check_normalizer(
+        "normalizer.obs",
+        &meta.normalizer.obs,
+        shape.cond_dim / h.t_o,
+    )?;
+    check_normalizer(
+        "normalizer.action",
+        &meta.normalizer.action,
+        shape.action_dim,
+    )?;
+    let k = meta.schedule.len();
+    if !(2..=usize::from(u16::MAX)).contains(&k) {
+        return Err(format!("schedule has {k} steps; need 2..={}", u16::MAX));
+    }
+    Ok(())
+}
+
+/// `dim` entries in each table, finite, and no zero scale (unnormalizing divides by it).
+fn check_normalizer(
+    field: &str,
+    n: &super::Normalizer,
+    dim: usize,
+) -> std::result::Result<(), String> {
+    for (name, v) in [
+        ("scale", &n.scale),
+        ("offset", &n.offset),
+        ("min", &n.min),
+        ("max", &n.max),
+    ] {
+        if v.len() != dim {
+            return Err(format!(
+                "{field}.{name} has {} entries, the network's shape needs {dim}",
+                v.len()
+            ));
+        }
+        if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+            return Err(format!("{field}.{name}[{i}] is not finite"));
+        }
+    }
+    if let Some(i) = n.scale.iter().position(|&x| x == 0.0) {
+        return Err(format!("{field}.scale[{i}] is 0"));
+    }
+    Ok(())
+}
+
+/// Checks a safetensors blob's header before burn reads it: every tensor must be `F32` (burn's
+/// flex backend panics on an f16 or f64 tensor inside a module of f32 parameters) and its
+/// byte range must match its shape and lie inside the file.
+pub fn check_safetensors(bytes: &[u8]) -> std::result::Result<(), String> {
+    let n = bytes
+        .get(..8)
+        .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")))
+        .ok_or("shorter than the 8-byte safetensors header length")?;
+    let data_start = usize::try_from(n)
+        .ok()
+        .and_then(|n| n.checked_add(8))
+        .filter(|&end| end <= bytes.len())
+        .ok_or_else(|| format!("header length {n} runs past the end of the file"))?;
+    let header: serde_json::Map<String, serde_json::Value> =
+        serde_json::from_slice(&bytes[8..data_start])
+            .map_err(|e| format!("safetensors header is not a JSON object: {e}"))?;
+    let data_len = (bytes.len() - data_start) as u64;
+    for (name, t) in &header {
+        if name == "__metadata__" {
+            continue;
+        }
+        let dtype = t.get("dtype").and_then(|d| d.as_str()).unwrap_or("<none>");
+        if dtype != "F32" {
+            return Err(format!(
+                "tensor `{name}` is stored as {dtype}; this network loads F32 only"
+            ));
+        }
+        let numel = t
+            .get("shape")
+            .and_then(|s| s.as_array())
+            .and_then(|dims| {
+                dims.iter()
+                    .try_fold(1u64, |acc, d| d.as_u64().and_then(|d| acc.checked_mul(d)))
+            })
+            .ok_or_else(|| format!("tensor `{name}` has no valid shape"))?;
+        let offsets = t
+            .get("data_offsets")
+            .and_then(|o| o.as_array())
+            .and_then(|o| Some((o.first()?.as_u64()?, o.get(1)?.as_u64()?)))
+            .filter(|(a, b)| a <= b && *b <= data_len)
+            .ok_or_else(|| format!("tensor `{name}` has data offsets outside the file"))?;
+        if numel.checked_mul(4) != Some(offsets.1 - offsets.0) {
+            return Err(format!(
+                "tensor `{name}`: {} bytes for {numel} f32 values",
+                offsets.1 - offsets.0
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Reads the weight files the JSON lists (only `ema` unless `train_state`), checking length
@@ -196,6 +316,10 @@ pub fn read_blobs(
                 ),
             });
         }
+        check_safetensors(&bytes).map_err(|reason| DiffusionError::Corrupt {
+            path: path.clone(),
+            reason,
+        })?;
         out.push((f.name.clone(), bytes));
     }
     let want = if train_state { 4 } else { 1 };

@@ -229,13 +229,19 @@ impl DenoiserConfig {
     }
 
     /// Checks the config against a shape before any tensor is allocated.
+    /// Sizes are bounded by [`crate::limits`], so a config read from a file cannot ask for a
+    /// network that does not fit in memory.
     pub fn validate(&self, shape: &NetShape) -> Result<()> {
+        use crate::limits::{MAX_DEPTH, MAX_NET_DIM, MAX_WIDTH};
         if shape.horizon == 0 || shape.action_dim == 0 || shape.cond_dim == 0 {
             return Err(DiffusionError::config(
                 "denoiser.shape",
                 format!("all dims must be positive, got {shape:?}"),
             ));
         }
+        MAX_NET_DIM.check_usize("shape.horizon", shape.horizon)?;
+        MAX_NET_DIM.check_usize("shape.action_dim", shape.action_dim)?;
+        MAX_NET_DIM.check_usize("shape.cond_dim", shape.cond_dim)?;
         match self {
             Self::Unet(c) => {
                 if c.down_dims.is_empty() || c.down_dims.iter().any(|&d| d == 0 || d % 8 != 0) {
@@ -247,6 +253,12 @@ impl DenoiserConfig {
                         ),
                     ));
                 }
+                MAX_DEPTH.check_usize("unet.down_dims (levels)", c.down_dims.len())?;
+                for &d in &c.down_dims {
+                    MAX_WIDTH.check_usize("unet.down_dims", d)?;
+                }
+                MAX_DEPTH.check_usize("unet.kernel_size", c.kernel_size)?;
+                MAX_WIDTH.check_usize("unet.step_embed_dim", c.step_embed_dim)?;
                 let div = 1usize << (c.down_dims.len() - 1);
                 if !shape.horizon.is_multiple_of(div) {
                     return Err(DiffusionError::config(
@@ -275,6 +287,9 @@ impl DenoiserConfig {
                         "must be positive",
                     ));
                 }
+                MAX_WIDTH.check_usize("mlp.hidden", c.hidden)?;
+                MAX_DEPTH.check_usize("mlp.blocks", c.blocks)?;
+                MAX_WIDTH.check_usize("mlp.step_embed_dim", c.step_embed_dim)?;
                 if c.step_embed_dim < 4 || c.step_embed_dim % 2 != 0 {
                     return Err(DiffusionError::config(
                         "mlp.step_embed_dim",

@@ -79,6 +79,9 @@ pub enum DiffusionError {
         found: String,
         expected: String,
     },
+    /// A count or size beyond its named limit ([`crate::limits`]).
+    #[error(transparent)]
+    Limit(#[from] crate::limits::LimitError),
     /// JSON (de)serialization failed.
     #[error("json error in {path}: {source}")]
     Json {

@@ -227,12 +227,8 @@ impl TrainConfig {
     pub fn validate(&self) -> Result<()> {
         let bad = |f: &str, r: String| Err(DiffusionError::config(f, r));
         self.horizons.validate()?;
-        if self.steps == 0 {
-            return bad("train.steps", "must be ≥ 1".into());
-        }
-        if self.batch_size == 0 {
-            return bad("train.batch_size", "must be ≥ 1".into());
-        }
+        crate::limits::MAX_STEPS.check("train.steps", self.steps)?;
+        crate::limits::MAX_BATCH.check_usize("train.batch_size", self.batch_size)?;
         if !(self.lr > 0.0 && self.lr.is_finite()) {
             return bad("train.lr", format!("must be positive, got {}", self.lr));
         }

@@ -4,7 +4,9 @@
 //!
 //! An entry is `OUT/cache/<kind>-<hash>.bin`, where the hash is FNV-1a/128 of the crate
 //! version, the kind, and the key's canonical JSON (object keys sorted). Entries are written
-//! atomically. Within a process each key has a lock, so parallel cells compute an entry once;
+//! atomically, and each starts with a header holding the FNV-1a/128 of its payload
+//! ([`seal`]), checked on every read: a damaged entry (a flipped bit) is an error naming the
+//! file, never a silently different result. Within a process each key has a lock, so parallel cells compute an entry once;
 //! two processes (shards on a shared disk) may both compute it, and the last rename wins with
 //! the same bytes, because a cell is a pure function of its inputs.
 
@@ -27,12 +29,49 @@ pub fn content_hash(key: &impl Serialize, kind: &str) -> Result<String, StudyErr
             "cache key of kind {kind:?} does not serialize to JSON: {e}"
         ))
     })?;
+    // "sealed": entries carry a content-hash header (see `seal`); files from before it have
+    // other names, so they are recomputed rather than rejected.
     let text = format!(
-        "xdiffusion {}\0{kind}\0{}",
+        "xdiffusion {} sealed\0{kind}\0{}",
         env!("CARGO_PKG_VERSION"),
         canonical_json(&v)
     );
     Ok(format!("{:032x}", fnv1a128(text.as_bytes())))
+}
+
+/// First bytes of every entry, then the payload's FNV-1a/128 (16 bytes, little-endian).
+const ENTRY_MAGIC: &[u8; 8] = b"xdcache1";
+const HEADER_LEN: usize = ENTRY_MAGIC.len() + 16;
+
+/// An entry's bytes: magic, payload hash, payload.
+pub fn seal(payload: &[u8]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(HEADER_LEN + payload.len());
+    out.extend_from_slice(ENTRY_MAGIC);
+    out.extend_from_slice(&fnv1a128(payload).to_le_bytes());
+    out.extend_from_slice(payload);
+    out
+}
+
+/// The payload of an entry read from `path`, if its header and hash check out.
+pub fn unseal(path: &Path, mut bytes: Vec<u8>) -> Result<Vec<u8>, StudyError> {
+    let damaged = |problem: String| StudyError::CellFile {
+        path: path.to_path_buf(),
+        problem: format!("damaged cache entry ({problem}); delete it and rerun to recompute it"),
+    };
+    if bytes.len() < HEADER_LEN || &bytes[..ENTRY_MAGIC.len()] != ENTRY_MAGIC {
+        return Err(damaged("no xdcache1 header".into()));
+    }
+    let mut stored = [0u8; 16];
+    stored.copy_from_slice(&bytes[ENTRY_MAGIC.len()..HEADER_LEN]);
+    let stored = u128::from_le_bytes(stored);
+    let found = fnv1a128(&bytes[HEADER_LEN..]);
+    if stored != found {
+        return Err(damaged(format!(
+            "content hash {found:032x}, the header records {stored:032x}"
+        )));
+    }
+    bytes.drain(..HEADER_LEN);
+    Ok(bytes)
 }
 
 /// How often the cache computed and reused entries (in this process).
@@ -91,8 +130,11 @@ impl Cache {
                 "cache kind {kind:?} must be non-empty and use only a-z, 0-9, '-' and '_'"
             )));
         }
-        let name = format!("{kind}-{}.bin", content_hash(key, kind)?);
-        let path = self.dir.join(&name);
+        let path = self.entry_path(key, kind)?;
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
         let lock = {
             let mut locks = self.locks.lock().unwrap_or_else(|p| p.into_inner());
             locks.entry(name).or_default().clone()
@@ -100,8 +142,9 @@ impl Cache {
         let _held = lock.lock().unwrap_or_else(|p| p.into_inner());
         match std::fs::read(&path) {
             Ok(bytes) => {
+                let payload = unseal(&path, bytes)?;
                 self.reused.fetch_add(1, Ordering::Relaxed);
-                return Ok(bytes);
+                return Ok(payload);
             }
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
             Err(e) => {
@@ -118,9 +161,34 @@ impl Cache {
             op: "create directory",
             message: e.to_string(),
         })?;
-        write_atomic(&path, &bytes)?;
+        write_atomic(&path, &seal(&bytes))?;
         self.computed.fetch_add(1, Ordering::Relaxed);
         Ok(bytes)
+    }
+
+    /// As [`Self::get_or_make`], then `decode`s the bytes; a decoding error names the entry's
+    /// file (it was stored by an older build, or damaged in a way the hash cannot see).
+    pub fn get_or_make_decoded<T, E: std::fmt::Display>(
+        &self,
+        key: &impl Serialize,
+        kind: &str,
+        make: impl FnOnce() -> Result<Vec<u8>, StudyError>,
+        decode: impl FnOnce(&[u8]) -> Result<T, E>,
+    ) -> Result<T, StudyError> {
+        let bytes = self.get_or_make(key, kind, make)?;
+        decode(&bytes).map_err(|e| StudyError::CellFile {
+            path: self
+                .entry_path(key, kind)
+                .unwrap_or_else(|_| self.dir.clone()),
+            problem: format!("cache entry does not decode: {e}"),
+        })
+    }
+
+    /// The file of `(kind, key)`.
+    pub fn entry_path(&self, key: &impl Serialize, kind: &str) -> Result<PathBuf, StudyError> {
+        Ok(self
+            .dir
+            .join(format!("{kind}-{}.bin", content_hash(key, kind)?)))
     }
 }
 
@@ -150,6 +218,17 @@ impl<'a> CellContext<'a> {
         make: impl FnOnce() -> Result<Vec<u8>, StudyError>,
     ) -> Result<Vec<u8>, StudyError> {
         self.cache.get_or_make(key, kind, make)
+    }
+
+    /// [`Self::cached`], decoded by `decode`; decoding errors name the entry's file.
+    pub fn cached_decoded<T, E: std::fmt::Display>(
+        &self,
+        key: &impl Serialize,
+        kind: &str,
+        make: impl FnOnce() -> Result<Vec<u8>, StudyError>,
+        decode: impl FnOnce(&[u8]) -> Result<T, E>,
+    ) -> Result<T, StudyError> {
+        self.cache.get_or_make_decoded(key, kind, make, decode)
     }
 
     /// The cell's progress bar: set a message per stage, or a length and position.

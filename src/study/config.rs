@@ -6,6 +6,9 @@
 //! is found at once.
 
 use super::StudyError;
+use crate::limits::{
+    Limit, MAX_BATCH, MAX_DEMOS, MAX_DRAWS, MAX_PARALLEL_CELLS, MAX_ROLLOUTS, MAX_STEPS, MAX_WIDTH,
+};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -311,17 +314,24 @@ impl StudyConfig {
         if self.data.robot_demos == 0 {
             return bad("data.robot_demos", "must be ≥ 1".into());
         }
+        within(file, "data.robot_demos", MAX_DEMOS, self.data.robot_demos)?;
+        within(file, "data.human_demos", MAX_DEMOS, self.data.human_demos)?;
         if !["quick", "paper"].contains(&self.train.profile.as_str()) {
             return bad(
                 "train.profile",
                 format!("must be quick or paper, got {:?}", self.train.profile),
             );
         }
-        if self.train.steps == 0 {
-            return bad("train.steps", "must be ≥ 1".into());
-        }
-        if self.train.hidden == 0 {
-            return bad("train.hidden", "must be ≥ 1".into());
+        within(file, "train.steps", MAX_STEPS, self.train.steps)?;
+        within(file, "train.hidden", MAX_WIDTH, self.train.hidden)?;
+        if self.train.denoiser == DenoiserKind::Unet {
+            // The U-Net's levels are hidden, 2·hidden and 4·hidden wide (runner::method_config).
+            within(
+                file,
+                "train.hidden",
+                MAX_WIDTH,
+                self.train.hidden.saturating_mul(4),
+            )?;
         }
         if !(self.train.lr > 0.0 && self.train.lr.is_finite()) {
             return bad(
@@ -329,15 +339,9 @@ impl StudyConfig {
                 format!("must be a positive number, got {}", self.train.lr),
             );
         }
-        if self.train.batch_size == 0 {
-            return bad("train.batch_size", "must be ≥ 1".into());
-        }
-        if self.classifier.steps == 0 {
-            return bad("classifier.steps", "must be ≥ 1".into());
-        }
-        if self.classifier.draws == 0 {
-            return bad("classifier.draws", "must be ≥ 1".into());
-        }
+        within(file, "train.batch_size", MAX_BATCH, self.train.batch_size)?;
+        within(file, "classifier.steps", MAX_STEPS, self.classifier.steps)?;
+        within(file, "classifier.draws", MAX_DRAWS, self.classifier.draws)?;
         if !(0.0..0.5).contains(&self.kstar.tau_eps) {
             return bad(
                 "kstar.tau_eps",
@@ -355,18 +359,19 @@ impl StudyConfig {
                 );
             }
         }
-        if self.eval.rollouts == 0 {
-            return bad("eval.rollouts", "must be ≥ 1".into());
-        }
+        within(file, "eval.rollouts", MAX_ROLLOUTS, self.eval.rollouts)?;
         if !(1..=100).contains(&self.eval.ddim_steps) {
             return bad(
                 "eval.ddim_steps",
                 format!("must be in 1..=100 (K), got {}", self.eval.ddim_steps),
             );
         }
-        if self.run.parallel_cells == 0 {
-            return bad("run.parallel_cells", "must be ≥ 1".into());
-        }
+        within(
+            file,
+            "run.parallel_cells",
+            MAX_PARALLEL_CELLS,
+            self.run.parallel_cells,
+        )?;
         if !(0.0..=1.0).contains(&self.report.table_gap) {
             return bad(
                 "report.table_gap",
@@ -406,6 +411,21 @@ impl StudyConfig {
         }
         v
     }
+}
+
+/// A count field against its [`crate::limits`] bound, as a field error of `file`.
+fn within(
+    file: &str,
+    field: &str,
+    limit: Limit,
+    value: impl TryInto<u64>,
+) -> Result<(), StudyError> {
+    // A value that does not even fit a u64 is beyond every limit.
+    let value = value.try_into().unwrap_or(u64::MAX);
+    limit
+        .check(field, value)
+        .map(|_| ())
+        .map_err(|e| invalid(file, field, e.problem()))
 }
 
 fn check_names(

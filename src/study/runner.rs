@@ -104,10 +104,12 @@ impl XdiffRunner {
         kind: &str,
         make: impl FnOnce() -> Result<Dataset, StudyError>,
     ) -> Result<Dataset, StudyError> {
-        let bytes = ctx.cached(key, kind, || {
-            encode_dataset(&make()?).map_err(StudyError::runner)
-        })?;
-        decode_dataset(&bytes).map_err(StudyError::runner)
+        ctx.cached_decoded(
+            key,
+            kind,
+            || encode_dataset(&make()?).map_err(StudyError::runner),
+            decode_dataset,
+        )
     }
 
     fn demos(
@@ -161,11 +163,15 @@ impl XdiffRunner {
         let kstar = if m == Method::XDiffusion {
             ctx.stage("classifier + k*");
             let key = (cell, &cfg.data, &mc);
-            let bytes = ctx.cached(&key, "kstar", || {
-                let (rep, _) = method::kstar_for(&r, &h, &mc).map_err(StudyError::runner)?;
-                serde_json::to_vec(&rep).map_err(StudyError::runner)
-            })?;
-            Some(serde_json::from_slice::<KstarReport>(&bytes).map_err(StudyError::runner)?)
+            Some(ctx.cached_decoded(
+                &key,
+                "kstar",
+                || {
+                    let (rep, _) = method::kstar_for(&r, &h, &mc).map_err(StudyError::runner)?;
+                    serde_json::to_vec(&rep).map_err(StudyError::runner)
+                },
+                |b: &[u8]| serde_json::from_slice::<KstarReport>(b),
+            )?)
         } else {
             None
         };
@@ -179,29 +185,33 @@ impl XdiffRunner {
         let key = (&policy_key, &cell.task, cfg.eval.rollouts, FIRST_TEST_SEED);
         let mut times = None;
         let before_s = started.elapsed().as_secs_f64();
-        let bytes = ctx.cached(&key, "policy-outcome", || {
-            ctx.stage(format!("training {m}"));
-            let t_fit = Instant::now();
-            let (actor, report) = prepared
-                .train(&cell.task, cell.gap, None, false)
+        let outcome: PolicyOutcome = ctx.cached_decoded(
+            &key,
+            "policy-outcome",
+            || {
+                ctx.stage(format!("training {m}"));
+                let t_fit = Instant::now();
+                let (actor, report) = prepared
+                    .train(&cell.task, cell.gap, None, false)
+                    .map_err(StudyError::runner)?;
+                let fit_s = t_fit.elapsed().as_secs_f64();
+                ctx.stage(format!("{} rollouts", cfg.eval.rollouts));
+                let t_eval = Instant::now();
+                let eval = evaluate(
+                    t.as_ref(),
+                    self.model.clone(),
+                    &actor_with_sampler(actor, &mc),
+                    cfg.eval.rollouts,
+                    FIRST_TEST_SEED,
+                    None,
+                )
                 .map_err(StudyError::runner)?;
-            let fit_s = t_fit.elapsed().as_secs_f64();
-            ctx.stage(format!("{} rollouts", cfg.eval.rollouts));
-            let t_eval = Instant::now();
-            let eval = evaluate(
-                t.as_ref(),
-                self.model.clone(),
-                &actor_with_sampler(actor, &mc),
-                cfg.eval.rollouts,
-                FIRST_TEST_SEED,
-                None,
-            )
-            .map_err(StudyError::runner)?;
-            times = Some((fit_s, t_eval.elapsed().as_secs_f64()));
-            serde_json::to_vec(&PolicyOutcome { report, eval }).map_err(StudyError::runner)
-        })?;
-        let PolicyOutcome { report, eval: ev } =
-            serde_json::from_slice(&bytes).map_err(StudyError::runner)?;
+                times = Some((fit_s, t_eval.elapsed().as_secs_f64()));
+                serde_json::to_vec(&PolicyOutcome { report, eval }).map_err(StudyError::runner)
+            },
+            |b: &[u8]| serde_json::from_slice(b),
+        )?;
+        let PolicyOutcome { report, eval: ev } = outcome;
         // A cell that found its policy computed spent no training or rollout time of its own
         // (nor is the wait for the cell computing it counted).
         let (fit_s, eval_s) = times.unwrap_or((0.0, 0.0));

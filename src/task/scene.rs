@@ -359,6 +359,38 @@ impl Scene {
     }
 }
 
+impl Scene {
+    /// Whether `start` (read from a file, e.g. an episode's `start` label) can build this
+    /// scene: a finite pose for every object and a finite opening for every joint. [`build`]
+    /// looks them up by name, so a start of another task, or of an older scene without an
+    /// object this one has, must be rejected here.
+    pub fn check_start(&self, start: &StartState) -> Result<(), String> {
+        for o in &self.objects {
+            let p = start.objects.get(&o.name).ok_or_else(|| {
+                format!(
+                    "has no pose for object `{}` of the {} scene",
+                    o.name, self.name
+                )
+            })?;
+            if p.pos.iter().chain(&p.rpy).any(|v| !v.is_finite()) {
+                return Err(format!("object `{}`: the pose is not finite", o.name));
+            }
+        }
+        for j in &self.joints {
+            let v = start.joints.get(&j.name).ok_or_else(|| {
+                format!(
+                    "has no opening for joint `{}` of the {} scene",
+                    j.name, self.name
+                )
+            })?;
+            if !v.is_finite() {
+                return Err(format!("joint `{}`: the opening is not finite", j.name));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// The randomized start of one episode: object poses and joint openings by name.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct StartState {

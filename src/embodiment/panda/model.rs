@@ -64,6 +64,14 @@ pub enum ModelError {
         field: &'static str,
         value: f64,
     },
+    #[error("{file}: <{element} name=\"{name}\"> {what} must be finite")]
+    NotFinite {
+        file: String,
+        /// `joint` or `link`.
+        element: &'static str,
+        name: String,
+        what: &'static str,
+    },
     #[error("{file}: <joint name=\"{joint}\">: parent is {found}, expected {expected}")]
     BrokenChain {
         file: String,
@@ -127,6 +135,7 @@ impl PandaModel {
             }
             v.chained(j, &parent)?;
             v.limits(j)?;
+            v.origin(j)?;
             lower[i] = j.limit.lower;
             upper[i] = j.limit.upper;
             velocity[i] = j.limit.velocity;
@@ -138,7 +147,7 @@ impl PandaModel {
             }
             axes[i] = a.normalize();
             let link = v.link(&j.child.link)?;
-            link_masses[i] = link_mass(link);
+            link_masses[i] = v.link_mass(link)?;
             parent = j.child.link.clone();
         }
 
@@ -147,10 +156,11 @@ impl PandaModel {
             return Err(v.wrong_type(HAND_JOINT, "type=\"fixed\""));
         }
         v.chained(hand, &parent)?;
+        v.origin(hand)?;
         let hand_origin = urdf_origin(hand.origin.xyz.0, hand.origin.rpy.0);
         // Fold the hand and fingers into link7 for gravity compensation.
         let mut lumped = vec![(link_masses[6].clone(), Isometry3::identity())];
-        lumped.push((link_mass(v.link(HAND_LINK)?), hand_origin));
+        lumped.push((v.link_mass(v.link(HAND_LINK)?)?, hand_origin));
         let mut finger_stroke = f64::INFINITY;
         for (fj, fl) in FINGER_JOINTS.iter().zip(FINGER_LINKS) {
             let j = v.joint(fj)?;
@@ -159,9 +169,10 @@ impl PandaModel {
             }
             v.chained(j, HAND_LINK)?;
             v.limits(j)?;
+            v.origin(j)?;
             finger_stroke = finger_stroke.min(j.limit.upper);
             let at = hand_origin * urdf_origin(j.origin.xyz.0, j.origin.rpy.0);
-            lumped.push((link_mass(v.link(fl)?), at));
+            lumped.push((v.link_mass(v.link(fl)?)?, at));
         }
         link_masses[6] = lump(&lumped);
 
@@ -249,6 +260,43 @@ impl Validator<'_> {
             });
         }
         Ok(())
+    }
+
+    /// A NaN or infinite `<origin>` would make every FK pose NaN (printed as `null`).
+    fn origin(&self, j: &urdf_rs::Joint) -> Result<(), ModelError> {
+        let o = &j.origin;
+        if o.xyz.0.iter().chain(&o.rpy.0).any(|v| !v.is_finite()) {
+            return Err(ModelError::NotFinite {
+                file: self.file.to_string(),
+                element: "joint",
+                name: j.name.clone(),
+                what: "<origin xyz rpy>",
+            });
+        }
+        let a = &j.axis.xyz.0;
+        if a.iter().any(|v| !v.is_finite()) {
+            return Err(ModelError::NotFinite {
+                file: self.file.to_string(),
+                element: "joint",
+                name: j.name.clone(),
+                what: "<axis xyz>",
+            });
+        }
+        Ok(())
+    }
+
+    /// The link's mass and centre of mass, which gravity compensation uses; both finite.
+    fn link_mass(&self, l: &urdf_rs::Link) -> Result<LinkMass, ModelError> {
+        let m = link_mass(l);
+        if !m.mass.is_finite() || m.com.iter().any(|v| !v.is_finite()) {
+            return Err(ModelError::NotFinite {
+                file: self.file.to_string(),
+                element: "link",
+                name: l.name.clone(),
+                what: "<inertial> mass and origin",
+            });
+        }
+        Ok(m)
     }
 
     fn limits(&self, j: &urdf_rs::Joint) -> Result<(), ModelError> {
