@@ -126,7 +126,7 @@ pub const MAX_BATCH: Limit = Limit {
     name: "MAX_BATCH",
     what: "batch size",
     min: 1,
-    max: 65_536,
+    max: 8192,
 };
 
 /// Width of a network layer (MLP hidden width, U-Net channels, step embedding): weights grow
@@ -135,7 +135,17 @@ pub const MAX_WIDTH: Limit = Limit {
     name: "MAX_WIDTH",
     what: "layer width",
     min: 1,
-    max: 8192,
+    max: 4096,
+};
+
+/// Trainable parameters of one network (an upper estimate, before anything is allocated):
+/// four copies are kept (weights, EMA, two AdamW moments), 1.6 GB at this limit. The
+/// reference's largest U-Net has 65 M.
+pub const MAX_PARAMS: Limit = Limit {
+    name: "MAX_PARAMS",
+    what: "network parameters",
+    min: 1,
+    max: 100_000_000,
 };
 
 /// Residual blocks of the MLP, levels of the U-Net, U-Net kernel size.

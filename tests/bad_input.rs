@@ -888,3 +888,44 @@ fn the_gitignore_matches_temp_files() {
     let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/.gitignore")).unwrap();
     assert!(text.lines().any(|l| l.trim() == "*.tmp-*"), "{text}");
 }
+
+#[test]
+fn the_parameter_estimate_bounds_the_built_network_from_above() {
+    use xdiffusion::diffusion::{DenoiserConfig, MlpConfig, NetShape, UnetConfig};
+    let shape = NetShape {
+        horizon: 16,
+        action_dim: 10,
+        cond_dim: 2 * 37,
+    };
+    let nets = [
+        DenoiserConfig::Mlp(MlpConfig::default()),
+        DenoiserConfig::Mlp(MlpConfig {
+            hidden: 8,
+            blocks: 1,
+            step_embed_dim: 4,
+        }),
+        DenoiserConfig::Unet(UnetConfig::default()),
+        DenoiserConfig::Unet(UnetConfig {
+            down_dims: vec![16, 32],
+            kernel_size: 3,
+            step_embed_dim: 8,
+        }),
+    ];
+    for net in nets {
+        let est = net.param_estimate(&shape);
+        let real = net.build(shape, 0).unwrap().num_params() as u64;
+        assert!(
+            est >= real && est <= real + real / 2,
+            "{}: estimate {est}, built {real}",
+            net.name()
+        );
+    }
+    // A checkpoint asking for a network beyond the limit is refused before allocating it.
+    let huge = DenoiserConfig::Mlp(MlpConfig {
+        hidden: 4096,
+        blocks: 64,
+        step_embed_dim: 16,
+    });
+    let e = huge.build(shape, 0).err().expect("too big");
+    assert!(e.to_string().contains("MAX_PARAMS"), "{e}");
+}

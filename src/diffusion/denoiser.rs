@@ -298,7 +298,63 @@ impl DenoiserConfig {
                 }
             }
         }
+        crate::limits::MAX_PARAMS.check("denoiser parameters", self.param_estimate(shape))?;
         Ok(())
+    }
+
+    /// An upper estimate of the trainable parameters (weights and biases) this config builds
+    /// for `shape`, computed without allocating; saturates instead of overflowing.
+    pub fn param_estimate(&self, shape: &NetShape) -> u64 {
+        let m = |a: usize, b: usize| (a as u64).saturating_mul(b as u64);
+        // A linear or conv layer: weights plus biases.
+        let layer = |fan_in: u64, out: usize| fan_in.saturating_add(1).saturating_mul(out as u64);
+        let sum = |v: &[u64]| v.iter().fold(0u64, |a, &b| a.saturating_add(b));
+        let (dsed, cd) = match self {
+            Self::Unet(c) => (c.step_embed_dim, c.step_embed_dim.saturating_add(shape.cond_dim)),
+            Self::Mlp(c) => (c.step_embed_dim, c.step_embed_dim.saturating_add(shape.cond_dim)),
+        };
+        let step = sum(&[layer(m(dsed, 1), dsed.saturating_mul(4)), layer(m(dsed, 4), dsed)]);
+        match self {
+            Self::Mlp(c) => {
+                let (h, n) = (c.hidden, shape.chunk_len());
+                let block = sum(&[
+                    layer(m(h, 1), h),
+                    layer(m(cd, 1), h.saturating_mul(2)),
+                    layer(m(h, 1), h),
+                    m(h, 2),
+                ]);
+                sum(&[
+                    step,
+                    layer(m(n.saturating_add(cd), 1), h),
+                    block.saturating_mul(c.blocks as u64),
+                    layer(m(h, 1), n),
+                ])
+            }
+            Self::Unet(c) => {
+                let k = c.kernel_size;
+                let res = |i: usize, o: usize| {
+                    sum(&[
+                        layer(m(i, k), o),
+                        layer(m(o, k), o),
+                        layer(m(cd, 1), o.saturating_mul(2)),
+                        layer(m(i, 1), o),
+                        m(o, 4),
+                    ])
+                };
+                let mut parts = vec![step];
+                let mut prev = shape.action_dim;
+                for &d in &c.down_dims {
+                    parts.extend([res(prev, d), res(d, d), layer(m(d, 3), d)]);
+                    parts.extend([res(d.saturating_mul(2), prev), res(prev, prev)]);
+                    parts.push(layer(m(prev, 4), prev));
+                    prev = d;
+                }
+                parts.extend([res(prev, prev), res(prev, prev)]);
+                let d0 = c.down_dims.first().copied().unwrap_or(0);
+                parts.extend([layer(m(d0, k), d0), layer(m(d0, 1), shape.action_dim)]);
+                sum(&parts)
+            }
+        }
     }
 
     /// Builds the burn implementation, its initial weights drawn from `seed`.
