@@ -1,17 +1,19 @@
 //! Atomic file writes: a reader of `path` sees either the old file or the complete new one,
 //! never a half-written file.
 //!
-//! The data goes to `<name>.tmp-<pid>-<n>` in the *same directory* (a rename is only atomic
-//! within one file system), is flushed and `fsync`ed, and is then renamed over `path`. `n` is a
-//! per-process counter, so two threads writing the same target never share a temp file. If the
+//! The data goes to `<name>.tmp-<pid>-<n>-<host>` in the *same directory* (a rename is only
+//! atomic within one file system), is flushed and `fsync`ed, and is then renamed over `path`.
+//! `n` is a per-process counter, so two threads writing the same target never share a temp
+//! file; `host` is a hash of the host name, so that on a disk shared by several machines (study
+//! shards) a writer never takes another machine's live temp file for a stale one. If the
 //! write fails, panics, or the [`AtomicFile`] is dropped without [`AtomicFile::commit`], the temp
 //! file is removed and `path` is untouched.
 //!
 //! A writer killed with `kill -9` cannot remove its temp file; the next write to the same path
-//! removes every `<name>.tmp-<pid>-<n>` whose process is gone (see [`remove_stale_temps`]).
+//! removes every temp file of this host whose process is gone (see [`remove_stale_temps`]).
 //!
 //! Whole directories (a trained method) are written the same way with [`TempDir`]: filled
-//! under `<dir>.tmp-<pid>-<n>`, then swapped into place in one step.
+//! under a temp name beside the final one, then swapped into place in one step.
 //!
 //! Datasets, checkpoints and study results all go through here.
 
@@ -46,27 +48,48 @@ impl FsError {
 
 static COUNTER: AtomicU64 = AtomicU64::new(0);
 
-/// The temp path for `path`: same directory, `<name>.tmp-<pid>-<n>`.
+/// The temp path for `path`: same directory, `<name>.tmp-<pid>-<n>-<host>`.
 fn temp_path_for(path: &Path) -> Result<PathBuf, FsError> {
     let name = path.file_name().ok_or_else(|| FsError::NoFileName {
         path: path.to_path_buf(),
     })?;
     let n = COUNTER.fetch_add(1, Ordering::Relaxed);
     let mut tmp_name = name.to_os_string();
-    tmp_name.push(format!(".tmp-{}-{n}", std::process::id()));
+    tmp_name.push(format!(".tmp-{}-{n}-{}", std::process::id(), host_tag()));
     Ok(path.with_file_name(tmp_name))
 }
 
-/// The writer's pid if `entry` is a temp name of `name` (`<name>.tmp-<pid>-<n>`).
+/// 8 hex digits of the host name's hash (`0` where it cannot be read).
+fn host_tag() -> &'static str {
+    static TAG: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    TAG.get_or_init(|| {
+        let name = fs::read("/proc/sys/kernel/hostname")
+            .ok()
+            .or_else(|| std::env::var("HOSTNAME").ok().map(String::into_bytes))
+            .or_else(|| std::env::var("COMPUTERNAME").ok().map(String::into_bytes));
+        match name {
+            Some(n) => format!("{:08x}", crate::hash::fnv1a64(n.trim_ascii()) as u32),
+            None => "0".into(),
+        }
+    })
+}
+
+/// The writer's pid if `entry` is a temp name of `name` written on this host
+/// (`<name>.tmp-<pid>-<n>-<host>`, or `<name>.tmp-<pid>-<n>` as older builds wrote them).
 fn temp_owner(entry: &std::ffi::OsStr, name: &std::ffi::OsStr) -> Option<u32> {
     let rest = entry
         .as_encoded_bytes()
         .strip_prefix(name.as_encoded_bytes())?
         .strip_prefix(b".tmp-")?;
     let rest = std::str::from_utf8(rest).ok()?;
-    let (pid, n) = rest.split_once('-')?;
-    n.parse::<u64>().ok()?;
-    pid.parse().ok()
+    let mut parts = rest.split('-');
+    let pid = parts.next()?.parse().ok()?;
+    parts.next()?.parse::<u64>().ok()?;
+    match (parts.next(), parts.next()) {
+        (None, _) => Some(pid),
+        (Some(host), None) if host == host_tag() => Some(pid),
+        _ => None,
+    }
 }
 
 /// Whether process `pid` may still be running (and so may still be writing its temp file).
@@ -88,8 +111,8 @@ fn pid_alive(pid: u32) -> bool {
     true
 }
 
-/// Removes the temp files and directories a killed writer left for `path`
-/// (`<name>.tmp-<pid>-<n>` whose process no longer exists). Best effort: a leftover that
+/// Removes the temp files and directories a killed writer left for `path` (temp names of
+/// this host whose process no longer exists). Best effort: a leftover that
 /// cannot be removed does not stop the new write. Returns what was removed.
 pub fn remove_stale_temps(path: &Path) -> Vec<PathBuf> {
     let (Some(name), Some(dir)) = (path.file_name(), path.parent()) else {
@@ -200,7 +223,7 @@ impl AtomicFile {
     }
 }
 
-/// A directory being written as a whole: filled under `<dir>.tmp-<pid>-<n>` and swapped into
+/// A directory being written as a whole: filled under `<dir>.tmp-<pid>-<n>-<host>` and swapped into
 /// place by [`TempDir::commit`], so a reader (or a crash) sees the old directory or the
 /// complete new one, never a mix. Dropped without `commit`, the temp directory is removed.
 #[derive(Debug)]

@@ -379,11 +379,31 @@ impl TrainedActor {
             problem: e.to_string(),
         })?;
         let actor = match (meta.switch_k, meta.representation) {
-            (Some(switch_k), _) => Self::Chained {
-                high: Box::new(Policy::load(&dir.join("high"))?),
-                low: Box::new(Policy::load(&dir.join("low"))?),
-                switch_k,
-            },
+            (Some(switch_k), _) => {
+                let (high, low) = (Policy::load(&dir.join("high"))?, Policy::load(&dir.join("low"))?);
+                // The high policy runs steps ≥ switch_k and the low one the rest: both parts
+                // must be non-empty, and the two must denoise the same chunks.
+                let k = low.schedule().len();
+                if !(1..k).contains(&usize::from(switch_k)) || high.schedule().len() != k {
+                    return Err(MethodError::Saved {
+                        path: path.display().to_string(),
+                        problem: format!(
+                            "switch_k {switch_k} must be in 1..{k}, with both policies on {k} steps"
+                        ),
+                    });
+                }
+                if high.shape() != low.shape() || high.horizons() != low.horizons() {
+                    return Err(MethodError::Saved {
+                        path: path.display().to_string(),
+                        problem: "high/ and low/ hold policies of different shapes".into(),
+                    });
+                }
+                Self::Chained {
+                    high: Box::new(high),
+                    low: Box::new(low),
+                    switch_k,
+                }
+            }
             (None, Some(repr)) => {
                 Self::Keyspace(Box::new(KeyspaceActor::new(Policy::load(dir)?, repr)?))
             }

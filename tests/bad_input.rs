@@ -256,6 +256,13 @@ fn thread_counts_beyond_the_limit_are_errors() {
     }
     let ok = xdiff(["--threads", "1", "robot", "limits"]);
     assert_eq!(ok.status.code(), Some(0));
+    // rayon's own variable gets the same bound.
+    let out = Command::new(env!("CARGO_BIN_EXE_xdiff"))
+        .args(["robot", "limits"])
+        .env("RAYON_NUM_THREADS", "100000")
+        .output()
+        .unwrap();
+    assert_error(&out, 1, &["RAYON_NUM_THREADS", "MAX_THREADS"]);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -851,7 +858,9 @@ fn stale_temp_files_of_a_killed_writer_are_removed_by_the_next_write() {
     let stale_dir = dir.join(format!("out.mcap.tmp-{DEAD_PID}-1"));
     let live = dir.join(format!("out.mcap.tmp-{}-99", std::process::id()));
     let unrelated = dir.join(format!("other.mcap.tmp-{DEAD_PID}-0"));
-    for p in [&stale, &live, &unrelated] {
+    // Another machine's writer on a shared disk: its pid means nothing here.
+    let other_host = dir.join(format!("out.mcap.tmp-{DEAD_PID}-2-notthis0"));
+    for p in [&stale, &live, &unrelated, &other_host] {
         std::fs::write(p, b"half").unwrap();
     }
     std::fs::create_dir_all(stale_dir.join("sub")).unwrap();
@@ -863,6 +872,8 @@ fn stale_temp_files_of_a_killed_writer_are_removed_by_the_next_write() {
     );
     assert!(live.exists(), "a live writer's temp file stays");
     assert!(unrelated.exists(), "another path's temp file stays");
+    assert!(other_host.exists(), "another host's temp file stays");
+    // (Temp names as this build writes them, with the host tag, are removed by the kill test.)
     // Through the CLI too: a dataset write removes what a killed `generate` left.
     let out_file = dir.join("robot.mcap");
     let stale = dir.join(format!("robot.mcap.tmp-{DEAD_PID}-0"));

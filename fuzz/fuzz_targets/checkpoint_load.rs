@@ -16,7 +16,11 @@ fuzz_target!(init: write_seeds_if_asked(), |data: &[u8]| {
         return;
     };
     write_checkpoint(dir, json, weights);
-    let Ok(policy) = Policy::load(dir) else {
+    let loaded = Policy::load(dir);
+    if std::env::var_os("XDIFF_FUZZ_VERBOSE").is_some() {
+        eprintln!("{:?}", loaded.as_ref().map(|p| p.shape()).map_err(|e| e.to_string()));
+    }
+    let Ok(policy) = loaded else {
         return;
     };
     let shape = policy.shape();

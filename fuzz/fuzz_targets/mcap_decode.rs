@@ -15,7 +15,11 @@ fuzz_target!(init: write_seeds_if_asked(), |data: &[u8]| {
         },
         _ => data.to_vec(),
     };
-    if let Ok(ds) = xdiffusion::data::decode_dataset(&bytes) {
+    let decoded = xdiffusion::data::decode_dataset(&bytes);
+    if std::env::var_os("XDIFF_FUZZ_VERBOSE").is_some() {
+        eprintln!("{:?}", decoded.as_ref().map(|d| d.len()).map_err(|e| e.to_string()));
+    }
+    if let Ok(ds) = decoded {
         // What `inspect` does with a dataset that decodes.
         let _ = xdiffusion::data::DatasetSummary::new(&ds).to_text();
     }

@@ -49,7 +49,8 @@ pub fn framed_to_mcap(mut data: &[u8]) -> Option<Vec<u8>> {
         let topic = take(&mut data, 1)?[0] as usize % 4;
         let log_time = u64::from_le_bytes(take(&mut data, 8)?.try_into().ok()?);
         let len = u16::from_le_bytes(take(&mut data, 2)?.try_into().ok()?) as usize;
-        let body = take(&mut data, len.min(data.len()))?;
+        let len = len.min(data.len());
+        let body = take(&mut data, len)?;
         let header = mcap::records::MessageHeader {
             channel_id: ch[topic],
             sequence: seq,
@@ -83,7 +84,10 @@ pub fn mcap_to_framed(bytes: &[u8], episodes: u32, steps: u64) -> Vec<u8> {
     for r in mcap::read::ChunkFlattener::new(bytes).expect("an MCAP file") {
         match r.expect("a readable record") {
             Record::Channel(c) => {
-                let t = TOPICS.iter().position(|(t, _)| *t == c.topic).expect("known topic");
+                let t = TOPICS
+                    .iter()
+                    .position(|(t, _)| *t == c.topic)
+                    .expect("known topic");
                 topic_of.insert(c.id, t as u8);
             }
             Record::Message { header, data } => {
@@ -185,8 +189,12 @@ fn tiny_checkpoint(dir: &Path) {
     };
     let eps: Vec<EpisodeData> = (0..2)
         .map(|i| EpisodeData {
-            states: (0..20).map(|t| vec![t as f32 * 0.01 + i as f32, 0.5]).collect(),
-            actions: (0..20).map(|t| vec![t as f32 * 0.02, 0.1 * i as f32]).collect(),
+            states: (0..20)
+                .map(|t| vec![t as f32 * 0.01 + i as f32, 0.5])
+                .collect(),
+            actions: (0..20)
+                .map(|t| vec![t as f32 * 0.02, 0.1 * i as f32])
+                .collect(),
             tag: i,
         })
         .collect();

@@ -219,9 +219,16 @@ fn main() {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
     let cli = Cli::parse();
-    let started = match cli.threads {
-        Some(n) => init_threads(n),
-        None => Ok(()),
+    // rayon reads RAYON_NUM_THREADS itself, unbounded; checked here like --threads (0 is
+    // rayon's "default", left alone).
+    let env_threads = std::env::var("RAYON_NUM_THREADS")
+        .ok()
+        .and_then(|v| v.trim().parse::<usize>().ok())
+        .filter(|&n| n > 0);
+    let started = match (cli.threads, env_threads) {
+        (Some(n), _) => init_threads("--threads", n),
+        (None, Some(n)) => init_threads("RAYON_NUM_THREADS", n),
+        (None, None) => Ok(()),
     };
     match started.and_then(|()| run(cli)) {
         Ok(code) => std::process::exit(code),
@@ -235,12 +242,12 @@ fn main() {
 /// Sizes the global pool (only speed changes: results are independent of it by design). The
 /// count is bounded, and a pool that cannot start is an error here: ignored, rayon would
 /// panic later with `GlobalPoolAlreadyInitialized` on first use.
-fn init_threads(n: usize) -> Result<()> {
-    xdiffusion::limits::max_threads().check_usize("--threads", n)?;
+fn init_threads(flag: &str, n: usize) -> Result<()> {
+    xdiffusion::limits::max_threads().check_usize(flag, n)?;
     rayon::ThreadPoolBuilder::new()
         .num_threads(n)
         .build_global()
-        .with_context(|| format!("--threads {n}: cannot start the worker threads"))
+        .with_context(|| format!("{flag} {n}: cannot start the worker threads"))
 }
 
 fn run(cli: Cli) -> Result<i32> {
