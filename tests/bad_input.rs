@@ -940,3 +940,63 @@ fn the_parameter_estimate_bounds_the_built_network_from_above() {
     let e = huge.build(shape, 0).err().expect("too big");
     assert!(e.to_string().contains("MAX_PARAMS"), "{e}");
 }
+
+/// The fuzz targets' own code (`fuzz/src/lib.rs`), to replay their inputs here.
+#[path = "../fuzz/src/lib.rs"]
+#[allow(dead_code)]
+mod fuzz_support;
+
+/// Every input a fuzz target once crashed on (`fuzz/regressions/<target>/`) now gives a typed
+/// error through the target's own code, and the seeds still decode or load.
+#[test]
+fn fuzz_regressions_are_typed_errors_and_the_seeds_still_load() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz");
+    let files = |dir: &str| -> Vec<PathBuf> {
+        let mut v: Vec<PathBuf> = std::fs::read_dir(root.join(dir))
+            .map(|rd| rd.flatten().map(|e| e.path()).collect())
+            .unwrap_or_default();
+        v.sort();
+        v
+    };
+    let scratch = Tmp::new("fuzz-replay");
+    let run = |target: &str, data: &[u8]| -> Result<String, String> {
+        match target {
+            "mcap_decode" => fuzz_support::mcap_one(data).map(|n| n.to_string()),
+            _ => fuzz_support::checkpoint_one(&scratch, data).map(|s| format!("{s:?}")),
+        }
+    };
+    let mut replayed = 0;
+    for target in ["mcap_decode", "checkpoint_load"] {
+        for f in files(&format!("regressions/{target}")) {
+            let r = run(target, &std::fs::read(&f).unwrap());
+            assert!(r.is_err(), "{}: {r:?}", f.display());
+            replayed += 1;
+        }
+        let seeds = files(&format!("seeds/{target}"));
+        assert!(!seeds.is_empty(), "{target} has seeds");
+        for f in seeds {
+            let r = run(target, &std::fs::read(&f).unwrap());
+            assert!(r.is_ok(), "{}: {r:?}", f.display());
+        }
+    }
+    assert!(replayed >= 2, "the regressions are there");
+}
+
+#[test]
+fn a_length_prefix_past_the_end_of_its_record_is_an_error_not_an_allocation() {
+    // The dataset record's name, "xdiffusion.dataset", is a u32-length-prefixed string in an
+    // uncompressed metadata record: claim 4 GB for it.
+    let bytes = encode_dataset(&fixtures().human_push).unwrap();
+    let name = xdiffusion::data::mcap::DATASET_RECORD.as_bytes();
+    let mut prefixed = (name.len() as u32).to_le_bytes().to_vec();
+    prefixed.extend_from_slice(name);
+    let at = bytes
+        .windows(prefixed.len())
+        .position(|w| w == prefixed.as_slice())
+        .expect("the metadata record");
+    let mut bad = bytes.clone();
+    bad[at..at + 4].copy_from_slice(&0xF000_0000u32.to_le_bytes());
+    let e = decode_dataset(&bad).expect_err("a length past the record");
+    assert!(matches!(e.kind(), DataError::Corrupt(_)), "{e}");
+    assert!(e.to_string().contains("length prefix"), "{e}");
+}

@@ -1,5 +1,7 @@
-//! Shared by the fuzz targets: input framings that get past the integrity checks (chunk CRCs,
-//! weight-file hashes) so that mutations reach the decoders behind them, and the seeds.
+//! Shared by the fuzz targets: what each does with one input, the input framings that get
+//! past the integrity checks (chunk CRCs, weight-file hashes) so that mutations reach the
+//! decoders behind them, and the seeds. `tests/bad_input.rs` includes this file to replay
+//! `fuzz/regressions/` through the same code.
 //!
 //! Seeds are written by either target when `XDIFF_FUZZ_SEEDS` names the `fuzz/seeds` dir
 //! (`XDIFF_FUZZ_SEEDS=fuzz/seeds cargo +nightly fuzz run mcap_decode -- -runs=0`).
@@ -28,6 +30,32 @@ fn take<'a>(data: &mut &'a [u8], n: usize) -> Option<&'a [u8]> {
     let (a, b) = data.split_at(n);
     *data = b;
     Some(a)
+}
+
+/// What `mcap_decode` does with one input: decode it (rebuilt first if framed) and, if it
+/// decodes, summarise it as `inspect` does. Returns the episode count or the error's text.
+pub fn mcap_one(data: &[u8]) -> Result<usize, String> {
+    let bytes = match data.first() {
+        Some(&FRAMED) => framed_to_mcap(data).ok_or("not a framed input")?,
+        _ => data.to_vec(),
+    };
+    let ds = xdiffusion::data::decode_dataset(&bytes).map_err(|e| e.to_string())?;
+    let _ = xdiffusion::data::DatasetSummary::new(&ds).to_text();
+    Ok(ds.len())
+}
+
+/// What `checkpoint_load` does with one input: write it into `dir`, load the policy and, if
+/// it loads, predict one chunk and select its executed actions (what `eval` does next).
+pub fn checkpoint_one(dir: &Path, data: &[u8]) -> Result<xdiffusion::diffusion::NetShape, String> {
+    let (json, weights) = split_checkpoint(data).ok_or("not a checkpoint input")?;
+    write_checkpoint(dir, json, weights);
+    let policy = xdiffusion::diffusion::Policy::load(dir).map_err(|e| e.to_string())?;
+    let shape = policy.shape();
+    let obs = vec![0.25f32; shape.cond_dim];
+    if let Ok(chunk) = policy.predict(&obs, 1) {
+        let _ = policy.executable(&chunk);
+    }
+    Ok(shape)
 }
 
 /// A framed input as a well-formed MCAP file (uncompressed chunks, correct CRCs):

@@ -585,6 +585,110 @@ const REQUIRED: [(Topic, &str, &str); 4] = [
 /// chunk header makes the mcap reader try to allocate whatever size it claims and abort.
 const RECORD_LIMIT: usize = 64 << 20;
 
+const OP_FOOTER: u8 = 0x02;
+const OP_SCHEMA: u8 = 0x03;
+const OP_CHANNEL: u8 = 0x04;
+const OP_MESSAGE: u8 = 0x05;
+const OP_METADATA: u8 = 0x0C;
+const PARSED_OPCODES: [u8; 5] = [OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_METADATA];
+
+/// Checks that every length prefix inside a record body fits in the body. The mcap crate
+/// reserves whatever a string or map prefix claims before reading it, so one corrupted 4-byte
+/// length made it allocate 2.2 GB (found by `fuzz/fuzz_targets/mcap_decode.rs`).
+fn check_length_prefixes(opcode: u8, body: &[u8]) -> Result<(), DataError> {
+    fn prefixed<'a>(r: &mut &'a [u8]) -> Option<&'a [u8]> {
+        let n = u32::from_le_bytes(r.get(..4)?.try_into().ok()?) as usize;
+        let v = r.get(4..4usize.checked_add(n)?)?;
+        *r = &r[4 + n..];
+        Some(v)
+    }
+    fn map(r: &mut &[u8]) -> Option<()> {
+        let mut entries = prefixed(r)?;
+        while !entries.is_empty() {
+            prefixed(&mut entries)?;
+            prefixed(&mut entries)?;
+        }
+        Some(())
+    }
+    let mut r = body;
+    let ok = match opcode {
+        OP_SCHEMA => r.get(2..).and_then(|rest| {
+            r = rest;
+            prefixed(&mut r)?;
+            prefixed(&mut r)?;
+            prefixed(&mut r).map(|_| ())
+        }),
+        OP_CHANNEL => r.get(4..).and_then(|rest| {
+            r = rest;
+            prefixed(&mut r)?;
+            prefixed(&mut r)?;
+            map(&mut r)
+        }),
+        OP_METADATA => prefixed(&mut r).and_then(|_| map(&mut r)),
+        _ => Some(()),
+    };
+    ok.ok_or_else(|| {
+        DataError::Corrupt(format!(
+            "record 0x{opcode:02x}: a length prefix runs past the end of the record"
+        ))
+    })
+}
+
+const OP_CHUNK: u8 = 0x06;
+
+/// Checks that every record inside an uncompressed chunk ends inside the chunk. The mcap
+/// crate's linear reader subtracts each record's length from what the chunk header says is
+/// left without checking, which overflows (a panic with debug assertions, a reader lost in
+/// the file without; found by fuzzing). Lengths are checked as declared, also in a file cut
+/// short; the walk stops where the bytes end or stop parsing, which the reader reports.
+fn check_uncompressed_chunks(bytes: &[u8]) -> Result<(), DataError> {
+    fn take<'a>(r: &mut &'a [u8], n: usize) -> Option<&'a [u8]> {
+        let v = r.get(..n)?;
+        *r = &r[n..];
+        Some(v)
+    }
+    fn u64_le(r: &mut &[u8]) -> Option<u64> {
+        Some(u64::from_le_bytes(take(r, 8)?.try_into().ok()?))
+    }
+    /// `Some(false)`: a record runs past the chunk's declared records length.
+    fn chunk_ok(mut body: &[u8]) -> Option<bool> {
+        take(&mut body, 8 + 8 + 8 + 4)?; // start/end time, uncompressed size, CRC
+        let n = u32::from_le_bytes(take(&mut body, 4)?.try_into().ok()?) as usize;
+        if !take(&mut body, n)?.is_empty() {
+            return Some(true); // compressed: bounded by its uncompressed size
+        }
+        let mut left = u64_le(&mut body)?;
+        while left > 0 {
+            if left < 9 {
+                return Some(false);
+            }
+            take(&mut body, 1)?;
+            let n = u64_le(&mut body)?;
+            match n.checked_add(9) {
+                Some(total) if total <= left => left -= total,
+                _ => return Some(false),
+            }
+            take(&mut body, usize::try_from(n).ok()?)?;
+        }
+        Some(true)
+    }
+    let mut r = bytes.get(8..).unwrap_or_default();
+    while r.len() >= 9 {
+        let at = bytes.len() - r.len();
+        let opcode = r[0];
+        r = &r[1..];
+        let Some(n) = u64_le(&mut r) else { break };
+        let avail = usize::try_from(n).map_or(r.len(), |n| n.min(r.len()));
+        let body = take(&mut r, avail).unwrap_or_default();
+        if opcode == OP_CHUNK && chunk_ok(body) == Some(false) {
+            return Err(DataError::Corrupt(format!(
+                "a record inside the chunk at byte {at} runs past the end of the chunk"
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// Calls `f` on every record of the file, chunks unpacked, with chunk CRCs checked.
 fn for_each_record(
     bytes: &[u8],
@@ -595,6 +699,9 @@ fn for_each_record(
             .with_record_length_limit(RECORD_LIMIT)
             .with_validate_chunk_crcs(true),
     );
+    if bytes.starts_with(::mcap::MAGIC) {
+        check_uncompressed_chunks(bytes)?;
+    }
     let mut rest = bytes;
     while let Some(event) = reader.next_event() {
         match event? {
@@ -605,7 +712,12 @@ fn for_each_record(
                 rest = &rest[n..];
             }
             ::mcap::sans_io::LinearReadEvent::Record { data, opcode } => {
-                f(::mcap::parse_record(opcode, data)?)?
+                // Only the records the decoder uses are parsed; the rest (indexes, statistics,
+                // the header) are skipped unread.
+                if PARSED_OPCODES.contains(&opcode) {
+                    check_length_prefixes(opcode, data)?;
+                    f(::mcap::parse_record(opcode, data)?)?
+                }
             }
         }
     }
