@@ -473,20 +473,26 @@ fn train_cmd(a: TrainArgs, seed: u64) -> Result<i32> {
         .and_then(|d| d.episodes.first())
         .map(|e| e.meta.gap_level);
     let gap = a.gap.or(file_gap).unwrap_or(0.5);
-    let check = |d: &Option<xdiffusion::data::Dataset>, f: &Option<PathBuf>, body, gap| match (d, f)
-    {
-        (Some(d), Some(f)) => d.check_labels(&a.task, body, gap).with_context(|| {
-            format!(
-                "{} does not match --task {} --gap {}",
-                f.display(),
-                a.task,
-                gap.map_or("-".into(), |g: f32| g.to_string())
-            )
-        }),
-        _ => Ok(()),
-    };
-    check(&robot_data, &a.robot_data, Embodiment::Robot, None)?;
-    check(&human_data, &a.human_data, Embodiment::Human, Some(gap))?;
+    if let (Some(d), Some(f)) = (&robot_data, &a.robot_data) {
+        d.check_labels(&a.task, Embodiment::Robot, None)
+            .with_context(|| {
+                format!(
+                    "--robot-data {}: not robot demos of --task {}",
+                    f.display(),
+                    a.task
+                )
+            })?;
+    }
+    if let (Some(d), Some(f)) = (&human_data, &a.human_data) {
+        d.check_labels(&a.task, Embodiment::Human, Some(gap))
+            .with_context(|| {
+                format!(
+                    "--human-data {}: not human demos of --task {} at --gap {gap}",
+                    f.display(),
+                    a.task
+                )
+            })?;
+    }
     let out = train_out(&a.out, a.overwrite)?;
     let model = Arc::new(PandaModel::embedded());
     let mut tc = TrainConfig::profile(if a.quick {

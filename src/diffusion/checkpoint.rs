@@ -194,11 +194,16 @@ pub fn validate_meta(meta: &CheckpointMeta) -> std::result::Result<(), String> {
             shape.cond_dim, h.t_o
         ));
     }
-    check_normalizer(
-        "normalizer.obs",
-        &meta.normalizer.obs,
-        shape.cond_dim / h.t_o,
-    )?;
+    let state_dim = shape.cond_dim / h.t_o;
+    let relative = cfg.action_frame.relative_dims();
+    if relative > shape.action_dim || relative > state_dim {
+        // Decoding adds the current state to that many leading action dims.
+        return Err(format!(
+            "config.action_frame is relative in {relative} dims, but actions have {} and states {state_dim}",
+            shape.action_dim
+        ));
+    }
+    check_normalizer("normalizer.obs", &meta.normalizer.obs, state_dim)?;
     check_normalizer(
         "normalizer.action",
         &meta.normalizer.action,
