@@ -380,7 +380,10 @@ impl TrainedActor {
         })?;
         let actor = match (meta.switch_k, meta.representation) {
             (Some(switch_k), _) => {
-                let (high, low) = (Policy::load(&dir.join("high"))?, Policy::load(&dir.join("low"))?);
+                let (high, low) = (
+                    Policy::load(&dir.join("high"))?,
+                    Policy::load(&dir.join("low"))?,
+                );
                 // The high policy runs steps ≥ switch_k and the low one the rest: both parts
                 // must be non-empty, and the two must denoise the same chunks.
                 let k = low.schedule().len();

@@ -248,28 +248,46 @@ fn check_normalizer(
 /// flex backend panics on an f16 or f64 tensor inside a module of f32 parameters) and its
 /// byte range must match its shape and lie inside the file.
 pub fn check_safetensors(bytes: &[u8]) -> std::result::Result<(), String> {
+    check_safetensors_header(bytes).map_err(|e| match e {
+        HeaderProblem::Unreadable(why) => format!("not a readable safetensors file: {why}"),
+        HeaderProblem::Dtype(why) => why,
+    })
+}
+
+enum HeaderProblem {
+    /// The header does not describe the file.
+    Unreadable(String),
+    /// A well-formed tensor of a type this network cannot load.
+    Dtype(String),
+}
+
+fn check_safetensors_header(bytes: &[u8]) -> std::result::Result<(), HeaderProblem> {
+    use HeaderProblem::Unreadable;
     let n = bytes
         .get(..8)
         .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")))
-        .ok_or("shorter than the 8-byte safetensors header length")?;
+        .ok_or_else(|| Unreadable("shorter than the 8-byte header length".into()))?;
     let data_start = usize::try_from(n)
         .ok()
         .and_then(|n| n.checked_add(8))
         .filter(|&end| end <= bytes.len())
-        .ok_or_else(|| format!("header length {n} runs past the end of the file"))?;
+        .ok_or_else(|| Unreadable(format!("header length {n} runs past the end of the file")))?;
     let header: serde_json::Map<String, serde_json::Value> =
         serde_json::from_slice(&bytes[8..data_start])
-            .map_err(|e| format!("safetensors header is not a JSON object: {e}"))?;
+            .map_err(|e| Unreadable(format!("the header is not a JSON object: {e}")))?;
     let data_len = (bytes.len() - data_start) as u64;
     for (name, t) in &header {
         if name == "__metadata__" {
             continue;
         }
-        let dtype = t.get("dtype").and_then(|d| d.as_str()).unwrap_or("<none>");
+        let dtype = t
+            .get("dtype")
+            .and_then(|d| d.as_str())
+            .ok_or_else(|| Unreadable(format!("tensor `{name}` has no dtype")))?;
         if dtype != "F32" {
-            return Err(format!(
+            return Err(HeaderProblem::Dtype(format!(
                 "tensor `{name}` is stored as {dtype}; this network loads F32 only"
-            ));
+            )));
         }
         let numel = t
             .get("shape")
@@ -278,18 +296,20 @@ pub fn check_safetensors(bytes: &[u8]) -> std::result::Result<(), String> {
                 dims.iter()
                     .try_fold(1u64, |acc, d| d.as_u64().and_then(|d| acc.checked_mul(d)))
             })
-            .ok_or_else(|| format!("tensor `{name}` has no valid shape"))?;
+            .ok_or_else(|| Unreadable(format!("tensor `{name}` has no valid shape")))?;
         let offsets = t
             .get("data_offsets")
             .and_then(|o| o.as_array())
             .and_then(|o| Some((o.first()?.as_u64()?, o.get(1)?.as_u64()?)))
             .filter(|(a, b)| a <= b && *b <= data_len)
-            .ok_or_else(|| format!("tensor `{name}` has data offsets outside the file"))?;
+            .ok_or_else(|| {
+                Unreadable(format!("tensor `{name}` has data offsets outside the file"))
+            })?;
         if numel.checked_mul(4) != Some(offsets.1 - offsets.0) {
-            return Err(format!(
+            return Err(Unreadable(format!(
                 "tensor `{name}`: {} bytes for {numel} f32 values",
                 offsets.1 - offsets.0
-            ));
+            )));
         }
     }
     Ok(())

@@ -310,10 +310,19 @@ impl DenoiserConfig {
         let layer = |fan_in: u64, out: usize| fan_in.saturating_add(1).saturating_mul(out as u64);
         let sum = |v: &[u64]| v.iter().fold(0u64, |a, &b| a.saturating_add(b));
         let (dsed, cd) = match self {
-            Self::Unet(c) => (c.step_embed_dim, c.step_embed_dim.saturating_add(shape.cond_dim)),
-            Self::Mlp(c) => (c.step_embed_dim, c.step_embed_dim.saturating_add(shape.cond_dim)),
+            Self::Unet(c) => (
+                c.step_embed_dim,
+                c.step_embed_dim.saturating_add(shape.cond_dim),
+            ),
+            Self::Mlp(c) => (
+                c.step_embed_dim,
+                c.step_embed_dim.saturating_add(shape.cond_dim),
+            ),
         };
-        let step = sum(&[layer(m(dsed, 1), dsed.saturating_mul(4)), layer(m(dsed, 4), dsed)]);
+        let step = sum(&[
+            layer(m(dsed, 1), dsed.saturating_mul(4)),
+            layer(m(dsed, 4), dsed),
+        ]);
         match self {
             Self::Mlp(c) => {
                 let (h, n) = (c.hidden, shape.chunk_len());
