@@ -108,7 +108,9 @@ impl CellRunner for HashRunner {
             seeds: [100_000, 100_000 + n as u64 - 1],
             successes,
             kstar: xd.then(|| kstar(med)),
-            robot_null: None,
+            // The robot null sits at k* 2 at every gap: humans pass for robots where theirs
+            // is within K/10 of it.
+            robot_null: xd.then(|| kstar(2.0)),
             classifier: None,
             kstar_by_tau: xd.then_some(serde_json::Value::Object(by_tau)),
             admitted_by_k: xd.then(|| {
@@ -241,7 +243,7 @@ fn full_run_writes_every_output() {
         "## 1. Success rate at g = 0.5",
         "Claim 5",
         "k\\* at τ = 0.45 |",
-        "k* of the humans beside the robot null",
+        "of the humans beside the robot null",
         "| evaluation (rollouts) |",
         "Last run: ",
     ] {
@@ -536,7 +538,7 @@ fn claim_verdicts_follow_the_rules() {
     assert_eq!(v[2], Verdict::Holds);
     // 4: 0.8 vs filtered 0.6.
     assert_eq!(v[3], Verdict::Holds);
-    // 5: at g = 0, 0.8 vs 0.82 overlap, median k* 2 ≤ K/10 (task 1 at 17 breaks it).
+    // 5: at g = 0 the human median k* 2 is the null's (2); task 1's 17 is above 2 + K/10.
     assert_eq!(v[4], Verdict::DoesNotHold);
 
     // With one task the task dependence cannot be shown, and claim 5 holds.
@@ -575,7 +577,7 @@ fn made(
         seeds: [100_000, 100_000 + n as u64 - 1],
         successes: (0..n).map(|i| i < k).collect(),
         kstar: kstar.map(|m| serde_json::json!({"p25": m - 3.0, "p50": m, "p75": m + 3.0})),
-        robot_null: None,
+        robot_null: kstar.map(|_| serde_json::json!({"p25": 0.0, "p50": 0.0, "p75": 3.0})),
         classifier: None,
         kstar_by_tau: None,
         admitted_by_k: None,
@@ -637,14 +639,14 @@ fn claims_decide_from_wilson_intervals_on_hand_made_cells() {
     assert_eq!(
         v[4],
         Verdict::DoesNotHold,
-        "median k* 40 at g = 0 is not ≈ 0"
+        "median k* 40 at g = 0 is above the null's 0 + K/10"
     );
 
     // Everything equal, k* rising but one task only: nothing shown, claim 5 holds.
     for (c, o) in cells.iter_mut() {
         *o = made(&c.task, c.gap, &c.method, 30, 50, None).1;
         if c.method == "x-diffusion" {
-            o.kstar = made(
+            let m = made(
                 t,
                 0.0,
                 "",
@@ -652,8 +654,8 @@ fn claims_decide_from_wilson_intervals_on_hand_made_cells() {
                 1,
                 Some(if c.gap == 0.0 { 2.0 } else { 60.0 }),
             )
-            .1
-            .kstar;
+            .1;
+            (o.kstar, o.robot_null) = (m.kstar, m.robot_null);
         }
     }
     let v = hand_made_verdicts(&cells);

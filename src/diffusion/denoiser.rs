@@ -229,13 +229,19 @@ impl DenoiserConfig {
     }
 
     /// Checks the config against a shape before any tensor is allocated.
+    /// Sizes are bounded by [`crate::limits`], so a config read from a file cannot ask for a
+    /// network that does not fit in memory.
     pub fn validate(&self, shape: &NetShape) -> Result<()> {
+        use crate::limits::{MAX_DEPTH, MAX_NET_DIM, MAX_WIDTH};
         if shape.horizon == 0 || shape.action_dim == 0 || shape.cond_dim == 0 {
             return Err(DiffusionError::config(
                 "denoiser.shape",
                 format!("all dims must be positive, got {shape:?}"),
             ));
         }
+        MAX_NET_DIM.check_usize("shape.horizon", shape.horizon)?;
+        MAX_NET_DIM.check_usize("shape.action_dim", shape.action_dim)?;
+        MAX_NET_DIM.check_usize("shape.cond_dim", shape.cond_dim)?;
         match self {
             Self::Unet(c) => {
                 if c.down_dims.is_empty() || c.down_dims.iter().any(|&d| d == 0 || d % 8 != 0) {
@@ -247,6 +253,12 @@ impl DenoiserConfig {
                         ),
                     ));
                 }
+                MAX_DEPTH.check_usize("unet.down_dims (levels)", c.down_dims.len())?;
+                for &d in &c.down_dims {
+                    MAX_WIDTH.check_usize("unet.down_dims", d)?;
+                }
+                MAX_DEPTH.check_usize("unet.kernel_size", c.kernel_size)?;
+                MAX_WIDTH.check_usize("unet.step_embed_dim", c.step_embed_dim)?;
                 let div = 1usize << (c.down_dims.len() - 1);
                 if !shape.horizon.is_multiple_of(div) {
                     return Err(DiffusionError::config(
@@ -275,6 +287,9 @@ impl DenoiserConfig {
                         "must be positive",
                     ));
                 }
+                MAX_WIDTH.check_usize("mlp.hidden", c.hidden)?;
+                MAX_DEPTH.check_usize("mlp.blocks", c.blocks)?;
+                MAX_WIDTH.check_usize("mlp.step_embed_dim", c.step_embed_dim)?;
                 if c.step_embed_dim < 4 || c.step_embed_dim % 2 != 0 {
                     return Err(DiffusionError::config(
                         "mlp.step_embed_dim",
@@ -283,7 +298,72 @@ impl DenoiserConfig {
                 }
             }
         }
+        crate::limits::MAX_PARAMS.check("denoiser parameters", self.param_estimate(shape))?;
         Ok(())
+    }
+
+    /// An upper estimate of the trainable parameters (weights and biases) this config builds
+    /// for `shape`, computed without allocating; saturates instead of overflowing.
+    pub fn param_estimate(&self, shape: &NetShape) -> u64 {
+        let m = |a: usize, b: usize| (a as u64).saturating_mul(b as u64);
+        // A linear or conv layer: weights plus biases.
+        let layer = |fan_in: u64, out: usize| fan_in.saturating_add(1).saturating_mul(out as u64);
+        let sum = |v: &[u64]| v.iter().fold(0u64, |a, &b| a.saturating_add(b));
+        let (dsed, cd) = match self {
+            Self::Unet(c) => (
+                c.step_embed_dim,
+                c.step_embed_dim.saturating_add(shape.cond_dim),
+            ),
+            Self::Mlp(c) => (
+                c.step_embed_dim,
+                c.step_embed_dim.saturating_add(shape.cond_dim),
+            ),
+        };
+        let step = sum(&[
+            layer(m(dsed, 1), dsed.saturating_mul(4)),
+            layer(m(dsed, 4), dsed),
+        ]);
+        match self {
+            Self::Mlp(c) => {
+                let (h, n) = (c.hidden, shape.chunk_len());
+                let block = sum(&[
+                    layer(m(h, 1), h),
+                    layer(m(cd, 1), h.saturating_mul(2)),
+                    layer(m(h, 1), h),
+                    m(h, 2),
+                ]);
+                sum(&[
+                    step,
+                    layer(m(n.saturating_add(cd), 1), h),
+                    block.saturating_mul(c.blocks as u64),
+                    layer(m(h, 1), n),
+                ])
+            }
+            Self::Unet(c) => {
+                let k = c.kernel_size;
+                let res = |i: usize, o: usize| {
+                    sum(&[
+                        layer(m(i, k), o),
+                        layer(m(o, k), o),
+                        layer(m(cd, 1), o.saturating_mul(2)),
+                        layer(m(i, 1), o),
+                        m(o, 4),
+                    ])
+                };
+                let mut parts = vec![step];
+                let mut prev = shape.action_dim;
+                for &d in &c.down_dims {
+                    parts.extend([res(prev, d), res(d, d), layer(m(d, 3), d)]);
+                    parts.extend([res(d.saturating_mul(2), prev), res(prev, prev)]);
+                    parts.push(layer(m(prev, 4), prev));
+                    prev = d;
+                }
+                parts.extend([res(prev, prev), res(prev, prev)]);
+                let d0 = c.down_dims.first().copied().unwrap_or(0);
+                parts.extend([layer(m(d0, k), d0), layer(m(d0, 1), shape.action_dim)]);
+                sum(&parts)
+            }
+        }
     }
 
     /// Builds the burn implementation, its initial weights drawn from `seed`.
