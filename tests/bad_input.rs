@@ -222,7 +222,7 @@ fn study_toml_counts_beyond_their_limits_are_errors() {
             "MAX_WIDTH",
         ),
         (
-            "draws = 4",
+            "draws = 16",
             "draws = 1000000000000",
             "classifier.draws",
             "MAX_DRAWS",

@@ -137,9 +137,10 @@ fn never_admitted_humans_leave_only_the_robot_windows_counted() {
 
 #[test]
 fn x_diffusion_computes_kstar_when_not_given() {
+    // Three episodes of each body: cross-fitting trains, selects and scores on separate ones.
     let (r, h) = (
-        episodes(2, Embodiment::Robot, 0),
-        episodes(2, Embodiment::Human, 100),
+        episodes(3, Embodiment::Robot, 0),
+        episodes(3, Embodiment::Human, 100),
     );
     let (_, rep) = train(Method::XDiffusion, &r, &h, None).unwrap();
     let k = rep.kstar.expect("x-diffusion reports k*");
