@@ -34,6 +34,8 @@ impl CellRunner for Instant {
             successes: (0..n).map(|i| i < k).collect(),
             kstar: xd.then(|| serde_json::json!({"p10": 1, "p25": 5, "p50": 20, "p75": 40, "p90": 60, "never_share": 0.1})),
             kstar_by_tau: None,
+            robot_null: xd.then(|| serde_json::json!({"p10": 0, "p25": 0, "p50": 0, "p75": 5, "p90": 20, "never_share": 0.0})),
+            classifier: None,
             admitted_by_k: curve(|k| k as f64 / 100.0),
             accuracy_by_k: curve(|k| 1.0 - k as f64 / 200.0),
             replay_feasible_share: Some(0.5),

@@ -364,7 +364,7 @@ fn claim5(s: &Summary) -> Claim {
         match (&gs.kstar, &gs.robot_null) {
             (Some(h), Some(n)) => {
                 any = true;
-                let far = !(h.p50 <= n.p50 + k_limit);
+                let far = h.p50.is_nan() || n.p50.is_nan() || h.p50 > n.p50 + k_limit;
                 apart |= far;
                 ev.push(format!(
                     "{task}: median k* at g = 0: humans {}, robot null {} (margin K/10 = {k_limit:.1}){}",

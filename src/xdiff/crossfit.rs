@@ -247,7 +247,7 @@ pub fn cross_fit(
     let (recall_robot_by_k, recall_human_by_k) = (acc.recall(0), acc.recall(1));
     let summary = ClassifierSummary {
         folds: f,
-        failed: !(fit_z >= FIT_Z),
+        failed: fit_z.is_nan() || fit_z < FIT_Z,
         selected_step: reports.iter().map(|r| r.selected_step).collect(),
         fit_accuracy,
         accuracy_by_k: recall_robot_by_k
