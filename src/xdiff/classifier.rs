@@ -335,9 +335,8 @@ fn check_both<'a>(windows: impl Iterator<Item = &'a Window> + Clone) -> Result<(
 }
 
 /// Every tag is robot or human.
-fn check_tags(windows: &[Window], field: &str) -> Result<()> {
+fn check_tags<'a>(windows: impl Iterator<Item = &'a Window>, field: &str) -> Result<()> {
     match windows
-        .iter()
         .enumerate()
         .find(|(_, w)| w.tag != ROBOT_TAG && w.tag != HUMAN_TAG)
     {
@@ -928,7 +927,7 @@ impl Classifier {
         norm: &ObsActNormalizer,
         schedule: &NoiseSchedule,
     ) -> Result<(Self, ClassifierReport)> {
-        check_tags(windows, "windows")?;
+        check_tags(windows.iter(), "windows")?;
         check_both(windows.iter())?;
         let held = heldout_episodes(windows, cfg.heldout_share)?;
         let pick = |tag: u32, heldout: bool| -> Vec<&Window> {
@@ -976,8 +975,7 @@ impl Classifier {
         norm: &ObsActNormalizer,
         schedule: &NoiseSchedule,
     ) -> Result<(Self, FitReport)> {
-        let owned: Vec<Window> = train.iter().map(|w| (*w).clone()).collect();
-        check_tags(&owned, "windows")?;
+        check_tags(train.iter().copied(), "windows")?;
         check_both(train.iter().copied())?;
         let shape = window_shape(train, norm, "windows")?;
         cfg.validate(shape.horizon)?;
