@@ -7,12 +7,13 @@
 //! A stochastic sampler (DDPM, or η > 0) draws its per-step noise from one stream for the
 //! batch: still reproducible for the same rollout count, but no longer per-rollout.
 
-use crate::diffusion::{Horizons, NetShape, Policy};
+use crate::diffusion::{GripAction, Horizons, NetShape, Policy};
 use crate::embodiment::Proprio;
 use crate::embodiment::panda::PandaModel;
-use crate::replay::{GripLatch, action_target_latched};
+use crate::replay::{GripLatch, action_target_commanded, action_target_latched};
 use crate::rollout::{CONTROL_HZ, Observation, PandaScene, episode_rng};
 use crate::task::Task;
+use crate::task::phase::{Failure, FailureCount, Tracker, breakdown};
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
@@ -47,6 +48,12 @@ pub struct EvalReport {
     pub steps: Vec<usize>,
     /// Rollouts ended because the policy produced a non-finite action.
     pub non_finite_actions: usize,
+    /// Per rollout, where a failed one stopped making progress and why (`None`: success).
+    #[serde(default)]
+    pub failures: Vec<Option<Failure>>,
+    /// `failures` counted by (phase in the task's order, cause).
+    #[serde(default)]
+    pub failure_breakdown: Vec<FailureCount>,
 }
 
 /// What a rollout needs of a policy: chunks for observation stacks. One diffusion policy is
@@ -59,6 +66,10 @@ pub trait ChunkActor {
     /// Raw observation stacks `[B, T_o·S]` and initial noise `[B, noise_len()]` → absolute
     /// raw action chunks `[B, T_p, A]`.
     fn chunks(&self, obs: &[f32], noise: Vec<f32>, b: usize) -> crate::diffusion::Result<Vec<f32>>;
+    /// What the chunks' widths mean to the jaw.
+    fn grip(&self) -> GripAction {
+        GripAction::Measured
+    }
     /// Initial noise values per observation stack. The network's own chunk, which differs
     /// from `shape().chunk_len()` when it denoises in another space (the keypoint baselines).
     fn noise_len(&self) -> usize {
@@ -72,6 +83,9 @@ impl ChunkActor for Policy {
     }
     fn shape(&self) -> NetShape {
         Policy::shape(self)
+    }
+    fn grip(&self) -> GripAction {
+        Policy::grip(self)
     }
     fn chunks(&self, obs: &[f32], noise: Vec<f32>, b: usize) -> crate::diffusion::Result<Vec<f32>> {
         let cond = self.normalize_obs(obs)?;
@@ -96,6 +110,7 @@ struct Live {
     non_finite: bool,
     /// The grip map's state: a rollout's actions drive the jaw as a replay's do.
     latch: GripLatch,
+    phases: Tracker,
 }
 
 /// Roll `policy` out on the Panda for `rollouts` test starts from `first_seed`.
@@ -109,6 +124,7 @@ pub fn evaluate(
 ) -> crate::diffusion::Result<EvalReport> {
     let h = policy.horizons();
     let shape = policy.shape();
+    let grip = policy.grip();
     crate::limits::MAX_ROLLOUTS.check_usize("rollouts", rollouts)?;
     let (_, last_seed) = crate::limits::seed_range("first_seed", first_seed, rollouts as u64)?;
     // Every re-plan executes T_a ≥ 1 actions taken from inside the predicted chunk; a policy
@@ -141,6 +157,7 @@ pub fn evaluate(
                 replans: 0,
                 non_finite: false,
                 latch: GripLatch::new(),
+                phases: Tracker::default(),
             }
         })
         .collect();
@@ -192,10 +209,15 @@ pub fn evaluate(
         live.par_iter_mut().filter(|l| !l.done).for_each(|l| {
             // A live rollout was just re-planned with T_a ≥ 1 actions (validated above).
             let a = l.plan.pop().expect("planned");
-            l.scene.act(action_target_latched(&a, &mut l.latch));
+            l.scene.act(match grip {
+                GripAction::Measured => action_target_latched(&a, &mut l.latch),
+                GripAction::Command => action_target_commanded(&a),
+            });
             l.steps += 1;
             let o: Observation = l.scene.observe(task);
             l.history.push(o.state());
+            l.phases
+                .update(l.steps, task.progress(&l.scene.sim, &l.scene.inst));
             if task.success(&l.scene.sim, &l.scene.inst) {
                 l.done = true;
                 l.success = true;
@@ -210,6 +232,10 @@ pub fn evaluate(
     }
     let successes: Vec<bool> = live.iter().map(|l| l.success).collect();
     let k = successes.iter().filter(|s| **s).count();
+    let failures: Vec<Option<Failure>> = live
+        .iter()
+        .map(|l| l.phases.failure(task.phases(), l.success, l.non_finite))
+        .collect();
     Ok(EvalReport {
         task: task.name().to_string(),
         success_rate: k as f64 / rollouts.max(1) as f64,
@@ -218,6 +244,8 @@ pub fn evaluate(
         seeds: [first_seed, last_seed],
         steps: live.iter().map(|l| l.steps).collect(),
         non_finite_actions: live.iter().filter(|l| l.non_finite).count(),
+        failure_breakdown: breakdown(task.phases(), &failures),
+        failures,
         successes,
     })
 }

@@ -20,12 +20,12 @@ use serde::{Deserialize, Serialize};
 
 use crate::data::{Embodiment, Episode};
 use crate::diffusion::{
-    self, DiffusionError, Horizons, NetShape, ObsActNormalizer, Policy, TrainConfig, TrainSet,
-    Trainer, Window,
+    self, DiffusionError, GripAction, Horizons, NetShape, ObsActNormalizer, Policy, TrainConfig,
+    TrainSet, Trainer, Window,
 };
 use crate::eval::ChunkActor;
 use crate::keyspace::{Codec, KeyspaceActor, KeyspaceError, Representation};
-use crate::policy_data::from_episode;
+use crate::policy_data::{from_episode, with_grip_commands};
 use crate::xdiff::classifier::{ClassifierConfig, XdiffError};
 use crate::xdiff::crossfit::{self, ClassifierSummary};
 use crate::xdiff::kstar::{self, KstarConfig, KstarRule, KstarSummary};
@@ -393,6 +393,12 @@ impl ChunkActor for TrainedActor {
             _ => self.shape().chunk_len(),
         }
     }
+    fn grip(&self) -> GripAction {
+        match self {
+            Self::Keyspace(_) => GripAction::Measured,
+            _ => self.last().grip(),
+        }
+    }
     fn chunks(&self, obs: &[f32], noise: Vec<f32>, b: usize) -> diffusion::Result<Vec<f32>> {
         match self {
             Self::One(p) => p.chunks(obs, noise, b),
@@ -486,7 +492,13 @@ impl TrainedActor {
 
 /// Windows of a set of episodes (all one embodiment).
 fn windows_of(cfg: &TrainConfig, eps: &[&Episode]) -> Result<Vec<Window>> {
-    let data: Vec<_> = eps.iter().map(|e| from_episode(e)).collect();
+    let data: Vec<_> = eps
+        .iter()
+        .map(|e| match cfg.grip {
+            GripAction::Measured => from_episode(e),
+            GripAction::Command => with_grip_commands(from_episode(e)),
+        })
+        .collect();
     Ok(cfg.windows(&data)?)
 }
 

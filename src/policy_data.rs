@@ -2,6 +2,7 @@
 
 use crate::data::Embodiment;
 use crate::diffusion::window::EpisodeData;
+use crate::embodiment::Proprio;
 use crate::rollout::Recording;
 
 /// Tag of robot windows in the trainer (human windows carry [`HUMAN_TAG`]).
@@ -20,6 +21,30 @@ pub fn episode_data(rec: &Recording) -> EpisodeData {
         tag: tag(rec.embodiment),
     }
 }
+
+/// `ep` with each action's width replaced by the jaw command a replay of the actions sends
+/// ([`crate::replay::grip_commands`]). Actions that are not proprio vectors are left alone.
+pub fn with_grip_commands(mut ep: EpisodeData) -> EpisodeData {
+    let Some(actions) = ep
+        .actions
+        .iter()
+        .map(|a| Proprio::from_slice(a))
+        .collect::<Option<Vec<_>>>()
+    else {
+        return ep;
+    };
+    for (a, w) in ep
+        .actions
+        .iter_mut()
+        .zip(crate::replay::grip_commands(&actions))
+    {
+        a[WIDTH] = w as f32;
+    }
+    ep
+}
+
+/// Index of the gripper width in a proprio vector.
+const WIDTH: usize = crate::embodiment::proprio::PROPRIO_DIM - 1;
 
 /// The trainer tag of an embodiment.
 pub fn tag(e: Embodiment) -> u32 {

@@ -297,6 +297,26 @@ pub fn replay_targets(
         .map(move |(t, a)| action_target_ahead(&a, &mut latch, widths_ahead(&widths, t)))
 }
 
+/// The jaw command of every action of a recorded sequence, as its replay sends it
+/// ([`replay_targets`]): the training targets of a [`crate::diffusion::GripAction::Command`]
+/// policy.
+pub fn grip_commands(actions: &[Proprio]) -> Vec<f64> {
+    replay_targets(actions, 0).map(|t| t.width).collect()
+}
+
+/// The Cartesian target of an action whose width is a jaw command
+/// ([`crate::diffusion::GripAction::Command`]), clamped to the jaw's stroke.
+pub fn action_target_commanded(a: &Proprio) -> CartesianTarget {
+    let open = crate::embodiment::proprio::MAX_WIDTH as f64;
+    CartesianTarget {
+        tcp: Isometry3::from_parts(
+            a.position().cast::<f64>().into(),
+            a.rotation().cast::<f64>(),
+        ),
+        width: (a.width as f64).clamp(0.0, open),
+    }
+}
+
 /// Execute `actions` (one per 10 Hz step) on the Panda from `start`, then hold the last one
 /// for [`SETTLE_S`], and judge the task.
 pub fn replay_actions(

@@ -149,3 +149,54 @@ fn a_release_is_read_at_once_when_the_jaw_stays_open() {
     assert_eq!(cmds[5], 0.075);
     assert_eq!(cmds[6 + PRY_LOOKAHEAD], grip_command(0.05));
 }
+
+/// The mug's hang as recorded actions: the widths of [`MUG_HANG`], the pose fixed.
+fn mug_hang_actions() -> Vec<xdiffusion::embodiment::Proprio> {
+    let mut p = xdiffusion::embodiment::Proprio::from_slice(&[
+        0.5, 0.1, 0.2, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.08,
+    ])
+    .unwrap();
+    MUG_HANG
+        .iter()
+        .map(|&w| {
+            p.width = w as f32;
+            p
+        })
+        .collect()
+}
+
+#[test]
+fn a_command_policy_learns_the_look_ahead_replays_squeeze_through_the_pry() {
+    use xdiffusion::diffusion::EpisodeData;
+    let actions = mug_hang_actions();
+    let widths: Vec<f64> = actions.iter().map(|a| a.width as f64).collect();
+    let cmds = xdiffusion::replay::grip_commands(&actions);
+    let expected = replayed(&widths);
+    assert_eq!(cmds.len(), expected.len());
+    for (t, (c, e)) in cmds.iter().zip(&expected).enumerate() {
+        assert!((c - e).abs() < 1e-6, "step {t}: {c} vs the replay's {e}");
+    }
+    let ep = EpisodeData {
+        states: vec![vec![0.0; 3]; actions.len()],
+        actions: actions.iter().map(|a| a.to_vec().to_vec()).collect(),
+        tag: 0,
+    };
+    let rewritten = xdiffusion::policy_data::with_grip_commands(ep.clone());
+    for (t, (new, old)) in rewritten.actions.iter().zip(&ep.actions).enumerate() {
+        assert_eq!(new[..9], old[..9], "step {t}: only the width changes");
+        assert!((new[9] as f64 - cmds[t]).abs() < 1e-6, "step {t}");
+    }
+    // The training target squeezes through the pry, where the measured width reads 8 cm.
+    let pried = MUG_HANG.iter().position(|&w| w == 0.080).unwrap();
+    assert!(
+        rewritten.actions[pried][9] < 0.06,
+        "{}",
+        rewritten.actions[pried][9]
+    );
+    // A commanded width goes to the jaw as it is, within the stroke.
+    let mut a = actions[pried];
+    a.width = 0.031;
+    assert!((xdiffusion::replay::action_target_commanded(&a).width - 0.031).abs() < 1e-6);
+    a.width = 0.2;
+    assert!((xdiffusion::replay::action_target_commanded(&a).width - 0.08).abs() < 1e-6);
+}

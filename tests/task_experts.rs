@@ -35,3 +35,45 @@ fn mug_on_rack_robot_expert_succeeds_on_at_least_95_of_100_seeds() {
     let ok = successes("mug-on-rack");
     assert!(ok >= 95, "mug-on-rack: {ok}/100");
 }
+
+/// Every task's robot expert walks through its phases in order (it may skip one: the egg is
+/// let go of just above the plate, so it is never at the goal while held) and ends in the
+/// last with no failure: the readings that `eval` reports failures with are true of a success.
+#[test]
+fn every_robot_expert_passes_its_phases_in_order() {
+    use xdiffusion::rollout::{CONTROL_HZ, PandaScene, episode_rng};
+    use xdiffusion::task::phase::Tracker;
+    let model = Arc::new(PandaModel::embedded());
+    for t in task::all() {
+        for seed in 0..3u64 {
+            let start = t.scene().draw_start(&mut episode_rng(seed, 0));
+            let mut scene = PandaScene::new(t.as_ref(), model.clone(), &start);
+            let plan = t.robot_plan(&scene.inst, &mut episode_rng(seed, 1));
+            let max_steps = (t.scene().max_seconds * CONTROL_HZ) as usize;
+            let (mut tracker, mut first_seen, mut step) = (Tracker::default(), Vec::new(), 0);
+            scene.run_script(&plan, max_steps, |s| {
+                step += 1;
+                let p = t.progress(&s.sim, &s.inst);
+                assert!(!p.upset, "{} seed {seed} step {step}: upset", t.name());
+                if !first_seen.contains(&p.phase) {
+                    first_seen.push(p.phase);
+                }
+                tracker.update(step, p);
+            });
+            let phases = t.phases();
+            assert!(
+                first_seen.windows(2).all(|w| w[0] < w[1])
+                    && first_seen.contains(&phases.engaged)
+                    && first_seen.last() == Some(&(phases.names.len() - 1)),
+                "{} seed {seed}: phases first reached in the order {first_seen:?}",
+                t.name()
+            );
+            let success = t.success(&scene.sim, &scene.inst);
+            assert!(success, "{} seed {seed}: the expert failed", t.name());
+            assert_eq!(tracker.failure(phases, success, false), None);
+            // The same run, read as a failure, ends in the last phase.
+            let f = tracker.failure(phases, false, false).unwrap();
+            assert_eq!(f.phase, *phases.names.last().unwrap(), "{}", t.name());
+        }
+    }
+}

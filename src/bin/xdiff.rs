@@ -805,6 +805,10 @@ fn eval_cmd(dir: &std::path::Path, rollouts: usize, first_seed: u64, json: bool)
             r.seeds[1],
             eval_s
         );
+        println!(
+            "  failures (furthest phase, cause, rollouts): {}",
+            xdiffusion::task::phase::describe(&r.failure_breakdown)
+        );
         if r.non_finite_actions > 0 {
             eprintln!(
                 "warning: {} of {} rollouts ended on a non-finite action (NaN or infinite); \

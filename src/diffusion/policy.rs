@@ -16,7 +16,7 @@ use super::denoiser::{Denoiser, EmaModel, NetShape, Prediction};
 use super::normalize::ObsActNormalizer;
 use super::sampler::{Sampler, SamplerConfig};
 use super::schedule::NoiseSchedule;
-use super::window::{ActionFrame, Horizons};
+use super::window::{ActionFrame, GripAction, Horizons};
 use super::{DiffusionError, Result};
 
 /// EMA weights + normalizer + schedule + sampler settings.
@@ -26,6 +26,7 @@ pub struct Policy {
     schedule: NoiseSchedule,
     horizons: Horizons,
     frame: ActionFrame,
+    grip: GripAction,
     prediction: Prediction,
     sampler: SamplerConfig,
 }
@@ -37,6 +38,7 @@ impl Policy {
         schedule: NoiseSchedule,
         horizons: Horizons,
         frame: ActionFrame,
+        grip: GripAction,
         prediction: Prediction,
         sampler: SamplerConfig,
     ) -> Self {
@@ -46,6 +48,7 @@ impl Policy {
             schedule,
             horizons,
             frame,
+            grip,
             prediction,
             sampler,
         }
@@ -72,6 +75,7 @@ impl Policy {
             schedule,
             meta.config.horizons,
             meta.config.action_frame,
+            meta.config.grip,
             meta.config.prediction,
             meta.config.sampler,
         ))
@@ -177,6 +181,11 @@ impl Policy {
         let s = c / t_o;
         let current: Vec<&[f32]> = obs.chunks(c).map(|stack| &stack[(t_o - 1) * s..]).collect();
         self.frame.to_absolute(x, self.shape().action_dim, &current);
+    }
+
+    /// What the predicted widths mean to the jaw.
+    pub fn grip(&self) -> GripAction {
+        self.grip
     }
 
     /// The action frame chunks are predicted in.

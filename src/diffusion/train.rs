@@ -25,7 +25,7 @@ use super::denoiser::{
 use super::normalize::ObsActNormalizer;
 use super::sampler::SamplerConfig;
 use super::schedule::{BetaSchedule, NoiseSchedule};
-use super::window::{ActionFrame, EpisodeData, Horizons, Window, make_windows};
+use super::window::{ActionFrame, EpisodeData, GripAction, Horizons, Window, make_windows};
 use super::{DiffusionError, K, Result};
 
 /// How a gated sample's k is drawn and weighted.
@@ -76,6 +76,9 @@ pub struct TrainConfig {
     /// How chunks are expressed to the network (relative TCP position by default).
     #[serde(default)]
     pub action_frame: ActionFrame,
+    /// What an action's width means to the jaw ([`GripAction`]).
+    #[serde(default)]
+    pub grip: GripAction,
     /// State and action dims left unnormalized (the proprio's 6D rotation, dims 3–8, already
     /// in [−1, 1]); see [`super::Normalizer::with_identity`].
     #[serde(default = "rot6_dims")]
@@ -156,6 +159,7 @@ impl TrainConfig {
             // a place is one constant absolute action; relative, the network must subtract
             // the current TCP from it, and its centimetre errors lifted the push over the plate.
             action_frame: ActionFrame::Absolute,
+            grip: GripAction::Command,
             identity_dims: rot6_dims(),
             // Measured on push-plate, 50 robot demos, MLP 256×3, 3000 steps (README, "What
             // makes the policy learn"): ε-prediction 1–12 %, x̂₀-prediction 78 %.
@@ -868,6 +872,7 @@ impl Trainer {
             self.schedule,
             self.cfg.horizons,
             self.cfg.action_frame,
+            self.cfg.grip,
             self.cfg.prediction,
             self.cfg.sampler,
         )

@@ -136,6 +136,27 @@ pub fn make_windows(episodes: &[EpisodeData], h: Horizons) -> Result<Vec<Window>
     Ok(out)
 }
 
+/// What an action's gripper width means to the arm.
+///
+/// A recorded action's width is the *measured* finger separation of the next step. A rollout
+/// must turn it into a jaw command, and the measured width alone cannot say whether a rising
+/// width is a release or an object levering the jaw open (the mug's slide along its peg pries
+/// the fingers from 5.7 to 8 cm while the expert keeps squeezing). A replay tells the two
+/// apart by looking ahead; a policy cannot. So the profiles train on the *command* the
+/// look-ahead replay would send (`crate::replay::grip_commands`) and send the predicted width
+/// to the jaw as it is: the look-ahead is paid at training time, where the future is known.
+/// `Default` (a checkpoint JSON without the field) stays `Measured`, so existing checkpoints
+/// load and roll out as before.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum GripAction {
+    /// Widths as measured; rollouts drive the jaw through the causal grip latch.
+    #[default]
+    Measured,
+    /// Widths are jaw commands (the look-ahead latch's, at training time); sent as they are.
+    Command,
+}
+
 /// How a chunk's actions are expressed to the network.
 ///
 /// Recorded actions are absolute (the next proprio, DESIGN §3). A relative frame makes every

@@ -21,7 +21,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::data::{Embodiment, Episode};
 use crate::diffusion::{
-    self, ActionFrame, DiffusionError, EpisodeData, Horizons, NetShape, Policy, TrainConfig,
+    self, ActionFrame, DiffusionError, EpisodeData, GripAction, Horizons, NetShape, Policy,
+    TrainConfig,
 };
 use crate::embodiment::Proprio;
 use crate::embodiment::keypoints::NUM_HAND_KEYPOINTS;
@@ -106,6 +107,9 @@ impl Representation {
     pub fn train_config(self, tc: &TrainConfig) -> TrainConfig {
         let mut t = tc.clone();
         t.identity_dims = Vec::new();
+        // Keypoint-space actions carry no width of their own to rewrite; the decoded proprio
+        // goes through the causal latch.
+        t.grip = GripAction::Measured;
         t.action_frame = match tc.action_frame {
             ActionFrame::Absolute => ActionFrame::Absolute,
             ActionFrame::Relative { .. } | ActionFrame::RelativePosition => ActionFrame::Relative {

@@ -6,7 +6,7 @@
 //! release and back off along the now horizontal approach axis.
 
 use super::scene::{Geometry, Scene, SceneError, iso};
-use super::{SceneInstance, Task, object_pose, support};
+use super::{SceneInstance, Task, object_pose, phase, support};
 use crate::embodiment::hand::HandSpec;
 use crate::embodiment::panda::PandaModel;
 use crate::expert::Waypoint;
@@ -122,6 +122,25 @@ impl Task for BottleUpright {
         self.uprightness(sim, inst) >= self.p.tilt_tolerance_deg.to_radians().cos()
             && base.z <= self.p.base_height_tolerance
             && !support::touches_embodiment(sim, inst, "bottle")
+    }
+
+    fn phases(&self) -> &'static phase::Phases {
+        &phase::PICK
+    }
+
+    /// Carried: turned more than halfway to upright; at the goal: upright and down on its base.
+    fn progress(&self, sim: &Sim, inst: &SceneInstance) -> phase::Progress {
+        let (touched, raised) = phase::touched_raised(sim, inst, "bottle");
+        let up = self.uprightness(sim, inst);
+        let base = object_pose(sim, inst, "bottle").translation.z;
+        phase::pick_progress(phase::PickSignals {
+            touched,
+            raised,
+            carried: up >= std::f64::consts::FRAC_PI_4.cos(),
+            at_goal: up >= self.p.tilt_tolerance_deg.to_radians().cos()
+                && base <= self.p.base_height_tolerance,
+            upset: phase::fallen(sim, inst, "bottle"),
+        })
     }
 
     fn robot_plan(&self, inst: &SceneInstance, rng: &mut dyn rand::RngCore) -> Vec<Waypoint> {

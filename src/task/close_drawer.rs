@@ -1,7 +1,7 @@
 //! Close Drawer: push an open drawer shut with the closed fingertips.
 
 use super::scene::{Scene, SceneError, iso};
-use super::{SceneInstance, Task, object_pose};
+use super::{SceneInstance, Task, object_pose, phase};
 use crate::embodiment::hand::HandSpec;
 use crate::expert::Waypoint;
 use crate::expert::human::{HumanWaypoint, flat_hand_move, takes_variant, unrolled};
@@ -23,6 +23,9 @@ struct Params {
     speed_jitter: f64,
     push: PushTiming,
 }
+
+/// How far the drawer must have closed to count as pushed (m).
+const PUSHED: f64 = 0.01;
 
 pub struct CloseDrawer {
     scene: Scene,
@@ -123,6 +126,24 @@ impl Task for CloseDrawer {
     /// The drawer is shut to within `tolerance` of its closed stop.
     fn success(&self, sim: &Sim, inst: &SceneInstance) -> bool {
         self.opening(sim, inst) <= self.p.tolerance
+    }
+
+    fn phases(&self) -> &'static phase::Phases {
+        &phase::PUSH
+    }
+
+    /// Pushing once the drawer has closed by `PUSHED` from its start opening.
+    fn progress(&self, sim: &Sim, inst: &SceneInstance) -> phase::Progress {
+        let opening = self.opening(sim, inst);
+        let phase = if opening <= self.p.tolerance {
+            2
+        } else {
+            usize::from(opening < inst.start.joints[&self.p.joint] - PUSHED)
+        };
+        phase::Progress {
+            phase,
+            ..Default::default()
+        }
     }
 
     fn robot_plan(&self, inst: &SceneInstance, rng: &mut dyn rand::RngCore) -> Vec<Waypoint> {

@@ -8,6 +8,7 @@ pub mod bottle_upright;
 pub mod close_drawer;
 pub mod contact;
 pub mod mug_on_rack;
+pub mod phase;
 pub mod push_plate;
 pub mod scene;
 pub mod serve_egg;
@@ -26,6 +27,11 @@ pub trait Task: Send + Sync {
     fn scene(&self) -> &Scene;
     /// Whether the task is achieved in the current state.
     fn success(&self, sim: &Sim, inst: &SceneInstance) -> bool;
+    /// The task's phases, for failure breakdowns ([`phase::PICK`] or [`phase::PUSH`]).
+    fn phases(&self) -> &'static phase::Phases;
+    /// Which of [`Task::phases`] the current state is in, and whether the object is held or
+    /// upset: read after every control step of a rollout.
+    fn progress(&self, sim: &Sim, inst: &SceneInstance) -> phase::Progress;
     /// The robot expert's TCP waypoints from this start, with operator noise drawn from `rng`.
     fn robot_plan(&self, inst: &SceneInstance, rng: &mut dyn rand::RngCore) -> Vec<Waypoint>;
     /// The task's own human mismatches (side grasps, flat-hand pushes, in-hand rolls), applied

@@ -6,7 +6,7 @@
 //! along the peg; `hang` by lowering the top bar onto the peg; release and rise.
 
 use super::scene::{Geometry, Scene, SceneError, iso};
-use super::{SceneInstance, Task, object_pose, support};
+use super::{SceneInstance, Task, object_pose, phase, support};
 use crate::embodiment::hand::HandSpec;
 use crate::expert::Waypoint;
 use crate::expert::human::{
@@ -40,6 +40,9 @@ struct Params {
     pinch_squeeze: f64,
     grasp: GraspMoves,
 }
+
+/// A mug on the table whose axis is further than 60° from vertical has been knocked over.
+const TIPPED_COS: f64 = 0.5;
 
 pub struct MugOnRack {
     scene: Scene,
@@ -135,6 +138,28 @@ impl Task for MugOnRack {
             && support::touches_object(sim, inst, "mug", "rack")
             && !support::touches_group(sim, inst, "mug", groups::TABLE)
             && !support::touches_embodiment(sim, inst, "mug")
+    }
+
+    fn phases(&self) -> &'static phase::Phases {
+        &phase::PICK
+    }
+
+    /// Carried: the handle hole halfway to the peg's tip; at the goal: on the peg. Upset: off
+    /// the table, or tipped over on it.
+    fn progress(&self, sim: &Sim, inst: &SceneInstance) -> phase::Progress {
+        let (touched, raised) = phase::touched_raised(sim, inst, "mug");
+        let mug = object_pose(sim, inst, "mug");
+        let hole = |m: &Isometry3<f64>| (m * Point3::from(self.p.hole_center)).coords;
+        let tip = (object_pose(sim, inst, "rack") * Point3::from(self.p.peg_to)).coords;
+        let tipped = (mug.rotation * Vector3::z()).z < TIPPED_COS
+            && support::touches_group(sim, inst, "mug", groups::TABLE);
+        phase::pick_progress(phase::PickSignals {
+            touched,
+            raised,
+            carried: phase::halfway(hole(&iso(&inst.start.objects["mug"])), hole(&mug), tip),
+            at_goal: self.handle_on_peg(sim, inst),
+            upset: tipped || phase::fallen(sim, inst, "mug"),
+        })
     }
 
     fn robot_plan(&self, inst: &SceneInstance, rng: &mut dyn rand::RngCore) -> Vec<Waypoint> {

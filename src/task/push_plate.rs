@@ -1,6 +1,6 @@
 //! Push Plate: slide a plate into a target zone with the closed gripper.
 
-use super::{SceneInstance, Task, object_pose, scene::Scene, scene::SceneError};
+use super::{SceneInstance, Task, object_pose, phase, scene::Scene, scene::SceneError};
 use crate::expert::Waypoint;
 use crate::expert::human::{HumanWaypoint, flat_hand_move, takes_variant, unrolled};
 use crate::expert::moves::top_down_at_yaw;
@@ -15,6 +15,9 @@ struct Params {
     tolerance: f64,
     push_speed: f64,
 }
+
+/// How far the plate must have slid to count as pushed (m).
+const MOVED: f64 = 0.01;
 
 pub struct PushPlate {
     scene: Scene,
@@ -67,6 +70,28 @@ impl Task for PushPlate {
         let mut d = p.translation.vector - self.target();
         d.z = 0.0;
         flat && d.norm() <= self.p.tolerance
+    }
+
+    fn phases(&self) -> &'static phase::Phases {
+        &phase::PUSH
+    }
+
+    /// Pushing once the plate has moved; upset once it is no longer flat on the table.
+    fn progress(&self, sim: &Sim, inst: &SceneInstance) -> phase::Progress {
+        let p = object_pose(sim, inst, "plate");
+        let start = Vector3::from(inst.start.objects["plate"].pos);
+        let mut moved = p.translation.vector - start;
+        moved.z = 0.0;
+        let phase = if self.success(sim, inst) {
+            2
+        } else {
+            usize::from(moved.norm() > MOVED)
+        };
+        phase::Progress {
+            phase,
+            held: false,
+            upset: (p.rotation * Vector3::z()).z <= 0.95 || phase::fallen(sim, inst, "plate"),
+        }
     }
 
     fn robot_plan(&self, inst: &SceneInstance, rng: &mut dyn rand::RngCore) -> Vec<Waypoint> {

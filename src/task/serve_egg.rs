@@ -1,7 +1,7 @@
 //! Serve Egg: pick an egg lying on the table top-down and set it on a plate.
 
 use super::scene::{Geometry, Scene, SceneError};
-use super::{SceneInstance, Task, contact, object_pose};
+use super::{SceneInstance, Task, contact, object_pose, phase};
 use crate::embodiment::hand::{HandSpec, Synergy};
 use crate::expert::Waypoint;
 use crate::expert::human::{HumanWaypoint, PINCH_TIP_MARGIN, grip, half_turned, takes_variant};
@@ -131,6 +131,27 @@ impl Task for ServeEgg {
         off <= self.p.tolerance
             && speed <= self.p.max_speed
             && contact::resting_only_on(sim, egg, plate)
+    }
+
+    fn phases(&self) -> &'static phase::Phases {
+        &phase::PICK
+    }
+
+    /// At the goal: over the plate within `tolerance`, touching it.
+    fn progress(&self, sim: &Sim, inst: &SceneInstance) -> phase::Progress {
+        let (touched, raised) = phase::touched_raised(sim, inst, "egg");
+        let flat = |v: Vector3<f64>| Vector3::new(v.x, v.y, 0.0);
+        let e = flat(object_pose(sim, inst, "egg").translation.vector);
+        let c = flat(object_pose(sim, inst, "plate").translation.vector);
+        let from = flat(Vector3::from(inst.start.objects["egg"].pos));
+        phase::pick_progress(phase::PickSignals {
+            touched,
+            raised,
+            carried: phase::halfway(from, e, c),
+            at_goal: (e - c).norm() <= self.p.tolerance
+                && contact::touching(sim, inst.body("egg"), inst.body("plate")),
+            upset: phase::fallen(sim, inst, "egg"),
+        })
     }
 
     fn robot_plan(&self, inst: &SceneInstance, rng: &mut dyn rand::RngCore) -> Vec<Waypoint> {
