@@ -18,6 +18,7 @@ pub mod hash;
 pub mod keyspace;
 pub mod limits;
 pub mod method;
+pub mod overrides;
 pub mod plot;
 pub mod policy_data;
 pub mod record;

@@ -163,6 +163,11 @@ struct TrainArgs {
     /// Override the profile's peak learning rate.
     #[arg(long)]
     lr: Option<f64>,
+    /// Override any training setting, after the flags above: KEY is a dotted path into the
+    /// `config` object that `checkpoint.json` saves (e.g. `--set net.hidden=512 --set
+    /// horizons.t_a=8`); VALUE is JSON, or a bare string. Repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    sets: Vec<String>,
     /// Output directory. It is written whole at the end (a kill leaves the old one intact);
     /// a non-empty one is only replaced with --overwrite.
     #[arg(long)]
@@ -531,6 +536,8 @@ fn train_cmd(a: TrainArgs, seed: u64) -> Result<i32> {
     if let Some(d) = &a.denoiser {
         tc.net = DenoiserConfig::by_name(d)?;
     }
+    let tc = xdiffusion::overrides::apply(&tc, &a.sets)?;
+    tc.validate()?;
     let spec = xdiffusion::generate::DemoSpec {
         task: a.task.clone(),
         gap_level: gap,
