@@ -311,7 +311,9 @@ pub struct Quantiles {
 /// The k* distribution at one τ (DESIGN §7 keys `kstar`, `never_share`, `admitted_by_k`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct KstarSummary {
-    /// The threshold.
+    /// The threshold; NaN when the rule has no single τ (robot-null), which JSON stores as
+    /// null, so null reads back as NaN (a study's k* cache entry is this JSON).
+    #[serde(deserialize_with = "nan_from_null")]
     pub tau: f32,
     /// Human samples summarized.
     pub samples: usize,
@@ -321,6 +323,11 @@ pub struct KstarSummary {
     pub never_share: f64,
     /// `[K]`: share of all samples admitted at step k, i.e. with k* ≤ k.
     pub admitted_by_k: Vec<f64>,
+}
+
+/// Reads a float that serde_json wrote as null because it was NaN.
+fn nan_from_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    Ok(Option::<f32>::deserialize(d)?.unwrap_or(f32::NAN))
 }
 
 /// Summarizes `kstars` at `tau` over `k_steps` (= K) steps.
@@ -429,4 +436,24 @@ pub fn kstar_vs_null(curve: &[f32], level: &[f32], ks: &[usize]) -> Option<u16> 
 /// k\* of one grid curve at the τ rule, in steps (not grid indices).
 pub fn kstar_tau_on_grid(curve: &[f32], tau: f32, ks: &[usize]) -> Option<u16> {
     kstar_from_curve(curve, tau).map(|j| ks[j as usize] as u16)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn robot_null_summary_round_trips_through_json() {
+        // The robot-null rule has no single τ: NaN, written as null, must read back.
+        let s = summarize(&[Some(0), None, Some(3)], f32::NAN, 8);
+        let text = serde_json::to_string(&s).unwrap();
+        assert!(text.contains("\"tau\":null"), "{text}");
+        let back: KstarSummary = serde_json::from_str(&text).unwrap();
+        assert!(back.tau.is_nan());
+        assert_eq!(back.admitted_by_k, s.admitted_by_k);
+        let t: KstarSummary =
+            serde_json::from_str(&serde_json::to_string(&summarize(&[Some(1)], 0.45, 4)).unwrap())
+                .unwrap();
+        assert_eq!(t.tau, 0.45);
+    }
 }
