@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Runs examples/slurm_study.sbatch under a real Slurm: a one-node cluster on localhost.
 #
-#   cargo build --release && sudo bash examples/slurm_check.sh     # as root; about 5 minutes on 2 cores
+#   cargo build --release && sudo bash examples/slurm_check.sh   # as root; ~3 min on 2 cores (+ apt once)
 #
 # What it proves, on studies/check.toml (4 cells, about a minute unsharded on 2 cores):
 #   1. plain: `SHARDS=2 bash examples/slurm_study.sbatch` submits a 2-task job array and a merge
@@ -10,8 +10,8 @@
 #      keys (`*_s`) aside.
 #   2. resubmission: one array task is cancelled (scancel) mid-run, after it finished a cell;
 #      the merge is then stuck (its afterok can never hold) and is cancelled; the task is
-#      resubmitted as the sbatch file's header says, resumes (skipping its finished cell), the
-#      merge is rerun by hand, and results.json is again identical to the unsharded run.
+#      resubmitted as the sbatch file's header says (TASKS=0), resumes (skipping its finished
+#      cell), a new merge held by afterok on it runs, and results.json is again identical.
 # Prints "identical" for each case and exits 0, or names the difference (or the failing job
 # and its log) and exits 1.
 #
@@ -21,7 +21,7 @@
 # and on exit stops exactly those three processes and removes the temp dir. Array tasks ask
 # for every core of the node, so they run one after another (one heavy process at a time).
 # Not part of `cargo test`. Knobs: XDIFF (binary), CONFIG (study TOML), KEEP=1 keeps the temp
-# dir, TIMEOUT (seconds to wait for each case, default 1200).
+# dir, TIMEOUT (seconds any one wait may take, default 1200).
 
 set -euo pipefail
 
@@ -61,6 +61,15 @@ chmod 711 "$TMP"
 pids=()
 cleanup() {
     local rc=$?
+    # Jobs still queued or running (a failed case) are cancelled first: their processes
+    # belong to slurmstepd, not to the daemons.
+    if ((${#pids[@]} == 3)) && [[ -n $(squeue -h -o %A 2>/dev/null) ]]; then
+        squeue -h -o %A | xargs -r scancel 2>/dev/null || true
+        for _ in $(seq 60); do
+            [[ -z $(squeue -h -o %A 2>/dev/null) ]] && break
+            sleep 1
+        done
+    fi
     # Stop exactly the daemons started below (slurmd first), by their pids.
     local i
     for ((i = ${#pids[@]} - 1; i >= 0; i--)); do
