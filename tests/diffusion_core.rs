@@ -409,3 +409,32 @@ fn configs_validate_and_round_trip() {
     c.batch_size = 0;
     assert!(c.validate().unwrap_err().to_string().contains("batch_size"));
 }
+
+#[test]
+fn points_from_grasp_subtracts_the_grasp_point_from_every_point_and_nothing_else() {
+    use xdiffusion::diffusion::ObsFrame;
+    let f = ObsFrame::PointsFromGrasp { skip: 4 };
+    // Two frames of S = 10: grasp point, one more dim, then two points.
+    let mut obs: Vec<f32> = vec![
+        1.0, 2.0, 3.0, 9.0, 1.5, 2.5, 3.5, 0.0, 0.0, 0.0, //
+        -1.0, 0.0, 1.0, 7.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0,
+    ];
+    f.apply(&mut obs, 10).unwrap();
+    assert_eq!(
+        obs,
+        vec![
+            1.0, 2.0, 3.0, 9.0, 0.5, 0.5, 0.5, -1.0, -2.0, -3.0, //
+            -1.0, 0.0, 1.0, 7.0, 1.0, 0.0, -1.0, 2.0, 1.0, 0.0,
+        ]
+    );
+    let mut same = obs.clone();
+    ObsFrame::Absolute.apply(&mut same, 10).unwrap();
+    assert_eq!(same, obs);
+    // Frames without whole points after `skip` are an error naming the field.
+    for (skip, s) in [(5, 10), (2, 8), (11, 10)] {
+        let e = ObsFrame::PointsFromGrasp { skip }
+            .apply(&mut vec![0.0; s], s)
+            .unwrap_err();
+        assert!(e.to_string().contains("obs_frame"), "{e}");
+    }
+}

@@ -35,7 +35,7 @@ pub use policy::Policy;
 pub use sampler::{SamplerConfig, SamplerKind};
 pub use schedule::{BetaSchedule, NoiseSchedule};
 pub use train::{GateSampling, Profile, TrainConfig, TrainReport, TrainSet, Trainer};
-pub use window::{ActionFrame, EpisodeData, GripAction, Horizons, Window};
+pub use window::{ActionFrame, EpisodeData, GripAction, Horizons, ObsFrame, Window};
 
 use std::path::PathBuf;
 

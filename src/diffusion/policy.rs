@@ -16,7 +16,7 @@ use super::denoiser::{Denoiser, EmaModel, NetShape, Prediction};
 use super::normalize::ObsActNormalizer;
 use super::sampler::{Sampler, SamplerConfig};
 use super::schedule::NoiseSchedule;
-use super::window::{ActionFrame, GripAction, Horizons};
+use super::window::{ActionFrame, GripAction, Horizons, ObsFrame};
 use super::{DiffusionError, Result};
 
 /// EMA weights + normalizer + schedule + sampler settings.
@@ -27,30 +27,29 @@ pub struct Policy {
     horizons: Horizons,
     frame: ActionFrame,
     grip: GripAction,
+    obs_frame: ObsFrame,
     prediction: Prediction,
     sampler: SamplerConfig,
 }
 
 impl Policy {
+    /// A policy over trained parts, with the settings of the config it was trained under.
     pub(crate) fn from_parts(
         den: Box<dyn Denoiser>,
         norm: ObsActNormalizer,
         schedule: NoiseSchedule,
-        horizons: Horizons,
-        frame: ActionFrame,
-        grip: GripAction,
-        prediction: Prediction,
-        sampler: SamplerConfig,
+        cfg: &super::TrainConfig,
     ) -> Self {
         Self {
             den,
             norm,
             schedule,
-            horizons,
-            frame,
-            grip,
-            prediction,
-            sampler,
+            horizons: cfg.horizons,
+            frame: cfg.action_frame,
+            grip: cfg.grip,
+            obs_frame: cfg.obs_frame,
+            prediction: cfg.prediction,
+            sampler: cfg.sampler,
         }
     }
 
@@ -69,16 +68,7 @@ impl Policy {
                 expected: "the tables rebuilt from config.schedule".into(),
             });
         }
-        Ok(Self::from_parts(
-            den,
-            meta.normalizer,
-            schedule,
-            meta.config.horizons,
-            meta.config.action_frame,
-            meta.config.grip,
-            meta.config.prediction,
-            meta.config.sampler,
-        ))
+        Ok(Self::from_parts(den, meta.normalizer, schedule, &meta.config))
     }
 
     /// Network shape.
@@ -128,7 +118,7 @@ impl Policy {
         self.sampler = cfg;
     }
 
-    /// Normalizes raw observation stacks `[B, T_o·S]`.
+    /// Normalizes raw observation stacks `[B, T_o·S]`, in the policy's observation frame.
     pub fn normalize_obs(&self, obs: &[f32]) -> Result<Vec<f32>> {
         let c = self.shape().cond_dim;
         if obs.is_empty() || !obs.len().is_multiple_of(c) {
@@ -147,6 +137,7 @@ impl Policy {
             ));
         }
         let mut o = obs.to_vec();
+        self.obs_frame.apply(&mut o, c / self.horizons.t_o)?;
         self.norm.obs.normalize(&mut o);
         Ok(o)
     }

@@ -25,7 +25,9 @@ use super::denoiser::{
 use super::normalize::ObsActNormalizer;
 use super::sampler::SamplerConfig;
 use super::schedule::{BetaSchedule, NoiseSchedule};
-use super::window::{ActionFrame, EpisodeData, GripAction, Horizons, Window, make_windows};
+use super::window::{
+    ActionFrame, EpisodeData, GripAction, Horizons, ObsFrame, Window, make_windows,
+};
 use super::{DiffusionError, K, Result};
 
 /// How a gated sample's k is drawn and weighted.
@@ -79,6 +81,9 @@ pub struct TrainConfig {
     /// What an action's width means to the jaw ([`GripAction`]).
     #[serde(default)]
     pub grip: GripAction,
+    /// How the states' keypoints are expressed to the network ([`ObsFrame`]).
+    #[serde(default)]
+    pub obs_frame: ObsFrame,
     /// State and action dims left unnormalized (the proprio's 6D rotation, dims 3–8, already
     /// in [−1, 1]); see [`super::Normalizer::with_identity`].
     #[serde(default = "rot6_dims")]
@@ -160,6 +165,7 @@ impl TrainConfig {
             // the current TCP from it, and its centimetre errors lifted the push over the plate.
             action_frame: ActionFrame::Absolute,
             grip: GripAction::Command,
+            obs_frame: ObsFrame::Absolute,
             identity_dims: rot6_dims(),
             // Measured on push-plate, 50 robot demos, MLP 256×3, 3000 steps (README, "What
             // makes the policy learn"): ε-prediction 1–12 %, x̂₀-prediction 78 %.
@@ -202,6 +208,10 @@ impl TrainConfig {
     pub fn windows(&self, episodes: &[EpisodeData]) -> Result<Vec<Window>> {
         let mut w = make_windows(episodes, self.horizons)?;
         self.action_frame.apply(&mut w, self.horizons)?;
+        for win in &mut w {
+            let s = win.obs.len() / self.horizons.t_o;
+            self.obs_frame.apply(&mut win.obs, s)?;
+        }
         Ok(w)
     }
 
@@ -866,15 +876,6 @@ impl Trainer {
 
     /// A policy over the current EMA weights, moving the network out of the trainer.
     pub fn into_policy(self) -> super::policy::Policy {
-        super::policy::Policy::from_parts(
-            self.den,
-            self.norm,
-            self.schedule,
-            self.cfg.horizons,
-            self.cfg.action_frame,
-            self.cfg.grip,
-            self.cfg.prediction,
-            self.cfg.sampler,
-        )
+        super::policy::Policy::from_parts(self.den, self.norm, self.schedule, &self.cfg)
     }
 }

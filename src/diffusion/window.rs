@@ -136,6 +136,49 @@ pub fn make_windows(episodes: &[EpisodeData], h: Horizons) -> Result<Vec<Window>
     Ok(out)
 }
 
+/// How a state's points are expressed to the network.
+///
+/// The unified state gives every keypoint in the robot base frame. A grasp or a place ends
+/// where the gripper and a keypoint meet, so the network must otherwise learn to subtract one
+/// absolute position from another to centimetre accuracy. `PointsFromGrasp` hands it that
+/// difference: the keypoints as seen from the grasp point (the state's first three dims),
+/// which is zero where the gripper must close. Nothing is lost, since the grasp point itself
+/// stays absolute. `Default` (a checkpoint JSON without the field) is `Absolute`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum ObsFrame {
+    /// States as recorded.
+    #[default]
+    Absolute,
+    /// Every 3D point after the state's first `skip` dims minus the state's dims 0–2.
+    PointsFromGrasp { skip: usize },
+}
+
+impl ObsFrame {
+    /// Rewrites observation stacks of `s`-dim frames in place. Errors if the frames have no
+    /// whole points after `skip` dims.
+    pub fn apply(self, stacks: &mut [f32], s: usize) -> Result<()> {
+        let Self::PointsFromGrasp { skip } = self else {
+            return Ok(());
+        };
+        if s < 3 || skip < 3 || skip > s || !(s - skip).is_multiple_of(3) {
+            return Err(DiffusionError::config(
+                "obs_frame.skip",
+                format!("{skip} dims before the points, but frames of {s} dims"),
+            ));
+        }
+        for frame in stacks.chunks_mut(s) {
+            let (head, points) = frame.split_at_mut(skip);
+            for p in points.chunks_mut(3) {
+                for (v, g) in p.iter_mut().zip(&head[..3]) {
+                    *v -= g;
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
 /// What an action's gripper width means to the arm.
 ///
 /// A recorded action's width is the *measured* finger separation of the next step. A rollout

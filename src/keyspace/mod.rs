@@ -21,8 +21,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::data::{Embodiment, Episode};
 use crate::diffusion::{
-    self, ActionFrame, DiffusionError, EpisodeData, GripAction, Horizons, NetShape, Policy,
-    TrainConfig,
+    self, ActionFrame, DiffusionError, EpisodeData, GripAction, Horizons, NetShape, ObsFrame,
+    Policy, TrainConfig,
 };
 use crate::embodiment::Proprio;
 use crate::embodiment::keypoints::NUM_HAND_KEYPOINTS;
@@ -110,6 +110,7 @@ impl Representation {
         // Keypoint-space actions carry no width of their own to rewrite; the decoded proprio
         // goes through the causal latch.
         t.grip = GripAction::Measured;
+        t.obs_frame = ObsFrame::Absolute;
         t.action_frame = match tc.action_frame {
             ActionFrame::Absolute => ActionFrame::Absolute,
             ActionFrame::Relative { .. } | ActionFrame::RelativePosition => ActionFrame::Relative {

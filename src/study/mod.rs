@@ -136,6 +136,9 @@ pub struct CellOutcome {
     pub accuracy_by_k: Option<Vec<f64>>,
     /// Share of the human demos whose replay on the Panda succeeds.
     pub replay_feasible_share: Option<f64>,
+    /// Where the failed rollouts stopped, and why (`eval::EvalReport::failure_breakdown`).
+    #[serde(default)]
+    pub failures: Vec<crate::task::phase::FailureCount>,
     /// Wall seconds of data + training, and of evaluation (timing: ignored by comparisons).
     pub train_s: f64,
     pub eval_s: f64,

@@ -620,11 +620,7 @@ pub fn report_md(s: &Summary, missing: &[super::Cell], plots: &[PlotFile]) -> St
         let mut pooled: Vec<Pooled> = cfg
             .methods
             .iter()
-            .map(|_| Pooled {
-                successes: 0,
-                rollouts: 0,
-                per_seed: Vec::new(),
-            })
+            .map(|_| Pooled::default())
             .collect();
         for (t, task) in cfg.tasks.iter().enumerate() {
             let row: Vec<Option<&Pooled>> = (0..cfg.methods.len())
@@ -821,6 +817,7 @@ pub fn report_md(s: &Summary, missing: &[super::Cell], plots: &[PlotFile]) -> St
             }
         }
     }
+    r.push_str(&failure_table(s));
     r.push('\n');
 
     // (d) Plots.
@@ -857,6 +854,35 @@ pub fn report_md(s: &Summary, missing: &[super::Cell], plots: &[PlotFile]) -> St
     let mut r = r.replace("k*", "k\\*");
     let _ = writeln!(r, "## Configuration\n\n```toml\n{}```", cfg.to_toml());
     r
+}
+
+/// Per cell, where its failed rollouts stopped and why; empty when no cell reported it.
+fn failure_table(s: &Summary) -> String {
+    let cfg = &s.config;
+    let mut rows = String::new();
+    for (t, task) in cfg.tasks.iter().enumerate() {
+        for (g, gap) in cfg.gaps.iter().enumerate() {
+            for (m, method) in cfg.methods.iter().enumerate() {
+                if let Some(p) = &s.success[t][g][m]
+                    && !p.failures.is_empty()
+                {
+                    let failed: usize = p.failures.iter().map(|c| c.count).sum();
+                    let _ = writeln!(
+                        rows,
+                        "| {task} | {gap} | {method} | {failed}/{} | {} |",
+                        p.rollouts,
+                        crate::task::phase::describe(&p.failures)
+                    );
+                }
+            }
+        }
+    }
+    if rows.is_empty() {
+        return String::new();
+    }
+    format!(
+        "\n### Where failed rollouts stopped\n\nPer cell: failed rollouts, and the furthest phase each reached with the cause it failed for (`missed`: the object never came under control; `dropped`: held, then lost before its goal; `knocked-over`: upset before it was held; `timed-out`: still held at the time limit; `not-released`: at its goal but still held or moving; `off-target`: moved, or placed once, and left off its goal).\n\n| task | g | method | failed | furthest phase, cause, rollouts |\n|---|---|---|---|---|\n{rows}"
+    )
 }
 
 /// Where the time went: per stage, the training speed, and the last run's wall time and memory.

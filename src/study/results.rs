@@ -284,12 +284,14 @@ fn results_csv(cells: &[(Cell, CellOutcome)]) -> String {
 }
 
 /// Pooled success of one (task, gap, method) over its seeds.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct Pooled {
     pub successes: usize,
     pub rollouts: usize,
     /// Per-seed success rates (the spread between training seeds).
     pub per_seed: Vec<f64>,
+    /// Where the failed rollouts stopped, added up over the seeds.
+    pub failures: Vec<crate::task::phase::FailureCount>,
 }
 
 impl Pooled {
@@ -475,16 +477,18 @@ impl Summary {
                         if mine.is_empty() {
                             return None;
                         }
-                        let mut p = Pooled {
-                            successes: 0,
-                            rollouts: 0,
-                            per_seed: Vec::new(),
-                        };
-                        for o in mine {
+                        let mut p = Pooled::default();
+                        for o in &mine {
                             let (k, n) = o.counts();
                             p.successes += k;
                             p.rollouts += n;
                             p.per_seed.push(o.success_rate);
+                        }
+                        if let Ok(t) = crate::task::by_name(task) {
+                            p.failures = crate::task::phase::pooled(
+                                t.phases(),
+                                mine.iter().map(|o| o.failures.as_slice()),
+                            );
                         }
                         Some(p)
                     })
@@ -534,11 +538,7 @@ impl Summary {
                 .into_iter()
                 .filter(|(_, v)| !v.is_empty())
                 .map(|(t, v)| {
-                    let mut p = Pooled {
-                        successes: 0,
-                        rollouts: 0,
-                        per_seed: Vec::new(),
-                    };
+                    let mut p = Pooled::default();
                     for e in v {
                         let rate = e.get("success_rate").and_then(|x| x.as_f64());
                         let n = e.get("rollouts").and_then(|x| x.as_u64());

@@ -258,6 +258,7 @@ impl XdiffRunner {
             admitted_by_k: admitted,
             accuracy_by_k: accuracy,
             replay_feasible_share: feasible_share,
+            failures: ev.failure_breakdown,
             train_s,
             eval_s,
             extra: serde_json::json!({

@@ -159,10 +159,34 @@ pub struct FailureCount {
 
 /// Failures counted by (phase in task order, cause); `None`s (successes) are skipped.
 pub fn breakdown(phases: &Phases, failures: &[Option<Failure>]) -> Vec<FailureCount> {
+    counted(
+        phases,
+        failures.iter().flatten().map(|f| (f.phase.as_str(), f.cause, 1)),
+    )
+}
+
+/// Breakdowns of several runs of one task (training seeds) added up.
+pub fn pooled<'a>(
+    phases: &Phases,
+    parts: impl IntoIterator<Item = &'a [FailureCount]>,
+) -> Vec<FailureCount> {
+    counted(
+        phases,
+        parts
+            .into_iter()
+            .flatten()
+            .map(|c| (c.phase.as_str(), c.cause, c.count)),
+    )
+}
+
+fn counted<'a>(
+    phases: &Phases,
+    counts: impl Iterator<Item = (&'a str, Cause, usize)>,
+) -> Vec<FailureCount> {
     let rank = |p: &str| phases.names.iter().position(|n| *n == p);
     let mut keyed = std::collections::BTreeMap::new();
-    for f in failures.iter().flatten() {
-        *keyed.entry((rank(&f.phase), f.cause)).or_insert(0) += 1;
+    for (phase, cause, n) in counts {
+        *keyed.entry((rank(phase), cause)).or_insert(0) += n;
     }
     keyed
         .into_iter()
@@ -350,5 +374,7 @@ mod tests {
             got,
             vec![("grasp", Cause::Missed, 1), ("carry", Cause::Dropped, 2)]
         );
+        let twice = pooled(&PICK, [b.as_slice(), b.as_slice()]);
+        assert_eq!(twice.iter().map(|c| c.count).collect::<Vec<_>>(), [2, 4]);
     }
 }
