@@ -7,11 +7,11 @@
 //! A stochastic sampler (DDPM, or η > 0) draws its per-step noise from one stream for the
 //! batch: still reproducible for the same rollout count, but no longer per-rollout.
 
+use crate::data::Episode;
 use crate::diffusion::{Horizons, NetShape, Policy};
 use crate::embodiment::Proprio;
 use crate::embodiment::panda::PandaModel;
-use crate::replay::{GripLatch, action_target_latched};
-use crate::rollout::{CONTROL_HZ, Observation, PandaScene, episode_rng};
+use crate::env::{Env, EnvConfig};
 use crate::task::Task;
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
@@ -84,18 +84,14 @@ impl ChunkActor for Policy {
     }
 }
 
-struct Live {
-    scene: PandaScene,
+struct Live<'t> {
+    env: Env<'t>,
     history: Vec<Vec<f32>>,
     plan: Vec<Proprio>,
     done: bool,
-    success: bool,
-    steps: usize,
     seed: u64,
     replans: u64,
     non_finite: bool,
-    /// The grip map's state: a rollout's actions drive the jaw as a replay's do.
-    latch: GripLatch,
 }
 
 /// Roll `policy` out on the Panda for `rollouts` test starts from `first_seed`.
@@ -107,6 +103,39 @@ pub fn evaluate(
     first_seed: u64,
     progress: Option<&indicatif::ProgressBar>,
 ) -> crate::diffusion::Result<EvalReport> {
+    let cfg = EnvConfig {
+        model,
+        record: false,
+    };
+    run(task, cfg, policy, rollouts, first_seed, progress).map(|(r, _)| r)
+}
+
+/// [`evaluate`], also returning every rollout as a dataset episode (in seed order; see
+/// [`Env::episode`]). The report is the same as [`evaluate`]'s.
+pub fn evaluate_recorded(
+    task: &dyn Task,
+    model: Arc<PandaModel>,
+    policy: &dyn ChunkActor,
+    rollouts: usize,
+    first_seed: u64,
+    progress: Option<&indicatif::ProgressBar>,
+) -> crate::diffusion::Result<(EvalReport, Vec<Episode>)> {
+    let cfg = EnvConfig {
+        model,
+        record: true,
+    };
+    run(task, cfg, policy, rollouts, first_seed, progress)
+}
+
+/// The lockstep rollouts, each on its own [`Env`].
+fn run(
+    task: &dyn Task,
+    cfg: EnvConfig,
+    policy: &dyn ChunkActor,
+    rollouts: usize,
+    first_seed: u64,
+    progress: Option<&indicatif::ProgressBar>,
+) -> crate::diffusion::Result<(EvalReport, Vec<Episode>)> {
     let h = policy.horizons();
     let shape = policy.shape();
     crate::limits::MAX_ROLLOUTS.check_usize("rollouts", rollouts)?;
@@ -123,27 +152,23 @@ pub fn evaluate(
             ),
         ));
     }
-    let max_steps = (task.scene().max_seconds * CONTROL_HZ) as usize;
     let mut live: Vec<Live> = (0..rollouts as u64)
         .map(|i| {
             let seed = first_seed + i; // ≤ last_seed: checked above
-            let start = task.scene().draw_start(&mut episode_rng(seed, 0));
-            let scene = PandaScene::new(task, model.clone(), &start);
-            let s = scene.observe(task).state();
+            let mut env = Env::new(task, cfg.clone());
+            let s = env.reset(seed).state();
             Live {
-                scene,
+                env,
                 history: vec![s],
                 plan: Vec::new(),
                 done: false,
-                success: false,
-                steps: 0,
                 seed,
                 replans: 0,
                 non_finite: false,
-                latch: GripLatch::new(),
             }
         })
         .collect();
+    let max_steps = live.first().map_or(0, |l| l.env.max_steps());
     for _ in 0..max_steps {
         // Re-plan every rollout whose chunk is used up, in one batched call.
         let need: Vec<usize> = (0..live.len())
@@ -192,14 +217,10 @@ pub fn evaluate(
         live.par_iter_mut().filter(|l| !l.done).for_each(|l| {
             // A live rollout was just re-planned with T_a ≥ 1 actions (validated above).
             let a = l.plan.pop().expect("planned");
-            l.scene.act(action_target_latched(&a, &mut l.latch));
-            l.steps += 1;
-            let o: Observation = l.scene.observe(task);
-            l.history.push(o.state());
-            if task.success(&l.scene.sim, &l.scene.inst) {
-                l.done = true;
-                l.success = true;
-            }
+            // The plan holds finite actions only, and a live rollout's env has not ended.
+            let step = l.env.step(&a).expect("a finite action on a live episode");
+            l.history.push(step.observation.state());
+            l.done = step.success;
         });
         if let Some(p) = progress {
             p.set_position(live.iter().filter(|l| l.done).count() as u64);
@@ -208,18 +229,20 @@ pub fn evaluate(
             break;
         }
     }
-    let successes: Vec<bool> = live.iter().map(|l| l.success).collect();
+    let successes: Vec<bool> = live.iter().map(|l| l.env.success()).collect();
     let k = successes.iter().filter(|s| **s).count();
-    Ok(EvalReport {
+    let report = EvalReport {
         task: task.name().to_string(),
         success_rate: k as f64 / rollouts.max(1) as f64,
         ci95: wilson95(k, rollouts),
         rollouts,
         seeds: [first_seed, last_seed],
-        steps: live.iter().map(|l| l.steps).collect(),
+        steps: live.iter().map(|l| l.env.steps()).collect(),
         non_finite_actions: live.iter().filter(|l| l.non_finite).count(),
         successes,
-    })
+    };
+    let episodes = live.iter().filter_map(|l| l.env.episode()).collect();
+    Ok((report, episodes))
 }
 
 #[cfg(test)]

@@ -9,6 +9,7 @@
 pub mod data;
 pub mod diffusion;
 pub mod embodiment;
+pub mod env;
 pub mod eval;
 pub mod expert;
 pub mod fsutil;
@@ -16,6 +17,8 @@ pub mod generate;
 pub mod geometry;
 pub mod hash;
 pub mod keyspace;
+#[cfg(feature = "lerobot")]
+pub mod lerobot;
 pub mod limits;
 pub mod method;
 pub mod plot;

@@ -287,7 +287,7 @@ pub fn run_human_expert(
 }
 
 /// Display colour: the scene file's for objects, Franka white for the robot, skin for the hand.
-fn color_of(task: &dyn Task, name: &str) -> [f32; 4] {
+pub(crate) fn color_of(task: &dyn Task, name: &str) -> [f32; 4] {
     if let Some(o) = task.scene().objects.iter().find(|o| o.name == name) {
         o.color
     } else if name.starts_with("hand/") {

@@ -111,9 +111,17 @@ enum Command {
         /// First test seed (test seeds start at 100000; training seeds stay below).
         #[arg(long, default_value_t = xdiffusion::eval::FIRST_TEST_SEED)]
         first_seed: u64,
+        /// Also write every rollout to this MCAP file, as a dataset (same channels: Foxglove,
+        /// `inspect` and `export` read it).
+        #[arg(long)]
+        record: Option<PathBuf>,
         #[arg(long)]
         json: bool,
     },
+    /// Write datasets in another tool's format.
+    #[cfg(feature = "lerobot")]
+    #[command(subcommand)]
+    Export(ExportCommand),
     /// Run the scripted Panda pick-and-place of a 5 cm box and print its figures.
     Pick {
         /// Print one JSON object instead of text.
@@ -172,6 +180,24 @@ struct TrainArgs {
     overwrite: bool,
     #[arg(long)]
     json: bool,
+}
+
+#[cfg(feature = "lerobot")]
+#[derive(Subcommand)]
+enum ExportCommand {
+    /// MCAP datasets (all of one task; robot and human, any gaps) as one LeRobot v3.0 dataset.
+    Lerobot {
+        #[arg(required = true, num_args = 1..)]
+        files: Vec<PathBuf>,
+        /// Output directory, written whole at the end.
+        #[arg(long)]
+        out: PathBuf,
+        /// Replace a non-empty --out that holds an earlier export.
+        #[arg(long)]
+        overwrite: bool,
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(Args)]
@@ -320,8 +346,16 @@ fn run(cli: Cli) -> Result<i32> {
             dir,
             rollouts,
             first_seed,
+            record,
             json,
-        } => eval_cmd(&dir, rollouts, first_seed, json),
+        } => eval_cmd(&dir, rollouts, first_seed, record.as_deref(), json),
+        #[cfg(feature = "lerobot")]
+        Command::Export(ExportCommand::Lerobot {
+            files,
+            out,
+            overwrite,
+            json,
+        }) => export_lerobot_cmd(&files, &out, overwrite, json),
         Command::Study(args) => study_cmd(args, cli.seed),
         Command::Merge(args) => merge_cmd(args),
         Command::Pick { json } => {
@@ -758,7 +792,41 @@ fn kstar_cmd(
     Ok(0)
 }
 
-fn eval_cmd(dir: &std::path::Path, rollouts: usize, first_seed: u64, json: bool) -> Result<i32> {
+#[cfg(feature = "lerobot")]
+fn export_lerobot_cmd(
+    files: &[PathBuf],
+    out: &std::path::Path,
+    overwrite: bool,
+    json: bool,
+) -> Result<i32> {
+    let inputs = files
+        .iter()
+        .map(|f| Ok((f.display().to_string(), read_dataset(f)?)))
+        .collect::<Result<Vec<_>>>()?;
+    let s = xdiffusion::lerobot::export(&inputs, out, overwrite)?;
+    if json {
+        println!("{}", serde_json::to_string(&s)?);
+    } else {
+        println!(
+            "{}: LeRobot {} dataset of {}: {} episodes, {} frames at {} fps",
+            s.out.display(),
+            xdiffusion::lerobot::CODEBASE_VERSION,
+            s.task,
+            s.episodes,
+            s.frames,
+            xdiffusion::lerobot::FPS
+        );
+    }
+    Ok(0)
+}
+
+fn eval_cmd(
+    dir: &std::path::Path,
+    rollouts: usize,
+    first_seed: u64,
+    record: Option<&std::path::Path>,
+    json: bool,
+) -> Result<i32> {
     use xdiffusion::method::TrainedActor;
     if first_seed < xdiffusion::eval::FIRST_TEST_SEED {
         bail!(
@@ -769,18 +837,46 @@ fn eval_cmd(dir: &std::path::Path, rollouts: usize, first_seed: u64, json: bool)
     MAX_ROLLOUTS.check_usize("--rollouts", rollouts)?;
     // Checked, so the test seeds cannot wrap around to the training seeds from 0.
     xdiffusion::limits::seed_range("--first-seed/--rollouts", first_seed, rollouts as u64)?;
+    if record.is_some_and(|r| r.is_dir()) {
+        // Found before the rollouts run, not when the file is written.
+        bail!("--record: is a directory; give a file path");
+    }
     let (actor, meta) = TrainedActor::load(dir)?;
     let t = task::by_name(&meta.task)?;
     let bar = (!json).then(|| progress(rollouts, &format!("{} rollouts", meta.task)));
     let started = std::time::Instant::now();
-    let r = xdiffusion::eval::evaluate(
-        t.as_ref(),
-        Arc::new(PandaModel::embedded()),
-        &actor,
-        rollouts,
-        first_seed,
-        bar.as_ref(),
-    )?;
+    let model = Arc::new(PandaModel::embedded());
+    let r = match record {
+        None => xdiffusion::eval::evaluate(
+            t.as_ref(),
+            model,
+            &actor,
+            rollouts,
+            first_seed,
+            bar.as_ref(),
+        )?,
+        Some(path) => {
+            let (r, mut episodes) = xdiffusion::eval::evaluate_recorded(
+                t.as_ref(),
+                model,
+                &actor,
+                rollouts,
+                first_seed,
+                bar.as_ref(),
+            )?;
+            for ep in &mut episodes {
+                // A rollout of a policy trained at this gap, labelled as such.
+                ep.meta.gap_level = meta.gap;
+                ep.meta
+                    .extra
+                    .insert("method".into(), meta.method.name().into());
+                ep.meta.extra.insert("source".into(), "xdiff eval".into());
+            }
+            let ds = xdiffusion::data::Dataset::new(episodes);
+            write_dataset(path, &ds).with_context(|| format!("writing {}", path.display()))?;
+            r
+        }
+    };
     if let Some(b) = bar {
         b.finish_and_clear();
     }
