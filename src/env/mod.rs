@@ -4,7 +4,10 @@
 //! bridge or a diffusion policy all see the same physics, controller, joint limits, grip map
 //! and time limit. An action is an absolute next proprio (grasp pose and width), as in the
 //! datasets; its gripper command goes through one [`GripLatch`] per episode, as a rollout's
-//! does. The start state depends on the reset seed only.
+//! does. The start state depends on the reset seed only. [`reactive`] adapts memoryless
+//! policies (such as the hand-written [`reactive::DrawerPusher`]) to `eval`.
+
+pub mod reactive;
 
 use std::sync::Arc;
 
