@@ -795,12 +795,16 @@ pub(crate) fn tensor<const D: usize>(data: &[f32], shape: [usize; D], dev: &Devi
     Tensor::from_data(TensorData::new(data.to_vec(), shape), dev)
 }
 
-fn module_bytes<M: Module>(m: &M, name: &str) -> Result<Vec<u8>> {
+/// Safetensors bytes of `m`. The header's metadata holds one key: `xdiffusion` with
+/// `metadata` (a JSON object) when given, else `producer`.
+fn module_bytes<M: Module>(m: &M, name: &str, metadata: Option<&str>) -> Result<Vec<u8>> {
     // burn's default metadata is a HashMap, whose order is random per instance: with it,
     // identical weights serialize to different bytes. One key keeps files reproducible.
-    let mut st = SafetensorsStore::from_bytes(None)
-        .clear_metadata()
-        .metadata("producer", "xdiffusion");
+    let st = SafetensorsStore::from_bytes(None).clear_metadata();
+    let mut st = match metadata {
+        Some(json) => st.metadata("xdiffusion", json),
+        None => st.metadata("producer", "xdiffusion"),
+    };
     m.save_into(&mut st)
         .and_then(|_| st.get_bytes())
         .map_err(|e| DiffusionError::Corrupt {
@@ -1022,15 +1026,26 @@ impl<N: Net> Denoiser for BurnDenoiser<N> {
         })
     }
 
-    fn save(&self, with_train_state: bool) -> Result<Vec<(String, Vec<u8>)>> {
-        let mut out = vec![("ema".to_string(), module_bytes(&self.ema, "ema")?)];
+    fn save_with_metadata(
+        &self,
+        with_train_state: bool,
+        ema_metadata: Option<&str>,
+    ) -> Result<Vec<(String, Vec<u8>)>> {
+        let ema = module_bytes(&self.ema, "ema", ema_metadata)?;
+        let mut out = vec![("ema".to_string(), ema)];
         if with_train_state {
             out.push((
                 "model".into(),
-                module_bytes(&self.model().valid(), "model")?,
+                module_bytes(&self.model().valid(), "model", None)?,
             ));
-            out.push(("adam_m".into(), module_bytes(&self.adam_m, "adam_m")?));
-            out.push(("adam_v".into(), module_bytes(&self.adam_v, "adam_v")?));
+            out.push((
+                "adam_m".into(),
+                module_bytes(&self.adam_m, "adam_m", None)?,
+            ));
+            out.push((
+                "adam_v".into(),
+                module_bytes(&self.adam_v, "adam_v", None)?,
+            ));
         }
         Ok(out)
     }

@@ -97,7 +97,16 @@ pub trait Denoiser: Send {
     fn train_step(&mut self, batch: &TrainBatch<'_>, hp: &StepHyper) -> Result<StepStats>;
     /// Serializes the state as named safetensors blobs: `ema` always, plus the training state
     /// (`model`, `adam_m`, `adam_v`) when `with_train_state`.
-    fn save(&self, with_train_state: bool) -> Result<Vec<(String, Vec<u8>)>>;
+    fn save(&self, with_train_state: bool) -> Result<Vec<(String, Vec<u8>)>> {
+        self.save_with_metadata(with_train_state, None)
+    }
+    /// [`Self::save`], with `ema_metadata` (a JSON object) in the `ema` blob's safetensors
+    /// header under the key `xdiffusion`, so that the weights carry what applying them needs.
+    fn save_with_metadata(
+        &self,
+        with_train_state: bool,
+        ema_metadata: Option<&str>,
+    ) -> Result<Vec<(String, Vec<u8>)>>;
     /// Loads blobs written by [`Self::save`]; the optimizer step count comes separately.
     fn load(&mut self, blobs: &[(String, Vec<u8>)], adam_step: u64) -> Result<()>;
     /// AdamW steps taken so far (bias correction needs it).

@@ -844,7 +844,9 @@ impl Trainer {
 
     /// Writes weights (EMA, online, AdamW moments) and the JSON metadata atomically.
     pub fn save_checkpoint(&self, dir: &Path) -> Result<()> {
-        let blobs = self.den.save(true)?;
+        let blobs = self
+            .den
+            .save_with_metadata(true, Some(&self.weights_metadata()))?;
         let meta = CheckpointMeta::new(
             &self.cfg,
             self.shape,
@@ -858,6 +860,20 @@ impl Trainer {
             self.drawn_total,
         );
         checkpoint::write(dir, meta, &blobs)
+    }
+
+    /// What the EMA weights need beside them to be applied (the `xdiffusion` key of their
+    /// safetensors header): the normalizer, the network shape, the horizons and the action
+    /// frame, as in `checkpoint.json`.
+    fn weights_metadata(&self) -> String {
+        serde_json::json!({
+            "producer": format!("xdiffusion {}", env!("CARGO_PKG_VERSION")),
+            "normalizer": self.norm,
+            "shape": self.shape,
+            "horizons": self.cfg.horizons,
+            "action_frame": self.cfg.action_frame,
+        })
+        .to_string()
     }
 
     /// A policy over the current EMA weights, moving the network out of the trainer.
