@@ -2,9 +2,10 @@
 //!
 //! Run: `cargo run --release --example 05_step_env`
 //!
-//! Expected output (close-drawer, seeds 0–9): EXPECTED
-//! The same policy through `eval::evaluate` (the lockstep, batched rollouts) gives the same
-//! successes and step counts: there is one rollout path.
+//! Expected output (close-drawer, test seeds 100000–100009): the hand-written pusher closes the
+//! drawer from every start, after 35–53 control steps (the time limit is 120), 10/10; the same
+//! policy through `eval::evaluate` (the lockstep, batched rollouts) gives the same successes
+//! and step counts, "100% [72%, 100%]; identical to the hand loop: true": one rollout path.
 
 use std::sync::Arc;
 

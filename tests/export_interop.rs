@@ -72,7 +72,15 @@ fn fixture() -> &'static Path {
         let p = |f: &str| d.join(f).display().to_string();
         let gen_args = |body: &str, gap: &str, out: &str| {
             let mut a = vec!["generate", "--task", "push-plate", "--embodiment", body];
-            a.extend(["--gap", gap, "--episodes", "2", "--replay", "--json", "--out"]);
+            a.extend([
+                "--gap",
+                gap,
+                "--episodes",
+                "2",
+                "--replay",
+                "--json",
+                "--out",
+            ]);
             a.push(out);
             a.iter().map(|s| s.to_string()).collect::<Vec<_>>()
         };
@@ -86,8 +94,19 @@ fn fixture() -> &'static Path {
         }
         let (r, m) = (p("r.mcap"), p("M"));
         xdiff(&[
-            "train", "--task", "push-plate", "--quick", "--steps", "20", "--robot-data", &r,
-            "--human-demos", "0", "--json", "--out", &m,
+            "train",
+            "--task",
+            "push-plate",
+            "--quick",
+            "--steps",
+            "20",
+            "--robot-data",
+            &r,
+            "--human-demos",
+            "0",
+            "--json",
+            "--out",
+            &m,
         ]);
         let roll = p("roll.mcap");
         xdiff(&["eval", &m, "--rollouts", "2", "--record", &roll, "--json"]);
@@ -127,7 +146,10 @@ fn a_lerobot_export_of_robot_and_human_files_reads_back_in_pyarrow() {
     args.extend(files.iter().map(|f| f.display().to_string()));
     args.extend(["--out".into(), out.display().to_string(), "--json".into()]);
     xdiff(&args.iter().map(String::as_str).collect::<Vec<_>>());
-    let inputs: Vec<Dataset> = files.iter().map(|f| read_dataset(f).expect("read")).collect();
+    let inputs: Vec<Dataset> = files
+        .iter()
+        .map(|f| read_dataset(f).expect("read"))
+        .collect();
     let episodes: Vec<_> = inputs.iter().flat_map(|d| &d.episodes).collect();
     let frames: usize = episodes.iter().map(|e| e.steps.len()).sum();
 
@@ -142,8 +164,18 @@ fn a_lerobot_export_of_robot_and_human_files_reads_back_in_pyarrow() {
     let dim = episodes[0].state_dim().expect("steps");
     assert_eq!(state["shape"][0], dim);
     assert_eq!(state["names"].as_array().map(Vec::len), Some(dim));
-    for c in ["episode_index", "frame_index", "timestamp", "index", "task_index", "action"] {
-        assert!(v["data_columns"].as_array().unwrap().contains(&c.into()), "{c}");
+    for c in [
+        "episode_index",
+        "frame_index",
+        "timestamp",
+        "index",
+        "task_index",
+        "action",
+    ] {
+        assert!(
+            v["data_columns"].as_array().unwrap().contains(&c.into()),
+            "{c}"
+        );
     }
     assert_eq!(v["tasks"][0]["task"], "push-plate");
     assert_eq!(v["tasks_index"][0], "task");
@@ -175,7 +207,11 @@ fn a_lerobot_export_of_robot_and_human_files_reads_back_in_pyarrow() {
                 .collect()
         };
         assert_eq!(got(0), ep.steps[0].state_vec(), "episode {i} first state");
-        assert_eq!(got(1), ep.steps[0].action.to_vec(), "episode {i} first action");
+        assert_eq!(
+            got(1),
+            ep.steps[0].action.to_vec(),
+            "episode {i} first action"
+        );
     }
     let per_frame = v["frame_episodes"].as_array().expect("column");
     for (i, ep) in episodes.iter().enumerate() {
@@ -249,10 +285,14 @@ fn datasets_and_eval_recordings_open_in_the_official_mcap_reader() {
         assert_eq!(got["schemas"]["/tf"], "foxglove.FrameTransforms");
     }
     // The recording is a dataset: 2 robot rollouts from the test seeds, which `inspect` reads.
-    let s: Value = serde_json::from_str(&xdiff(&["inspect", &roll.display().to_string(), "--json"]))
-        .expect("summary JSON");
+    let s: Value =
+        serde_json::from_str(&xdiff(&["inspect", &roll.display().to_string(), "--json"]))
+            .expect("summary JSON");
     assert_eq!(s["episodes"], 2);
-    assert_eq!(s["per_episode"][0]["seed"], xdiffusion::eval::FIRST_TEST_SEED);
+    assert_eq!(
+        s["per_episode"][0]["seed"],
+        xdiffusion::eval::FIRST_TEST_SEED
+    );
 }
 
 #[test]
@@ -271,7 +311,10 @@ fn checkpoint_weights_carry_their_normalizer() {
     let norm: xdiffusion::diffusion::ObsActNormalizer =
         serde_json::from_value(meta["normalizer"].clone()).expect("normalizer");
     assert_eq!(norm, ckpt.normalizer);
-    assert_eq!(meta["shape"], serde_json::to_value(ckpt.shape).expect("shape"));
+    assert_eq!(
+        meta["shape"],
+        serde_json::to_value(ckpt.shape).expect("shape")
+    );
 }
 
 #[test]

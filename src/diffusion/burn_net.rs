@@ -1038,14 +1038,8 @@ impl<N: Net> Denoiser for BurnDenoiser<N> {
                 "model".into(),
                 module_bytes(&self.model().valid(), "model", None)?,
             ));
-            out.push((
-                "adam_m".into(),
-                module_bytes(&self.adam_m, "adam_m", None)?,
-            ));
-            out.push((
-                "adam_v".into(),
-                module_bytes(&self.adam_v, "adam_v", None)?,
-            ));
+            out.push(("adam_m".into(), module_bytes(&self.adam_m, "adam_m", None)?));
+            out.push(("adam_v".into(), module_bytes(&self.adam_v, "adam_v", None)?));
         }
         Ok(out)
     }

@@ -255,7 +255,7 @@ fn check_out(out: &Path, overwrite: bool) -> Result<(), LeRobotError> {
     if !out.is_dir() {
         return Err(bad("is a file; give a directory"));
     }
-    let empty = std::fs::read_dir(out).map_or(false, |mut d| d.next().is_none());
+    let empty = std::fs::read_dir(out).is_ok_and(|mut d| d.next().is_none());
     if empty {
         return Ok(());
     }

@@ -124,7 +124,7 @@ impl Values {
                     .write_batch(&vals, Some(&defs), None)?
             }
             Values::OptStr(v) => {
-                let (vals, defs) = present(v.iter().map(|x| x.clone()));
+                let (vals, defs) = present(v.iter().cloned());
                 col.typed::<ByteArrayType>()
                     .write_batch(&bytes(&vals), Some(&defs), None)?
             }
