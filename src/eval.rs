@@ -1,6 +1,7 @@
 //! `eval`: policies judged by rollouts on the Panda, never by loss (DESIGN §6).
 //!
-//! Rollouts run in lockstep: at every re-plan, one batched network call serves all live
+//! Rollouts run in lockstep, each on its own [`crate::env::Env`] (the step-level environment
+//! users drive by hand): at every re-plan, one batched network call serves all live
 //! rollouts; physics of the rollouts runs in parallel (rayon). Each rollout draws its initial
 //! noise from its own seed, and DDIM with η = 0 (the default sampler) is deterministic after
 //! that, so a rollout's result depends on its seed only, not on the batch or the thread count.

@@ -1,5 +1,5 @@
-//! `export lerobot`: datasets as one LeRobot dataset (format v3.0), so that LeRobot's loaders,
-//! pyarrow and pandas read the demos where their users already work.
+//! `export lerobot`: datasets as one LeRobot dataset (format v3.0, LeRobot 0.4 and later), so
+//! that LeRobot's loaders, pyarrow and pandas read the demos where their users already work.
 //!
 //! ```text
 //! DIR/meta/info.json                          fps 10, features with per-dim names, totals
