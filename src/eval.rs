@@ -1,19 +1,20 @@
 //! `eval`: policies judged by rollouts on the Panda, never by loss (DESIGN §6).
 //!
-//! Rollouts run in lockstep: at every re-plan, one batched network call serves all live
+//! Rollouts run in lockstep, each on its own [`crate::env::Env`] (the step-level environment
+//! users drive by hand): at every re-plan, one batched network call serves all live
 //! rollouts; physics of the rollouts runs in parallel (rayon). Each rollout draws its initial
 //! noise from its own seed, and DDIM with η = 0 (the default sampler) is deterministic after
 //! that, so a rollout's result depends on its seed only, not on the batch or the thread count.
 //! A stochastic sampler (DDPM, or η > 0) draws its per-step noise from one stream for the
 //! batch: still reproducible for the same rollout count, but no longer per-rollout.
 
+use crate::data::Episode;
 use crate::diffusion::{GripAction, Horizons, NetShape, Policy};
 use crate::embodiment::Proprio;
 use crate::embodiment::panda::PandaModel;
-use crate::replay::{GripLatch, action_target_commanded, action_target_latched};
-use crate::rollout::{CONTROL_HZ, Observation, PandaScene, episode_rng};
+use crate::env::{Env, EnvConfig};
 use crate::task::Task;
-use crate::task::phase::{Failure, FailureCount, Tracker, breakdown};
+use crate::task::phase::{Failure, FailureCount, breakdown};
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
@@ -98,19 +99,14 @@ impl ChunkActor for Policy {
     }
 }
 
-struct Live {
-    scene: PandaScene,
+struct Live<'t> {
+    env: Env<'t>,
     history: Vec<Vec<f32>>,
     plan: Vec<Proprio>,
     done: bool,
-    success: bool,
-    steps: usize,
     seed: u64,
     replans: u64,
     non_finite: bool,
-    /// The grip map's state: a rollout's actions drive the jaw as a replay's do.
-    latch: GripLatch,
-    phases: Tracker,
 }
 
 /// Roll `policy` out on the Panda for `rollouts` test starts from `first_seed`.
@@ -122,9 +118,43 @@ pub fn evaluate(
     first_seed: u64,
     progress: Option<&indicatif::ProgressBar>,
 ) -> crate::diffusion::Result<EvalReport> {
+    let cfg = EnvConfig {
+        model,
+        record: false,
+        grip: policy.grip(),
+    };
+    run(task, cfg, policy, rollouts, first_seed, progress).map(|(r, _)| r)
+}
+
+/// [`evaluate`], also returning every rollout as a dataset episode (in seed order; see
+/// [`Env::episode`]). The report is the same as [`evaluate`]'s.
+pub fn evaluate_recorded(
+    task: &dyn Task,
+    model: Arc<PandaModel>,
+    policy: &dyn ChunkActor,
+    rollouts: usize,
+    first_seed: u64,
+    progress: Option<&indicatif::ProgressBar>,
+) -> crate::diffusion::Result<(EvalReport, Vec<Episode>)> {
+    let cfg = EnvConfig {
+        model,
+        record: true,
+        grip: policy.grip(),
+    };
+    run(task, cfg, policy, rollouts, first_seed, progress)
+}
+
+/// The lockstep rollouts, each on its own [`Env`].
+fn run(
+    task: &dyn Task,
+    cfg: EnvConfig,
+    policy: &dyn ChunkActor,
+    rollouts: usize,
+    first_seed: u64,
+    progress: Option<&indicatif::ProgressBar>,
+) -> crate::diffusion::Result<(EvalReport, Vec<Episode>)> {
     let h = policy.horizons();
     let shape = policy.shape();
-    let grip = policy.grip();
     crate::limits::MAX_ROLLOUTS.check_usize("rollouts", rollouts)?;
     let (_, last_seed) = crate::limits::seed_range("first_seed", first_seed, rollouts as u64)?;
     // Every re-plan executes T_a ≥ 1 actions taken from inside the predicted chunk; a policy
@@ -139,28 +169,23 @@ pub fn evaluate(
             ),
         ));
     }
-    let max_steps = (task.scene().max_seconds * CONTROL_HZ) as usize;
     let mut live: Vec<Live> = (0..rollouts as u64)
         .map(|i| {
             let seed = first_seed + i; // ≤ last_seed: checked above
-            let start = task.scene().draw_start(&mut episode_rng(seed, 0));
-            let scene = PandaScene::new(task, model.clone(), &start);
-            let s = scene.observe(task).state();
+            let mut env = Env::new(task, cfg.clone());
+            let s = env.reset(seed).state();
             Live {
-                scene,
+                env,
                 history: vec![s],
                 plan: Vec::new(),
                 done: false,
-                success: false,
-                steps: 0,
                 seed,
                 replans: 0,
                 non_finite: false,
-                latch: GripLatch::new(),
-                phases: Tracker::default(),
             }
         })
         .collect();
+    let max_steps = live.first().map_or(0, |l| l.env.max_steps());
     for _ in 0..max_steps {
         // Re-plan every rollout whose chunk is used up, in one batched call.
         let need: Vec<usize> = (0..live.len())
@@ -209,19 +234,10 @@ pub fn evaluate(
         live.par_iter_mut().filter(|l| !l.done).for_each(|l| {
             // A live rollout was just re-planned with T_a ≥ 1 actions (validated above).
             let a = l.plan.pop().expect("planned");
-            l.scene.act(match grip {
-                GripAction::Measured => action_target_latched(&a, &mut l.latch),
-                GripAction::Command => action_target_commanded(&a),
-            });
-            l.steps += 1;
-            let o: Observation = l.scene.observe(task);
-            l.history.push(o.state());
-            l.phases
-                .update(l.steps, task.progress(&l.scene.sim, &l.scene.inst));
-            if task.success(&l.scene.sim, &l.scene.inst) {
-                l.done = true;
-                l.success = true;
-            }
+            // The plan holds finite actions only, and a live rollout's env has not ended.
+            let step = l.env.step(&a).expect("a finite action on a live episode");
+            l.history.push(step.observation.state());
+            l.done = step.success;
         });
         if let Some(p) = progress {
             p.set_position(live.iter().filter(|l| l.done).count() as u64);
@@ -230,24 +246,23 @@ pub fn evaluate(
             break;
         }
     }
-    let successes: Vec<bool> = live.iter().map(|l| l.success).collect();
+    let successes: Vec<bool> = live.iter().map(|l| l.env.success()).collect();
     let k = successes.iter().filter(|s| **s).count();
-    let failures: Vec<Option<Failure>> = live
-        .iter()
-        .map(|l| l.phases.failure(task.phases(), l.success, l.non_finite))
-        .collect();
-    Ok(EvalReport {
+    let failures: Vec<Option<Failure>> = live.iter().map(|l| l.env.failure(l.non_finite)).collect();
+    let report = EvalReport {
         task: task.name().to_string(),
         success_rate: k as f64 / rollouts.max(1) as f64,
         ci95: wilson95(k, rollouts),
         rollouts,
         seeds: [first_seed, last_seed],
-        steps: live.iter().map(|l| l.steps).collect(),
+        steps: live.iter().map(|l| l.env.steps()).collect(),
         non_finite_actions: live.iter().filter(|l| l.non_finite).count(),
         failure_breakdown: breakdown(task.phases(), &failures),
         failures,
         successes,
-    })
+    };
+    let episodes = live.iter().filter_map(|l| l.env.episode()).collect();
+    Ok((report, episodes))
 }
 
 #[cfg(test)]

@@ -68,7 +68,12 @@ impl Policy {
                 expected: "the tables rebuilt from config.schedule".into(),
             });
         }
-        Ok(Self::from_parts(den, meta.normalizer, schedule, &meta.config))
+        Ok(Self::from_parts(
+            den,
+            meta.normalizer,
+            schedule,
+            &meta.config,
+        ))
     }
 
     /// Network shape.

@@ -617,11 +617,7 @@ pub fn report_md(s: &Summary, missing: &[super::Cell], plots: &[PlotFile]) -> St
     let _ = writeln!(r, "| task | {} |", cfg.methods.join(" | "));
     let _ = writeln!(r, "|---|{}", "---|".repeat(cfg.methods.len()));
     if let Some(g) = gi {
-        let mut pooled: Vec<Pooled> = cfg
-            .methods
-            .iter()
-            .map(|_| Pooled::default())
-            .collect();
+        let mut pooled: Vec<Pooled> = cfg.methods.iter().map(|_| Pooled::default()).collect();
         for (t, task) in cfg.tasks.iter().enumerate() {
             let row: Vec<Option<&Pooled>> = (0..cfg.methods.len())
                 .map(|m| s.success[t][g][m].as_ref())

@@ -161,7 +161,10 @@ pub struct FailureCount {
 pub fn breakdown(phases: &Phases, failures: &[Option<Failure>]) -> Vec<FailureCount> {
     counted(
         phases,
-        failures.iter().flatten().map(|f| (f.phase.as_str(), f.cause, 1)),
+        failures
+            .iter()
+            .flatten()
+            .map(|f| (f.phase.as_str(), f.cause, 1)),
     )
 }
 
