@@ -411,29 +411,40 @@ fn configs_validate_and_round_trip() {
 }
 
 #[test]
-fn points_from_grasp_subtracts_the_grasp_point_from_every_point_and_nothing_else() {
+fn grasp_point_frames_subtract_the_grasp_point_from_every_point_and_nothing_else() {
     use xdiffusion::diffusion::ObsFrame;
-    let f = ObsFrame::PointsFromGrasp { skip: 4 };
     // Two frames of S = 10: grasp point, one more dim, then two points.
-    let mut obs: Vec<f32> = vec![
+    let obs: Vec<f32> = vec![
         1.0, 2.0, 3.0, 9.0, 1.5, 2.5, 3.5, 0.0, 0.0, 0.0, //
         -1.0, 0.0, 1.0, 7.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0,
     ];
-    f.apply(&mut obs, 10).unwrap();
-    assert_eq!(
-        obs,
-        vec![
-            1.0, 2.0, 3.0, 9.0, 0.5, 0.5, 0.5, -1.0, -2.0, -3.0, //
-            -1.0, 0.0, 1.0, 7.0, 1.0, 0.0, -1.0, 2.0, 1.0, 0.0,
-        ]
-    );
-    let mut same = obs.clone();
-    ObsFrame::Absolute.apply(&mut same, 10).unwrap();
-    assert_eq!(same, obs);
+    let rel = [
+        [0.5, 0.5, 0.5, -1.0, -2.0, -3.0],
+        [1.0, 0.0, -1.0, 2.0, 1.0, 0.0],
+    ];
+    let replaced = ObsFrame::PointsFromGrasp { skip: 4 }
+        .apply(&obs, 10)
+        .unwrap();
+    let mut want = Vec::new();
+    for (f, r) in obs.chunks(10).zip(&rel) {
+        want.extend_from_slice(&f[..4]);
+        want.extend_from_slice(r);
+    }
+    assert_eq!(replaced, want);
+    let also = ObsFrame::AlsoFromGrasp { skip: 4 };
+    let appended = also.apply(&obs, 10).unwrap();
+    let mut want = Vec::new();
+    for (f, r) in obs.chunks(10).zip(&rel) {
+        want.extend_from_slice(f);
+        want.extend_from_slice(r);
+    }
+    assert_eq!(appended, want);
+    assert_eq!((also.net_dim(10), also.state_dim(16)), (16, 10));
+    assert_eq!(ObsFrame::Absolute.apply(&obs, 10).unwrap(), obs);
     // Frames without whole points after `skip` are an error naming the field.
     for (skip, s) in [(5, 10), (2, 8), (11, 10)] {
         let e = ObsFrame::PointsFromGrasp { skip }
-            .apply(&mut vec![0.0; s], s)
+            .apply(&vec![0.0; s], s)
             .unwrap_err();
         assert!(e.to_string().contains("obs_frame"), "{e}");
     }

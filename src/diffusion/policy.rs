@@ -123,9 +123,16 @@ impl Policy {
         self.sampler = cfg;
     }
 
+    /// Values per recorded observation stack, T_o·S (the network's `cond_dim` is T_o times
+    /// the frame size of the policy's [`ObsFrame`]).
+    pub fn obs_len(&self) -> usize {
+        let t_o = self.horizons.t_o;
+        t_o * self.obs_frame.state_dim(self.shape().cond_dim / t_o)
+    }
+
     /// Normalizes raw observation stacks `[B, T_o·S]`, in the policy's observation frame.
     pub fn normalize_obs(&self, obs: &[f32]) -> Result<Vec<f32>> {
-        let c = self.shape().cond_dim;
+        let c = self.obs_len();
         if obs.is_empty() || !obs.len().is_multiple_of(c) {
             return Err(DiffusionError::data(
                 "policy.obs",
@@ -141,8 +148,7 @@ impl Policy {
                 format!("value {i} is not finite"),
             ));
         }
-        let mut o = obs.to_vec();
-        self.obs_frame.apply(&mut o, c / self.horizons.t_o)?;
+        let mut o = self.obs_frame.apply(obs, c / self.horizons.t_o)?;
         self.norm.obs.normalize(&mut o);
         Ok(o)
     }
@@ -173,7 +179,7 @@ impl Policy {
     /// relative action frame).
     pub fn decode(&self, x: &mut [f32], obs: &[f32]) {
         self.norm.action.unnormalize(x);
-        let (c, t_o) = (self.shape().cond_dim, self.horizons.t_o);
+        let (c, t_o) = (self.obs_len(), self.horizons.t_o);
         let s = c / t_o;
         let current: Vec<&[f32]> = obs.chunks(c).map(|stack| &stack[(t_o - 1) * s..]).collect();
         self.frame.to_absolute(x, self.shape().action_dim, &current);

@@ -210,7 +210,7 @@ impl TrainConfig {
         self.action_frame.apply(&mut w, self.horizons)?;
         for win in &mut w {
             let s = win.obs.len() / self.horizons.t_o;
-            self.obs_frame.apply(&mut win.obs, s)?;
+            win.obs = self.obs_frame.apply(&win.obs, s)?;
         }
         Ok(w)
     }

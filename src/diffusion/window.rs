@@ -140,10 +140,12 @@ pub fn make_windows(episodes: &[EpisodeData], h: Horizons) -> Result<Vec<Window>
 ///
 /// The unified state gives every keypoint in the robot base frame. A grasp or a place ends
 /// where the gripper and a keypoint meet, so the network must otherwise learn to subtract one
-/// absolute position from another to centimetre accuracy. `PointsFromGrasp` hands it that
+/// absolute position from another to centimetre accuracy. The grasp-point frames hand it that
 /// difference: the keypoints as seen from the grasp point (the state's first three dims),
-/// which is zero where the gripper must close. Nothing is lost, since the grasp point itself
-/// stays absolute. `Default` (a checkpoint JSON without the field) is `Absolute`.
+/// zero where the gripper must close. `PointsFromGrasp` replaces the absolute points with
+/// them; `AlsoFromGrasp` appends them, so that goals fixed in the base frame (a push's target
+/// zone) stay one constant input. `Default` (a checkpoint JSON without the field) is
+/// `Absolute`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum ObsFrame {
@@ -152,14 +154,34 @@ pub enum ObsFrame {
     Absolute,
     /// Every 3D point after the state's first `skip` dims minus the state's dims 0–2.
     PointsFromGrasp { skip: usize },
+    /// The recorded state, then every point after `skip` dims minus dims 0–2.
+    AlsoFromGrasp { skip: usize },
 }
 
 impl ObsFrame {
-    /// Rewrites observation stacks of `s`-dim frames in place. Errors if the frames have no
-    /// whole points after `skip` dims.
-    pub fn apply(self, stacks: &mut [f32], s: usize) -> Result<()> {
-        let Self::PointsFromGrasp { skip } = self else {
-            return Ok(());
+    /// The network's frame size for recorded frames of `s` dims.
+    pub fn net_dim(self, s: usize) -> usize {
+        match self {
+            Self::AlsoFromGrasp { skip } => s + s.saturating_sub(skip),
+            _ => s,
+        }
+    }
+
+    /// The recorded frame size behind network frames of `n` dims (the inverse of
+    /// [`Self::net_dim`]).
+    pub fn state_dim(self, n: usize) -> usize {
+        match self {
+            Self::AlsoFromGrasp { skip } => (n + skip) / 2,
+            _ => n,
+        }
+    }
+
+    /// Observation stacks of `s`-dim recorded frames in this frame (frames of
+    /// [`Self::net_dim`] dims). Errors if the frames have no whole points after `skip` dims.
+    pub fn apply(self, stacks: &[f32], s: usize) -> Result<Vec<f32>> {
+        let skip = match self {
+            Self::Absolute => return Ok(stacks.to_vec()),
+            Self::PointsFromGrasp { skip } | Self::AlsoFromGrasp { skip } => skip,
         };
         if s < 3 || skip < 3 || skip > s || !(s - skip).is_multiple_of(3) {
             return Err(DiffusionError::config(
@@ -167,15 +189,18 @@ impl ObsFrame {
                 format!("{skip} dims before the points, but frames of {s} dims"),
             ));
         }
-        for frame in stacks.chunks_mut(s) {
-            let (head, points) = frame.split_at_mut(skip);
-            for p in points.chunks_mut(3) {
-                for (v, g) in p.iter_mut().zip(&head[..3]) {
-                    *v -= g;
-                }
+        let mut out = Vec::with_capacity(stacks.len() / s * self.net_dim(s));
+        for frame in stacks.chunks(s) {
+            let keep = match self {
+                Self::AlsoFromGrasp { .. } => s,
+                _ => skip,
+            };
+            out.extend_from_slice(&frame[..keep]);
+            for p in frame[skip..].chunks(3) {
+                out.extend(p.iter().zip(&frame[..3]).map(|(v, g)| v - g));
             }
         }
-        Ok(())
+        Ok(out)
     }
 }
 
