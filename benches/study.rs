@@ -39,6 +39,7 @@ impl CellRunner for Instant {
             admitted_by_k: curve(|k| k as f64 / 100.0),
             accuracy_by_k: curve(|k| 1.0 - k as f64 / 200.0),
             replay_feasible_share: Some(0.5),
+            failures: Vec::new(),
             train_s: 1.0,
             eval_s: 1.0,
             extra: serde_json::Value::Null,

@@ -13,6 +13,7 @@ use xdiffusion::study::{
     Cell, CellContext, CellOutcome, CellRunner, GridOverrides, RunOptions, Shard, StudyConfig,
     StudyError, grid, merge, run_study, strip_timing,
 };
+use xdiffusion::task::phase::{Cause, FailureCount};
 
 const K: usize = 100;
 
@@ -124,6 +125,12 @@ impl CellRunner for HashRunner {
                     .collect()
             }),
             replay_feasible_share: Some(1.0 - 0.8 * g),
+            // Every failure stopped at the grasp, missed: the report must add them up.
+            failures: vec![FailureCount {
+                phase: "grasp".into(),
+                cause: Cause::Missed,
+                count: n - k,
+            }],
             // Real wall time: the comparisons below must ignore it.
             train_s: t0.elapsed().as_secs_f64() + call as f64 * 1e-3,
             eval_s: t0.elapsed().as_secs_f64(),
@@ -246,8 +253,21 @@ fn full_run_writes_every_output() {
         "of the humans beside the robot null",
         "| evaluation (rollouts) |",
         "Last run: ",
+        "### Where failed rollouts stopped",
     ] {
         assert!(report.contains(needle), "report lacks {needle:?}");
+    }
+    // One row per cell with failures, counted from the cells' breakdowns.
+    let rows: Vec<&str> = report
+        .lines()
+        .filter(|l| l.contains(" | grasp missed "))
+        .collect();
+    assert!(!rows.is_empty(), "no failure rows");
+    for row in rows {
+        let cols: Vec<&str> = row.split('|').map(str::trim).collect();
+        let (failed, of) = cols[4].split_once('/').expect("failed/rollouts");
+        assert_eq!(cols[5], format!("grasp missed {failed}"), "{row}");
+        assert!(failed.parse::<usize>().unwrap() <= of.parse::<usize>().unwrap());
     }
 }
 
@@ -583,6 +603,7 @@ fn made(
         admitted_by_k: None,
         accuracy_by_k: None,
         replay_feasible_share: None,
+        failures: Vec::new(),
         train_s: 0.0,
         eval_s: 0.0,
         extra: serde_json::Value::Null,
