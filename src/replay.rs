@@ -305,22 +305,15 @@ pub fn grip_commands(actions: &[Proprio]) -> Vec<f64> {
 }
 
 /// The Cartesian target of an action whose width is a jaw command
-/// ([`crate::diffusion::GripAction::Command`]), clamped to the jaw's stroke; with `shut`, a
-/// command no wider than the widest held one ([`GRIP_HELD_MAX`] − [`GRIP_SQUEEZE`]) is 0.
-pub fn action_target_commanded(a: &Proprio, shut: bool) -> CartesianTarget {
+/// ([`crate::diffusion::GripAction::Command`]), clamped to the jaw's stroke.
+pub fn action_target_commanded(a: &Proprio) -> CartesianTarget {
     let open = crate::embodiment::proprio::MAX_WIDTH as f64;
-    let w = a.width as f64;
-    let w = if shut && w <= GRIP_HELD_MAX - GRIP_SQUEEZE {
-        0.0
-    } else {
-        w
-    };
     CartesianTarget {
         tcp: Isometry3::from_parts(
             a.position().cast::<f64>().into(),
             a.rotation().cast::<f64>(),
         ),
-        width: w.clamp(0.0, open),
+        width: (a.width as f64).clamp(0.0, open),
     }
 }
 

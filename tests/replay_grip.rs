@@ -196,13 +196,7 @@ fn a_command_policy_learns_the_look_ahead_replays_squeeze_through_the_pry() {
     // A commanded width goes to the jaw as it is, within the stroke.
     let mut a = actions[pried];
     a.width = 0.031;
-    let commanded = |a: &xdiffusion::embodiment::Proprio, shut| {
-        xdiffusion::replay::action_target_commanded(a, shut).width
-    };
-    assert!((commanded(&a, false) - 0.031).abs() < 1e-6);
-    assert_eq!(commanded(&a, true), 0.0, "a held command shuts the jaw");
-    a.width = 0.06;
-    assert!((commanded(&a, true) - 0.06).abs() < 1e-6, "a release opens");
+    assert!((xdiffusion::replay::action_target_commanded(&a).width - 0.031).abs() < 1e-6);
     a.width = 0.2;
-    assert!((commanded(&a, false) - 0.08).abs() < 1e-6);
+    assert!((xdiffusion::replay::action_target_commanded(&a).width - 0.08).abs() < 1e-6);
 }

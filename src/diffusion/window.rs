@@ -223,10 +223,6 @@ pub enum GripAction {
     Measured,
     /// Widths are jaw commands (the look-ahead latch's, at training time); sent as they are.
     Command,
-    /// As `Command`, but a command no wider than the widest held one shuts the jaw: a held
-    /// command sits exactly at the finger motor's force limit, so a prediction 1 cm too wide
-    /// would squeeze with half the force.
-    ShutCommand,
 }
 
 /// How a chunk's actions are expressed to the network.

@@ -179,8 +179,7 @@ impl<'t> Env<'t> {
         }
         let controller = l.scene.act(match self.cfg.grip {
             GripAction::Measured => action_target_latched(action, &mut l.latch),
-            GripAction::Command => action_target_commanded(action, false),
-            GripAction::ShutCommand => action_target_commanded(action, true),
+            GripAction::Command => action_target_commanded(action),
         });
         l.steps += 1;
         let observation = l.scene.observe(task);
