@@ -496,7 +496,7 @@ fn windows_of(cfg: &TrainConfig, eps: &[&Episode]) -> Result<Vec<Window>> {
         .iter()
         .map(|e| match cfg.grip {
             GripAction::Measured => from_episode(e),
-            GripAction::Command | GripAction::SqueezeCommand => with_grip_commands(from_episode(e)),
+            GripAction::Command => with_grip_commands(from_episode(e)),
         })
         .collect();
     Ok(cfg.windows(&data)?)

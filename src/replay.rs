@@ -305,23 +305,15 @@ pub fn grip_commands(actions: &[Proprio]) -> Vec<f64> {
 }
 
 /// The Cartesian target of an action whose width is a jaw command
-/// ([`crate::diffusion::GripAction::Command`]), clamped to the jaw's stroke. Given the jaw's
-/// `measured` width, a held command (at most [`GRIP_HELD_MAX`] − [`GRIP_SQUEEZE`]) below it is
-/// at least [`GRIP_SQUEEZE`] below it: the full force
-/// ([`crate::diffusion::GripAction::SqueezeCommand`]).
-pub fn action_target_commanded(a: &Proprio, measured: Option<f64>) -> CartesianTarget {
+/// ([`crate::diffusion::GripAction::Command`]), clamped to the jaw's stroke.
+pub fn action_target_commanded(a: &Proprio) -> CartesianTarget {
     let open = crate::embodiment::proprio::MAX_WIDTH as f64;
-    let w = a.width as f64;
-    let w = match measured {
-        Some(m) if w <= GRIP_HELD_MAX - GRIP_SQUEEZE && w < m => w.min(m - GRIP_SQUEEZE),
-        _ => w,
-    };
     CartesianTarget {
         tcp: Isometry3::from_parts(
             a.position().cast::<f64>().into(),
             a.rotation().cast::<f64>(),
         ),
-        width: w.clamp(0.0, open),
+        width: (a.width as f64).clamp(0.0, open),
     }
 }
 

@@ -196,18 +196,7 @@ fn a_command_policy_learns_the_look_ahead_replays_squeeze_through_the_pry() {
     // A commanded width goes to the jaw as it is, within the stroke.
     let mut a = actions[pried];
     a.width = 0.031;
-    let commanded = |a: &xdiffusion::embodiment::Proprio, measured| {
-        xdiffusion::replay::action_target_commanded(a, measured).width
-    };
-    assert!((commanded(&a, None) - 0.031).abs() < 1e-6);
-    // A held command 1 cm too wide still squeezes at the force limit; an opening one opens.
-    a.width = 0.05;
-    assert!((commanded(&a, Some(0.057)) - (0.057 - GRIP_SQUEEZE)).abs() < 1e-6);
-    a.width = 0.07;
-    assert!((commanded(&a, Some(0.057)) - 0.07).abs() < 1e-6);
-    // An open jaw whose command dips just below its width is not squeezed shut early.
-    a.width = 0.079;
-    assert!((commanded(&a, Some(0.08)) - 0.079).abs() < 1e-6);
+    assert!((xdiffusion::replay::action_target_commanded(&a).width - 0.031).abs() < 1e-6);
     a.width = 0.2;
-    assert!((commanded(&a, None) - 0.08).abs() < 1e-6);
+    assert!((xdiffusion::replay::action_target_commanded(&a).width - 0.08).abs() < 1e-6);
 }

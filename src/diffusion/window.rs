@@ -223,11 +223,6 @@ pub enum GripAction {
     Measured,
     /// Widths are jaw commands (the look-ahead latch's, at training time); sent as they are.
     Command,
-    /// As `Command`, but a command below the jaw's measured width squeezes with the full
-    /// force (at least `GRIP_SQUEEZE` below it): a held command sits exactly at the finger
-    /// motor's force limit, so a prediction 1 cm too wide would squeeze with half the force.
-    /// A command above the measured width opens as it is.
-    SqueezeCommand,
 }
 
 /// How a chunk's actions are expressed to the network.

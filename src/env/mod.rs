@@ -179,10 +179,7 @@ impl<'t> Env<'t> {
         }
         let controller = l.scene.act(match self.cfg.grip {
             GripAction::Measured => action_target_latched(action, &mut l.latch),
-            GripAction::Command => action_target_commanded(action, None),
-            GripAction::SqueezeCommand => {
-                action_target_commanded(action, Some(l.scene.panda.width(&l.scene.sim)))
-            }
+            GripAction::Command => action_target_commanded(action),
         });
         l.steps += 1;
         let observation = l.scene.observe(task);
