@@ -118,12 +118,7 @@ pub fn evaluate(
     first_seed: u64,
     progress: Option<&indicatif::ProgressBar>,
 ) -> crate::diffusion::Result<EvalReport> {
-    let cfg = EnvConfig {
-        model,
-        record: false,
-        grip: policy.grip(),
-    };
-    run(task, cfg, policy, rollouts, first_seed, progress).map(|(r, _)| r)
+    run(task, model, policy, rollouts, first_seed, progress, false).map(|(r, _)| r)
 }
 
 /// [`evaluate`], also returning every rollout as a dataset episode (in seed order; see
@@ -136,23 +131,25 @@ pub fn evaluate_recorded(
     first_seed: u64,
     progress: Option<&indicatif::ProgressBar>,
 ) -> crate::diffusion::Result<(EvalReport, Vec<Episode>)> {
-    let cfg = EnvConfig {
-        model,
-        record: true,
-        grip: policy.grip(),
-    };
-    run(task, cfg, policy, rollouts, first_seed, progress)
+    run(task, model, policy, rollouts, first_seed, progress, true)
 }
 
-/// The lockstep rollouts, each on its own [`Env`].
+/// The lockstep rollouts, each on its own [`Env`] driving the jaw as the policy's widths mean;
+/// `record` keeps every rollout as an episode.
 fn run(
     task: &dyn Task,
-    cfg: EnvConfig,
+    model: Arc<PandaModel>,
     policy: &dyn ChunkActor,
     rollouts: usize,
     first_seed: u64,
     progress: Option<&indicatif::ProgressBar>,
+    record: bool,
 ) -> crate::diffusion::Result<(EvalReport, Vec<Episode>)> {
+    let cfg = EnvConfig {
+        model,
+        record,
+        grip: policy.grip(),
+    };
     let h = policy.horizons();
     let shape = policy.shape();
     crate::limits::MAX_ROLLOUTS.check_usize("rollouts", rollouts)?;
