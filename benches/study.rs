@@ -23,8 +23,8 @@ impl CellRunner for Instant {
         _: &CellContext,
     ) -> Result<CellOutcome, StudyError> {
         let n = cfg.eval.rollouts;
-        let k = (cell.seed as usize * 7 + cell.method.len() * 3) % (n + 1);
-        let xd = cell.method == "x-diffusion";
+        let k = (cell.seed as usize * 7 + cell.method.name().len() * 3) % (n + 1);
+        let xd = cell.method.needs_kstar();
         let curve = |f: fn(usize) -> f64| xd.then(|| (0..100).map(f).collect());
         Ok(CellOutcome {
             success_rate: k as f64 / n as f64,

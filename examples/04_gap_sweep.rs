@@ -6,6 +6,7 @@
 //! robot-only and x-diffusion on push-plate at g = 0, 0.5 and 1 — the same numbers as those
 //! cells of the quick study. Rerunning resumes (finished cells are skipped).
 
+use xdiffusion::method::Method;
 use xdiffusion::study::config::{GridOverrides, StudyConfig};
 use xdiffusion::study::runner::XdiffRunner;
 use xdiffusion::study::{RunOptions, run_study};
@@ -14,7 +15,7 @@ fn main() -> anyhow::Result<()> {
     // 1. Start from the quick profile and narrow the grid: one task, two methods.
     let cfg = StudyConfig::quick().with_overrides(&GridOverrides {
         tasks: Some(vec!["push-plate".into()]),
-        methods: Some(vec!["robot-only".into(), "x-diffusion".into()]),
+        methods: Some(vec![Method::RobotOnly, Method::XDiffusion]),
         ..Default::default()
     })?;
     // 2. Every cell generates (or reuses from the cache) its data, trains and evaluates.

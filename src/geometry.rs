@@ -166,24 +166,3 @@ pub fn kabsch(from: &[Vector3<f32>], to: &[Vector3<f32>]) -> Result<Isometry3<f3
     let up = |v: &[Vector3<f32>]| v.iter().map(|p| p.cast::<f64>()).collect::<Vec<_>>();
     Ok(kabsch_f64(&up(from), &up(to))?.cast::<f32>())
 }
-
-/// Minimum-jerk progress `s(τ) = 10τ³ − 15τ⁴ + 6τ⁵` and its derivatives for τ ∈ [0, 1] (clamped):
-/// `(s, ds/dτ, d²s/dτ²)`. Human reaching follows it (Flash & Hogan 1985); the peak of ds/dτ is
-/// 1.875 at τ = ½, so a segment of length L and duration T peaks at 1.875·L/T.
-pub fn min_jerk(tau: f64) -> (f64, f64, f64) {
-    if tau <= 0.0 {
-        return (0.0, 0.0, 0.0);
-    }
-    if tau >= 1.0 {
-        return (1.0, 0.0, 0.0);
-    }
-    let t2 = tau * tau;
-    let t3 = t2 * tau;
-    let s = t3 * (10.0 - 15.0 * tau + 6.0 * t2);
-    let ds = 30.0 * t2 * (1.0 - tau) * (1.0 - tau);
-    let dds = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau);
-    (s, ds, dds)
-}
-
-/// Peak of `ds/dτ` of [`min_jerk`].
-pub const MIN_JERK_PEAK_RATE: f64 = 1.875;

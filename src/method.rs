@@ -30,9 +30,9 @@ use crate::xdiff::classifier::{ClassifierConfig, XdiffError};
 use crate::xdiff::crossfit::{self, ClassifierSummary};
 use crate::xdiff::kstar::{self, KstarConfig, KstarRule, KstarSummary};
 
-/// The methods of the study, in the order tables list them.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
+/// The methods of the study, in the order tables list them. Everything that sets a method
+/// apart is its line in [`RECIPES`]; nothing else matches on the variants.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Method {
     RobotOnly,
     Naive,
@@ -43,42 +43,117 @@ pub enum Method {
     XDiffusion,
 }
 
+/// Which human demonstrations a method trains on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum HumanData {
+    /// None: the robot demos alone.
+    Unused,
+    /// Every human demo.
+    All,
+    /// Only the demos whose replay on the Panda succeeded (needs replay labels).
+    ReplayFeasible,
+}
+
+/// At which noise steps a method trains on a human window.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum HumanGate {
+    /// At every step, as robot windows.
+    Every,
+    /// At k ≥ k\* of the window, from the noise-level classifier; never when k\* is undefined.
+    Kstar,
+}
+
+/// How the gated windows become an actor.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Procedure {
+    /// One policy trained on robot and human windows together.
+    Single,
+    /// Two policies: one on the human windows runs the high-noise reverse steps, one on the
+    /// robot windows the rest (the share is [`MethodConfig::demo_switch`]).
+    Chained,
+}
+
+/// One method: its data, its gate, its procedure and its space.
+#[derive(Clone, Copy, Debug)]
+pub struct Recipe {
+    pub method: Method,
+    /// The CLI, config and report name, e.g. `x-diffusion`.
+    pub name: &'static str,
+    pub humans: HumanData,
+    pub gate: HumanGate,
+    pub procedure: Procedure,
+    /// The keypoint space the method trains in; `None` for the unified representation.
+    pub space: Option<Representation>,
+    /// One line for `--help`.
+    pub about: &'static str,
+}
+
+use HumanData as H;
+use HumanGate as G;
+use Procedure as P;
+
+/// The method registry, in [`Method`] order: adding a method is a variant and a line here.
+#[rustfmt::skip]
+pub const RECIPES: [Recipe; 7] = [
+    Recipe { method: Method::RobotOnly, name: "robot-only", humans: H::Unused, gate: G::Every, procedure: P::Single, space: None, about: "the robot demos alone" },
+    Recipe { method: Method::Naive, name: "naive", humans: H::All, gate: G::Every, procedure: P::Single, space: None, about: "robot and human demos alike, at every noise step" },
+    Recipe { method: Method::Filtered, name: "filtered", humans: H::ReplayFeasible, gate: G::Every, procedure: P::Single, space: None, about: "as naive, with only the human demos whose replay on the Panda succeeds" },
+    Recipe { method: Method::DemoDiffusion, name: "demo-diffusion", humans: H::All, gate: G::Every, procedure: P::Chained, space: None, about: "a human-data policy runs the high-noise steps, a robot one the rest" },
+    Recipe { method: Method::PointPolicy, name: "point-policy", humans: H::All, gate: G::Every, procedure: P::Single, space: Some(Representation::Points), about: "as naive, in 3D keypoint space" },
+    Recipe { method: Method::MotionTracks, name: "motion-tracks", humans: H::All, gate: G::Every, procedure: P::Single, space: Some(Representation::Tracks), about: "as naive, in two-camera pixel-track space" },
+    Recipe { method: Method::XDiffusion, name: "x-diffusion", humans: H::All, gate: G::Kstar, procedure: P::Single, space: None, about: "human windows only at noise steps k ≥ k* (the classifier's)" },
+];
+
 impl Method {
-    pub const ALL: [Method; 7] = [
-        Method::RobotOnly,
-        Method::Naive,
-        Method::Filtered,
-        Method::DemoDiffusion,
-        Method::PointPolicy,
-        Method::MotionTracks,
-        Method::XDiffusion,
-    ];
+    /// Every method, in table order.
+    pub const ALL: [Method; 7] = {
+        let mut all = [Method::RobotOnly; 7];
+        let mut i = 0;
+        while i < RECIPES.len() {
+            all[i] = RECIPES[i].method;
+            i += 1;
+        }
+        all
+    };
+
+    /// The method's line of [`RECIPES`].
+    pub fn recipe(self) -> &'static Recipe {
+        &RECIPES[self as usize]
+    }
 
     /// CLI name, e.g. `x-diffusion`.
     pub fn name(self) -> &'static str {
-        match self {
-            Method::RobotOnly => "robot-only",
-            Method::Naive => "naive",
-            Method::Filtered => "filtered",
-            Method::DemoDiffusion => "demo-diffusion",
-            Method::PointPolicy => "point-policy",
-            Method::MotionTracks => "motion-tracks",
-            Method::XDiffusion => "x-diffusion",
-        }
+        self.recipe().name
     }
 
     /// Does the method learn from human demonstrations?
     pub fn uses_human(self) -> bool {
-        self != Method::RobotOnly
+        self.recipe().humans != HumanData::Unused
+    }
+
+    /// Does it need the human demos replayed on the Panda (their `robot_feasible` labels)?
+    pub fn needs_replay(self) -> bool {
+        self.recipe().humans == HumanData::ReplayFeasible
+    }
+
+    /// Does it need k\* (the noise-level classifier)?
+    pub fn needs_kstar(self) -> bool {
+        self.recipe().gate == HumanGate::Kstar
     }
 
     /// The keypoint space the method trains in, if not the unified one.
     pub fn representation(self) -> Option<Representation> {
-        match self {
-            Method::PointPolicy => Some(Representation::Points),
-            Method::MotionTracks => Some(Representation::Tracks),
-            _ => None,
-        }
+        self.recipe().space
+    }
+
+    /// The names, in table order.
+    pub fn names_list() -> [&'static str; RECIPES.len()] {
+        RECIPES.map(|r| r.name)
+    }
+
+    /// The names, comma-separated, for messages.
+    pub fn names() -> String {
+        Self::names_list().join(", ")
     }
 }
 
@@ -91,18 +166,39 @@ impl std::fmt::Display for Method {
 impl FromStr for Method {
     type Err = MethodError;
     fn from_str(s: &str) -> std::result::Result<Self, Self::Err> {
-        Method::ALL
-            .into_iter()
-            .find(|m| m.name() == s)
+        RECIPES
+            .iter()
+            .find(|r| r.name == s)
+            .map(|r| r.method)
             .ok_or_else(|| MethodError::UnknownMethod(s.to_string()))
+    }
+}
+
+impl Serialize for Method {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        s.serialize_str(self.name())
+    }
+}
+
+impl<'de> Deserialize<'de> for Method {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        let s = String::deserialize(d)?;
+        s.parse().map_err(serde::de::Error::custom)
+    }
+}
+
+impl clap::ValueEnum for Method {
+    fn value_variants<'a>() -> &'a [Self] {
+        &Self::ALL
+    }
+    fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
+        Some(clap::builder::PossibleValue::new(self.name()).help(self.recipe().about))
     }
 }
 
 #[derive(Debug, thiserror::Error)]
 pub enum MethodError {
-    #[error(
-        "unknown method {0:?}; expected one of robot-only, naive, filtered, demo-diffusion, point-policy, motion-tracks, x-diffusion"
-    )]
+    #[error("unknown method {0:?}; expected one of {names}", names = Method::names())]
     UnknownMethod(String),
     #[error("{method} needs {embodiment} demonstrations, but the dataset has none")]
     NoEpisodes {
@@ -125,6 +221,8 @@ pub enum MethodError {
     Xdiff(#[from] XdiffError),
     #[error(transparent)]
     Keyspace(#[from] KeyspaceError),
+    #[error(transparent)]
+    Config(#[from] crate::overrides::OverrideError),
 }
 
 pub type Result<T> = std::result::Result<T, MethodError>;
@@ -179,6 +277,49 @@ impl NormSource {
 }
 
 impl MethodConfig {
+    /// What `train` and `kstar` run with: `profile`'s defaults seeded with `seed`, then the
+    /// keys of a config `file` (TOML or JSON, any subset of the form `method.json` saves), then
+    /// the `--set KEY=VALUE` overrides in order. Keys of the policy trainer may leave out the
+    /// `train.` prefix (`horizons.t_a=8` is `train.horizons.t_a=8`).
+    pub fn resolve(
+        profile: diffusion::Profile,
+        seed: u64,
+        file: Option<&Path>,
+        sets: &[String],
+    ) -> Result<Self> {
+        let mut cfg = Self::new(TrainConfig {
+            seed,
+            ..TrainConfig::profile(profile)
+        });
+        if let Some(f) = file {
+            cfg = crate::overrides::apply_file(&cfg, f)?;
+        }
+        cfg.with_sets(sets)
+    }
+
+    /// `self` with `--set KEY=VALUE` overrides applied in order, validated; keys of the policy
+    /// trainer may leave out the `train.` prefix.
+    pub fn with_sets(self, sets: &[String]) -> Result<Self> {
+        let top = serde_json::to_value(&self)
+            .ok()
+            .and_then(|v| v.as_object().map(|m| m.keys().cloned().collect::<Vec<_>>()))
+            .unwrap_or_default();
+        let sets: Vec<String> = sets
+            .iter()
+            .map(|s| {
+                let first = s.split(['.', '=']).next().unwrap_or_default().trim();
+                if top.iter().any(|k| k == first) {
+                    s.clone()
+                } else {
+                    format!("train.{}", s.trim_start())
+                }
+            })
+            .collect();
+        let cfg: Self = crate::overrides::apply(&self, &sets)?;
+        cfg.train.validate()?;
+        Ok(cfg)
+    }
+
     pub fn new(train: TrainConfig) -> Self {
         let seed = train.seed;
         Self {
@@ -440,6 +581,10 @@ pub struct MethodMeta {
     pub report: MethodReport,
 }
 
+/// The file beside [`METHOD_FILE`] that holds the resolved [`MethodConfig`] a method was
+/// trained with: `xdiff train --config DIR/config.json` trains it again.
+pub const CONFIG_FILE: &str = "config.json";
+
 impl TrainedActor {
     /// Loads what [`train`] saved into `dir`.
     pub fn load(dir: &Path) -> Result<(Self, MethodMeta)> {
@@ -534,6 +679,8 @@ pub struct Prepared {
     /// Demo-diffusion: the step its human policy hands over to the robot one.
     switch_k: Option<u16>,
     report: MethodReport,
+    /// The configuration it was prepared from, saved beside the weights.
+    config: MethodConfig,
 }
 
 /// Chooses `method`'s windows and gates from `robot` and `human` episodes. X-diffusion trains
@@ -561,9 +708,10 @@ pub fn prepare(
     // translated to that space (`Representation::train_config`).
     let repr = method.representation();
     let tc = repr.map_or_else(|| cfg.train.clone(), |r| r.train_config(&cfg.train));
-    let used: Vec<&Episode> = match method {
-        Method::RobotOnly => Vec::new(),
-        Method::Filtered => {
+    let recipe = method.recipe();
+    let used: Vec<&Episode> = match recipe.humans {
+        HumanData::Unused => Vec::new(),
+        HumanData::ReplayFeasible => {
             let mut v = Vec::new();
             for e in human {
                 match e.meta.robot_feasible {
@@ -574,7 +722,7 @@ pub fn prepare(
             }
             v
         }
-        _ => human.to_vec(),
+        HumanData::All => human.to_vec(),
     };
     let (rw, hw) = match repr {
         Some(r) => {
@@ -591,8 +739,8 @@ pub fn prepare(
     let norm = cfg.norm_source.fit(&tc, &rw, &hw)?;
     let k = diffusion::K as u16;
     let mut kreport = None;
-    let human_gate: Vec<Option<u16>> = match method {
-        Method::XDiffusion => match kstar {
+    let human_gate: Vec<Option<u16>> = match recipe.gate {
+        HumanGate::Kstar => match kstar {
             Some(g) if g.len() == hw.len() => g,
             Some(g) => {
                 return Err(MethodError::Diffusion(DiffusionError::data(
@@ -607,10 +755,10 @@ pub fn prepare(
                 g
             }
         },
-        _ => vec![Some(0); hw.len()],
+        HumanGate::Every => vec![Some(0); hw.len()],
     };
-    let switch_k = match method {
-        Method::DemoDiffusion => {
+    let switch_k = match recipe.procedure {
+        Procedure::Chained => {
             if !(cfg.demo_switch > 0.0 && cfg.demo_switch < 1.0) {
                 return Err(MethodError::BadSwitch(cfg.demo_switch));
             }
@@ -620,7 +768,7 @@ pub fn prepare(
                     .clamp(1.0, k as f64 - 1.0) as u16,
             )
         }
-        _ => None,
+        Procedure::Single => None,
     };
     let report = MethodReport {
         method: method.name().into(),
@@ -651,6 +799,7 @@ pub fn prepare(
         norm,
         switch_k,
         report,
+        config: cfg.clone(),
     })
 }
 
@@ -742,6 +891,9 @@ impl Prepared {
                 representation: self.repr,
                 report: report.clone(),
             };
+            let config = serde_json::to_vec_pretty(&self.config).expect("configs serialize");
+            crate::fsutil::write_atomic(dir.join(CONFIG_FILE), &config)
+                .map_err(DiffusionError::from)?;
             let json = serde_json::to_vec_pretty(&meta).expect("method meta serializes");
             crate::fsutil::write_atomic(dir.join(METHOD_FILE), &json)
                 .map_err(DiffusionError::from)?;
@@ -822,7 +974,9 @@ mod tests {
 
     #[test]
     fn method_names_round_trip() {
-        for m in Method::ALL {
+        for (i, m) in Method::ALL.into_iter().enumerate() {
+            assert_eq!(m as usize, i, "RECIPES is in Method order");
+            assert_eq!(m.recipe().method, m);
             assert_eq!(m.name().parse::<Method>().unwrap(), m);
             assert_eq!(
                 serde_json::to_string(&m).unwrap(),

@@ -20,6 +20,8 @@ pub enum OverrideError {
         at: Option<String>,
         known: String,
     },
+    #[error("{path}: {message}")]
+    File { path: String, message: String },
     #[error("--set {key}: {source}")]
     Invalid {
         key: String,
@@ -54,6 +56,63 @@ pub fn apply<T: Serialize + DeserializeOwned>(
         key: sets.join(" "),
         source,
     })
+}
+
+/// `base` with the keys of a configuration file merged in: TOML when the name ends in `.toml`,
+/// else JSON. The file holds any subset of the saved form (a table is merged key by key; an
+/// enum's table, such as `net = { unet = { … } }`, replaces the variant whole), and, as with
+/// [`apply`], a key that does not exist is an error naming it.
+pub fn apply_file<T: Serialize + DeserializeOwned>(
+    base: &T,
+    path: &std::path::Path,
+) -> Result<T, OverrideError> {
+    let file = |message: String| OverrideError::File {
+        path: path.display().to_string(),
+        message,
+    };
+    let text = std::fs::read_to_string(path).map_err(|e| file(e.to_string()))?;
+    let given: Value = if path.extension().is_some_and(|e| e == "toml") {
+        toml::from_str(&text).map_err(|e| file(e.to_string()))?
+    } else {
+        serde_json::from_str(&text).map_err(|e| file(e.to_string()))?
+    };
+    let mut json = serde_json::to_value(base).map_err(|e| file(e.to_string()))?;
+    merge(&mut json, given, "").map_err(|e| file(e.to_string()))?;
+    serde_json::from_value(json).map_err(|e| file(e.to_string()))
+}
+
+/// Merges `given` into `at` (at dotted path `path`), table by table.
+fn merge(at: &mut Value, given: Value, path: &str) -> Result<(), OverrideError> {
+    let (Value::Object(base), Value::Object(given)) = (&mut *at, &given) else {
+        *at = given;
+        return Ok(());
+    };
+    if let Some(unknown) = given.keys().find(|k| !base.contains_key(*k)) {
+        // An externally tagged enum (one key, the variant) takes another variant whole.
+        if base.len() == 1 && given.len() == 1 {
+            *at = Value::Object(given.clone());
+            return Ok(());
+        }
+        let key = if path.is_empty() {
+            unknown.clone()
+        } else {
+            format!("{path}.{unknown}")
+        };
+        return Err(OverrideError::UnknownKey {
+            key,
+            at: (!path.is_empty()).then(|| path.to_string()),
+            known: base.keys().cloned().collect::<Vec<_>>().join(", "),
+        });
+    }
+    for (k, v) in given.clone() {
+        let sub = if path.is_empty() {
+            k.clone()
+        } else {
+            format!("{path}.{k}")
+        };
+        merge(base.get_mut(&k).expect("checked above"), v, &sub)?;
+    }
+    Ok(())
 }
 
 /// The existing value at dotted path `key`.
@@ -145,5 +204,25 @@ mod tests {
         assert!(err("=3").contains("KEY=VALUE"));
         assert!(err("horizons.7=1").contains("indices 0..3"));
         assert!(err("lr.x=1").contains("not a table"));
+    }
+
+    #[test]
+    fn a_file_merges_table_by_table_and_names_an_unknown_key() {
+        let dir = std::env::temp_dir().join(format!("xdiff-overrides-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let toml = dir.join("c.toml");
+        std::fs::write(&toml, "lr = 0.01\n[net]\nhidden = 64\n").unwrap();
+        let c = apply_file(&base(), &toml).unwrap();
+        assert_eq!((c.lr, c.net.hidden, c.net.kind.as_str()), (0.01, 64, "mlp"));
+        let json = dir.join("c.json");
+        std::fs::write(&json, r#"{"net": {"hiden": 64}}"#).unwrap();
+        let e = apply_file(&base(), &json).unwrap_err().to_string();
+        assert!(e.contains("net.hiden") && e.contains("c.json"), "{e}");
+        std::fs::write(&json, r#"{"horizons": [1, 2]}"#).unwrap();
+        assert!(
+            apply_file(&base(), &json).is_err(),
+            "two horizons for three"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

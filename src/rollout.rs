@@ -213,7 +213,12 @@ pub fn run_human_expert(
     let hand = Hand::build(&mut sim, &spec, &wrist0, Some(&q0))?;
     let ctrl = HandController::new(&hand, &sim, hand_control_config());
     let robot_plan = task.robot_plan(&inst, &mut episode_rng(seed, 1));
-    let plan = task.human_variant(&inst, gap, &mut episode_rng(seed, 2), mimic(&robot_plan));
+    let plan = task.human_variant(task::HumanPlan {
+        inst: &inst,
+        gap,
+        rng: &mut episode_rng(seed, 2),
+        plan: mimic(&robot_plan),
+    });
     let plan = apply_gap(&plan, gap, &mut episode_rng(seed, 3));
     let mut driver = HumanDriver::new(
         hand,

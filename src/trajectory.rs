@@ -3,18 +3,30 @@
 
 use nalgebra::Isometry3;
 
-/// Normalised minimum-jerk position s(τ) = 10τ³ − 15τ⁴ + 6τ⁵ for τ ∈ [0, 1].
-pub fn min_jerk(tau: f64) -> f64 {
-    let t = tau.clamp(0.0, 1.0);
-    t * t * t * (10.0 + t * (-15.0 + 6.0 * t))
+/// Minimum-jerk progress `s(τ) = 10τ³ − 15τ⁴ + 6τ⁵` and its derivatives for τ ∈ [0, 1] (clamped):
+/// `(s, ds/dτ, d²s/dτ²)`. Human reaching follows it (Flash & Hogan 1985); the peak of ds/dτ is
+/// 1.875 at τ = ½, so a segment of length L and duration T peaks at 1.875·L/T.
+pub fn min_jerk(tau: f64) -> (f64, f64, f64) {
+    if tau <= 0.0 {
+        return (0.0, 0.0, 0.0);
+    }
+    if tau >= 1.0 {
+        return (1.0, 0.0, 0.0);
+    }
+    let t2 = tau * tau;
+    let t3 = t2 * tau;
+    let s = t3 * (10.0 - 15.0 * tau + 6.0 * t2);
+    let ds = 30.0 * t2 * (1.0 - tau) * (1.0 - tau);
+    let dds = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau);
+    (s, ds, dds)
 }
 
-/// Peak of ds/dτ for the minimum-jerk profile: the peak speed is 1.875 × the mean speed.
-pub const MIN_JERK_PEAK_RATIO: f64 = 1.875;
+/// Peak of `ds/dτ` of [`min_jerk`]: the peak speed is 1.875 × the mean speed.
+pub const MIN_JERK_PEAK_RATE: f64 = 1.875;
 
 /// Duration of a minimum-jerk move of `distance` whose peak speed is `peak_speed`.
 pub fn duration_for_peak_speed(distance: f64, peak_speed: f64) -> f64 {
-    MIN_JERK_PEAK_RATIO * distance / peak_speed.max(1e-9)
+    MIN_JERK_PEAK_RATE * distance / peak_speed.max(1e-9)
 }
 
 /// A pose-to-pose minimum-jerk segment: position interpolated linearly along s, orientation by
@@ -35,7 +47,7 @@ impl Segment {
         let s = if self.duration <= 0.0 {
             1.0
         } else {
-            min_jerk(t / self.duration)
+            min_jerk(t / self.duration).0
         };
         (
             self.from.lerp_slerp(&self.to, s),
@@ -50,11 +62,12 @@ mod tests {
 
     #[test]
     fn min_jerk_starts_and_ends_at_rest_with_the_known_peak() {
-        assert_eq!(min_jerk(0.0), 0.0);
-        assert_eq!(min_jerk(1.0), 1.0);
+        assert_eq!(min_jerk(0.0).0, 0.0);
+        assert_eq!(min_jerk(1.0).0, 1.0);
         let h = 1e-6;
-        let v = |t: f64| (min_jerk(t + h) - min_jerk(t - h)) / (2.0 * h);
+        let v = |t: f64| (min_jerk(t + h).0 - min_jerk(t - h).0) / (2.0 * h);
+        assert!((v(0.3) - min_jerk(0.3).1).abs() < 1e-6, "ds/dτ");
         assert!(v(h).abs() < 1e-5 && v(1.0 - h).abs() < 1e-5);
-        assert!((v(0.5) - MIN_JERK_PEAK_RATIO).abs() < 1e-6);
+        assert!((v(0.5) - MIN_JERK_PEAK_RATE).abs() < 1e-6);
     }
 }

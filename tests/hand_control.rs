@@ -2,8 +2,8 @@
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use xdiffusion::embodiment::hand::*;
-use xdiffusion::geometry::MIN_JERK_PEAK_RATE;
 use xdiffusion::sim::{Sim, SimConfig};
+use xdiffusion::trajectory::MIN_JERK_PEAK_RATE;
 
 fn top_down(p: [f32; 3]) -> Isometry3<f32> {
     Isometry3::from_parts(Translation3::new(p[0], p[1], p[2]), palm_rest_rotation())

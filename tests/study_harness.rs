@@ -6,6 +6,7 @@
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
+use xdiffusion::method::Method;
 use xdiffusion::study::cache::{Cache, fnv1a128};
 use xdiffusion::study::report::{Verdict, claims};
 use xdiffusion::study::results::Summary;
@@ -76,7 +77,7 @@ impl CellRunner for HashRunner {
         })?;
         ctx.stage("evaluating");
         let g = cell.gap as f64;
-        let p = match cell.method.as_str() {
+        let p = match cell.method.name() {
             "robot-only" => 0.5,
             "naive" => 0.82 - 0.67 * g,
             "filtered" => 0.6,
@@ -89,7 +90,7 @@ impl CellRunner for HashRunner {
             .map(|i| h(&format!("{}|{}|{i}", cell.id(), data.len())) < p)
             .collect();
         let k = successes.iter().filter(|&&s| s).count();
-        let xd = cell.method == "x-diffusion";
+        let xd = cell.method.needs_kstar();
         let task_off = cfg.tasks.iter().position(|t| t == &cell.task).unwrap_or(0) as f64 * 15.0;
         let med = 2.0 + 60.0 * g + task_off;
         let kstar = |m: f64| {
@@ -449,14 +450,15 @@ fn config_errors_name_the_file_and_the_field() {
         assert!(err.contains("my-study.toml"), "{err}");
         assert!(err.contains(field), "{to:?}: {err}");
     }
-    let err = StudyConfig::quick()
-        .with_overrides(&GridOverrides {
-            methods: Some(vec!["x-diffusion".into(), "magic".into()]),
-            ..Default::default()
-        })
+    // A method name the registry does not know is refused when the file is read.
+    let edited = text.replacen("\"x-diffusion\"", "\"x-diffusion\", \"magic\"", 1);
+    let err = StudyConfig::from_toml(&edited, "my-study.toml")
         .expect_err("unknown method")
         .to_string();
-    assert!(err.contains("methods[1]") && err.contains("magic"), "{err}");
+    assert!(
+        err.contains("my-study.toml") && err.contains("magic") && err.contains("robot-only"),
+        "{err}"
+    );
     for bad in ["2/2", "1", "a/3", "0/0"] {
         assert!(bad.parse::<Shard>().is_err(), "{bad}");
     }
@@ -473,7 +475,12 @@ fn profiles_match_the_issue() {
     assert_eq!(q.gaps, vec![0.0, 0.5, 1.0]);
     assert_eq!(
         q.methods,
-        ["robot-only", "naive", "filtered", "x-diffusion"]
+        [
+            Method::RobotOnly,
+            Method::Naive,
+            Method::Filtered,
+            Method::XDiffusion
+        ]
     );
     assert_eq!((q.seeds, q.eval.rollouts), (1, 30));
     let p = StudyConfig::paper();
@@ -570,7 +577,7 @@ fn claim_verdicts_follow_the_rules() {
 
     // Without filtered in the study claim 4 is not measured.
     let mut nof = cfg.clone();
-    nof.methods.retain(|m| m != "filtered");
+    nof.methods.retain(|&m| m != Method::Filtered);
     let v = verdicts(&nof, &HashRunner::new(), "claims-nofilter");
     assert_eq!(v[3], Verdict::Inconclusive);
 }
@@ -587,7 +594,7 @@ fn made(
     let cell = Cell {
         task: task.into(),
         gap,
-        method: method.into(),
+        method: method.parse().expect("a registered method"),
         seed: 0,
     };
     let outcome = CellOutcome {
@@ -665,12 +672,12 @@ fn claims_decide_from_wilson_intervals_on_hand_made_cells() {
 
     // Everything equal, k* rising but one task only: nothing shown, claim 5 holds.
     for (c, o) in cells.iter_mut() {
-        *o = made(&c.task, c.gap, &c.method, 30, 50, None).1;
-        if c.method == "x-diffusion" {
+        *o = made(&c.task, c.gap, c.method.name(), 30, 50, None).1;
+        if c.method == Method::XDiffusion {
             let m = made(
                 t,
                 0.0,
-                "",
+                "x-diffusion",
                 0,
                 1,
                 Some(if c.gap == 0.0 { 2.0 } else { 60.0 }),
@@ -790,7 +797,7 @@ fn a_non_finite_outcome_is_refused_not_written_as_null() {
             let mut o = made(
                 &cell.task,
                 cell.gap,
-                &cell.method,
+                cell.method.name(),
                 1,
                 cfg.eval.rollouts,
                 None,

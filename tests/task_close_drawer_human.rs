@@ -8,7 +8,7 @@ use xdiffusion::embodiment::panda::PandaModel;
 use xdiffusion::expert::human::mimic;
 use xdiffusion::replay::replay_on_panda;
 use xdiffusion::rollout::{PandaScene, Recording, episode_rng, run_human_expert};
-use xdiffusion::task::{Task, by_name};
+use xdiffusion::task::{HumanPlan, Task, by_name};
 
 fn task() -> Box<dyn Task> {
     by_name("close-drawer").expect("registered")
@@ -35,12 +35,12 @@ fn at_g0_the_variant_is_the_mimic_of_the_robot_plan() {
         let start = t.scene().draw_start(&mut episode_rng(seed, 0));
         let scene = PandaScene::new(t.as_ref(), model.clone(), &start);
         let plan = mimic(&t.robot_plan(&scene.inst, &mut episode_rng(seed, 1)));
-        let out = t.human_variant(
-            &scene.inst,
-            &Gap::NONE,
-            &mut episode_rng(seed, 2),
-            plan.clone(),
-        );
+        let out = t.human_variant(HumanPlan {
+            inst: &scene.inst,
+            gap: &Gap::NONE,
+            rng: &mut episode_rng(seed, 2),
+            plan: plan.clone(),
+        });
         assert_eq!(out.len(), plan.len());
         for (a, b) in out.iter().zip(&plan) {
             assert_eq!(a.grasp, b.grasp);
@@ -113,7 +113,12 @@ fn the_fingertip_push_is_not_rolled_and_closes_the_drawer() {
         let start = t.scene().draw_start(&mut episode_rng(seed, 0));
         let scene = PandaScene::new(t.as_ref(), model.clone(), &start);
         let plan = mimic(&t.robot_plan(&scene.inst, &mut episode_rng(seed, 1)));
-        let out = t.human_variant(&scene.inst, &gap, &mut episode_rng(seed, 2), plan);
+        let out = t.human_variant(HumanPlan {
+            inst: &scene.inst,
+            gap: &gap,
+            rng: &mut episode_rng(seed, 2),
+            plan,
+        });
         assert!(
             out.iter().all(|w| !w.rollable),
             "seed {seed}: a rolled push"

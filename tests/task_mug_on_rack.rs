@@ -7,7 +7,7 @@ use xdiffusion::rollout::{CONTROL_HZ, PandaScene, episode_rng};
 use xdiffusion::sim::groups;
 use xdiffusion::task::mug_on_rack::MugOnRack;
 use xdiffusion::task::scene::{Scene, iso, to_pose};
-use xdiffusion::task::{self, Task, support};
+use xdiffusion::task::{self, HumanPlan, Task, support};
 
 fn task() -> MugOnRack {
     let text = task::embedded_scene("mug-on-rack").expect("embedded");
@@ -254,7 +254,12 @@ fn the_side_pinch_takes_the_mug_thumb_up_and_hangs_it() {
     for seed in 0..3 {
         let s = scene(&t, seed);
         let plan = mimic(&t.robot_plan(&s.inst, &mut episode_rng(seed, 1)));
-        let side = t.human_variant(&s.inst, &gap, &mut episode_rng(seed, 2), plan);
+        let side = t.human_variant(HumanPlan {
+            inst: &s.inst,
+            gap: &gap,
+            rng: &mut episode_rng(seed, 2),
+            plan,
+        });
         // The first squeeze: the first waypoint that closes the fingers past half.
         let grasp = side
             .iter()

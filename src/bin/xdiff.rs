@@ -39,7 +39,7 @@ enum Command {
     Robot(RobotCommand),
     /// Generate expert demonstrations of a task as one MCAP dataset.
     Generate {
-        #[arg(long)]
+        #[arg(long, value_parser = task_names())]
         task: String,
         #[arg(long, value_enum)]
         embodiment: Embodiment,
@@ -71,37 +71,7 @@ enum Command {
     /// Train one method on freshly generated demos (or given datasets) and save it to --out.
     Train(TrainArgs),
     /// Train the X-Diffusion classifier and print the k* distribution of the human demos.
-    Kstar {
-        #[arg(long)]
-        task: String,
-        #[arg(long, default_value_t = 0.5)]
-        gap: f32,
-        #[arg(long, default_value_t = 5)]
-        robot_demos: usize,
-        #[arg(long, default_value_t = 100)]
-        human_demos: usize,
-        /// How curves become k*: robot-null (first k from which the monotone-fitted curve stays
-        /// at or above the null quantile of held-out robot windows) or tau (stays ≥ 0.5 − ε).
-        #[arg(long, value_enum, default_value_t = RuleArg::RobotNull)]
-        rule: RuleArg,
-        /// q of the robot null, in (0, 0.5].
-        #[arg(long, default_value_t = 0.1)]
-        null_quantile: f32,
-        /// ε of the threshold τ = 0.5 − ε (the tau rule and the sensitivity lines).
-        #[arg(long, default_value_t = 0.05)]
-        tau_eps: f32,
-        /// Noise draws averaged per step.
-        #[arg(long, default_value_t = 16)]
-        draws: usize,
-        /// Cross-fitting folds (≥ 3).
-        #[arg(long, default_value_t = 5)]
-        folds: usize,
-        /// Also write the human demos, with k* per window in their labels, to this MCAP file.
-        #[arg(long)]
-        out: Option<PathBuf>,
-        #[arg(long)]
-        json: bool,
-    },
+    Kstar(KstarArgs),
     /// Roll a trained method out on the Panda: success rate with a Wilson 95% interval.
     Eval {
         /// A directory written by `xdiff train`.
@@ -134,13 +104,93 @@ enum Command {
     Merge(MergeArgs),
 }
 
+/// The configuration of `train` and `kstar`: the profile's defaults, then a file, then the
+/// command's flags, then `--set`.
+#[derive(Args)]
+struct ConfigArgs {
+    /// Start from this configuration, on top of the profile: TOML or JSON, any subset of the
+    /// `config.json` that `train` saves beside its weights.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Override any setting, last: KEY is a dotted path into that `config.json` (e.g. `--set
+    /// train.net.hidden=512 --set kstar.draws=32`; keys of the policy trainer may drop
+    /// `train.`, as in `--set horizons.t_a=8`); VALUE is JSON, or a bare string. Repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    sets: Vec<String>,
+}
+
+impl ConfigArgs {
+    /// The resolved configuration: `flags` (KEY=VALUE, from the command's own flags) apply
+    /// after the file and before `--set`.
+    fn resolve(
+        &self,
+        profile: xdiffusion::diffusion::Profile,
+        seed: u64,
+        flags: Vec<String>,
+    ) -> Result<xdiffusion::method::MethodConfig> {
+        let sets: Vec<String> = flags.into_iter().chain(self.sets.iter().cloned()).collect();
+        Ok(xdiffusion::method::MethodConfig::resolve(
+            profile,
+            seed,
+            self.config.as_deref(),
+            &sets,
+        )?)
+    }
+}
+
+/// `KEY=VALUE` for a flag that was given.
+fn flag<T: serde::Serialize>(key: &str, value: Option<T>) -> Option<String> {
+    value.map(|v| format!("{key}={}", serde_json::to_string(&v).unwrap_or_default()))
+}
+
+/// The `--task` values, from the task registry.
+fn task_names() -> clap::builder::PossibleValuesParser {
+    clap::builder::PossibleValuesParser::new(task::NAMES)
+}
+
+#[derive(Args)]
+struct KstarArgs {
+    #[arg(long, value_parser = task_names())]
+    task: String,
+    #[arg(long, default_value_t = 0.5)]
+    gap: f32,
+    #[arg(long, default_value_t = 5)]
+    robot_demos: usize,
+    #[arg(long, default_value_t = 100)]
+    human_demos: usize,
+    /// How curves become k*: robot-null (first k from which the monotone-fitted curve stays
+    /// at or above the null quantile of held-out robot windows) or tau (stays ≥ 0.5 − ε)
+    /// [default: robot-null].
+    #[arg(long, value_enum)]
+    rule: Option<xdiffusion::xdiff::kstar::KstarRule>,
+    /// q of the robot null, in (0, 0.5] [default: 0.1].
+    #[arg(long)]
+    null_quantile: Option<f32>,
+    /// ε of the threshold τ = 0.5 − ε (the tau rule and the sensitivity lines) [default: 0.05].
+    #[arg(long)]
+    tau_eps: Option<f32>,
+    /// Noise draws averaged per step [default: 16].
+    #[arg(long)]
+    draws: Option<usize>,
+    /// Cross-fitting folds (≥ 3) [default: 5].
+    #[arg(long)]
+    folds: Option<usize>,
+    #[command(flatten)]
+    config: ConfigArgs,
+    /// Also write the human demos, with k* per window in their labels, to this MCAP file, and
+    /// the resolved configuration beside it (`FILE.config.json`).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    #[arg(long)]
+    json: bool,
+}
+
 #[derive(Args)]
 struct TrainArgs {
-    #[arg(long)]
+    #[arg(long, value_parser = task_names())]
     task: String,
-    /// robot-only, naive, filtered, demo-diffusion, point-policy, motion-tracks or x-diffusion.
-    #[arg(long, default_value = "robot-only")]
-    method: String,
+    #[arg(long, value_enum, default_value_t = xdiffusion::method::Method::RobotOnly)]
+    method: xdiffusion::method::Method,
     /// Embodiment-gap level g in [0, 1] of the human demos [default: the --human-data file's,
     /// else 0.5]. Must match the --human-data file's.
     #[arg(long)]
@@ -171,11 +221,8 @@ struct TrainArgs {
     /// Override the profile's peak learning rate.
     #[arg(long)]
     lr: Option<f64>,
-    /// Override any training setting, after the flags above: KEY is a dotted path into the
-    /// `config` object that `checkpoint.json` saves (e.g. `--set net.hidden=512 --set
-    /// horizons.t_a=8`); VALUE is JSON, or a bare string. Repeatable.
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    sets: Vec<String>,
+    #[command(flatten)]
+    config: ConfigArgs,
     /// Output directory. It is written whole at the end (a kill leaves the old one intact);
     /// a non-empty one is only replaced with --overwrite.
     #[arg(long)]
@@ -318,35 +365,7 @@ fn run(cli: Cli) -> Result<i32> {
         }
         Command::Replay { file, json } => replay_cmd(&file, json),
         Command::Train(args) => train_cmd(args, cli.seed),
-        Command::Kstar {
-            task,
-            gap,
-            robot_demos,
-            human_demos,
-            rule,
-            null_quantile,
-            tau_eps,
-            draws,
-            folds,
-            out,
-            json,
-        } => kstar_cmd(
-            &task,
-            gap,
-            (robot_demos, human_demos),
-            xdiffusion::xdiff::kstar::KstarConfig {
-                rule: rule.into(),
-                null_quantile,
-                tau_eps,
-                draws,
-                folds,
-                seed: cli.seed,
-                ..Default::default()
-            },
-            cli.seed,
-            out.as_deref(),
-            json,
-        ),
+        Command::Kstar(args) => kstar_cmd(args, cli.seed),
         Command::Eval {
             dir,
             rollouts,
@@ -517,10 +536,29 @@ fn replay_cmd(file: &std::path::Path, json: bool) -> Result<i32> {
 }
 
 fn train_cmd(a: TrainArgs, seed: u64) -> Result<i32> {
-    use xdiffusion::diffusion::{DenoiserConfig, Profile, TrainConfig};
-    use xdiffusion::method::{self, Method, MethodConfig};
-    let m: Method = a.method.parse()?;
+    use xdiffusion::diffusion::{DenoiserConfig, Profile};
+    use xdiffusion::method;
+    let m = a.method;
     let t = task::by_name(&a.task)?;
+    let profile = if a.quick {
+        Profile::Quick
+    } else {
+        Profile::Paper
+    };
+    let net = a
+        .denoiser
+        .as_deref()
+        .map(DenoiserConfig::by_name)
+        .transpose()?;
+    let flags = [
+        flag("train.steps", a.steps),
+        flag("train.lr", a.lr),
+        flag("train.net", net),
+    ];
+    // Resolved (and checked) before any demo is generated or read.
+    let cfg = a
+        .config
+        .resolve(profile, seed, flags.into_iter().flatten().collect())?;
     // Read (and checked against the flags) before anything is trained.
     let given = |f: &Option<PathBuf>| -> Result<Option<xdiffusion::data::Dataset>> {
         f.as_ref()
@@ -555,23 +593,6 @@ fn train_cmd(a: TrainArgs, seed: u64) -> Result<i32> {
     }
     let out = train_out(&a.out, a.overwrite)?;
     let model = Arc::new(PandaModel::embedded());
-    let mut tc = TrainConfig::profile(if a.quick {
-        Profile::Quick
-    } else {
-        Profile::Paper
-    });
-    tc.seed = seed;
-    if let Some(s) = a.steps {
-        tc.steps = s;
-    }
-    if let Some(lr) = a.lr {
-        tc.lr = lr;
-    }
-    if let Some(d) = &a.denoiser {
-        tc.net = DenoiserConfig::by_name(d)?;
-    }
-    let tc = xdiffusion::overrides::apply(&tc, &a.sets)?;
-    tc.validate()?;
     let spec = xdiffusion::generate::DemoSpec {
         task: a.task.clone(),
         gap_level: gap,
@@ -586,14 +607,13 @@ fn train_cmd(a: TrainArgs, seed: u64) -> Result<i32> {
             a.human_demos
         },
         seed,
-        replay: m == Method::Filtered,
+        replay: m.needs_replay(),
     };
     let (robot, human) = xdiffusion::generate::demos(t.as_ref(), model, &spec, !a.json)?;
     let robot = robot_data.unwrap_or(robot);
     let human = human_data.unwrap_or(human);
     let (r, _) = method::split(&robot.episodes);
     let (_, h) = method::split(&human.episodes);
-    let cfg = MethodConfig::new(tc);
     let (_, report) = method::train(
         m,
         &r,
@@ -625,22 +645,6 @@ fn train_cmd(a: TrainArgs, seed: u64) -> Result<i32> {
         );
     }
     Ok(0)
-}
-
-/// `--rule` values.
-#[derive(Clone, Copy, Debug, clap::ValueEnum)]
-enum RuleArg {
-    RobotNull,
-    Tau,
-}
-
-impl From<RuleArg> for xdiffusion::xdiff::kstar::KstarRule {
-    fn from(r: RuleArg) -> Self {
-        match r {
-            RuleArg::RobotNull => Self::RobotNull,
-            RuleArg::Tau => Self::Tau,
-        }
-    }
 }
 
 /// The temp directory `train` writes into, swapped into `out` at the end ([`TempDir`]): a
@@ -678,34 +682,37 @@ fn train_out(out: &std::path::Path, overwrite: bool) -> Result<TempDir> {
     Ok(TempDir::create(out)?)
 }
 
-fn kstar_cmd(
-    task: &str,
-    gap: f32,
-    (robot_demos, human_demos): (usize, usize),
-    kstar: xdiffusion::xdiff::kstar::KstarConfig,
-    seed: u64,
-    out: Option<&std::path::Path>,
-    json: bool,
-) -> Result<i32> {
-    use xdiffusion::diffusion::TrainConfig;
-    use xdiffusion::method::{self, MethodConfig};
+fn kstar_cmd(a: KstarArgs, seed: u64) -> Result<i32> {
+    use xdiffusion::diffusion::Profile;
+    use xdiffusion::method;
+    let (task, gap, json, out) = (a.task.as_str(), a.gap, a.json, a.out.as_deref());
     let t = task::by_name(task)?;
-    MAX_DRAWS.check_usize("--draws", kstar.draws)?;
+    let flags = [
+        flag("kstar.rule", a.rule),
+        flag("kstar.null_quantile", a.null_quantile),
+        flag("kstar.tau_eps", a.tau_eps),
+        flag("kstar.draws", a.draws),
+        flag("kstar.folds", a.folds),
+    ];
+    // The classifier reads the quick policy's windows, as x-diffusion trains them in the
+    // quick study.
+    let cfg = a
+        .config
+        .resolve(Profile::Quick, seed, flags.into_iter().flatten().collect())?;
+    MAX_DRAWS.check_usize("--draws (kstar.draws)", cfg.kstar.draws)?;
+    if out.is_some_and(|o| o.is_dir()) {
+        bail!("--out: is a directory; give a file path");
+    }
     let spec = xdiffusion::generate::DemoSpec {
         task: task.into(),
         gap_level: gap,
-        robot: robot_demos,
-        human: human_demos,
+        robot: a.robot_demos,
+        human: a.human_demos,
         seed,
         replay: false,
     };
     let (robot, mut human) =
         xdiffusion::generate::demos(t.as_ref(), Arc::new(PandaModel::embedded()), &spec, !json)?;
-    let mut cfg = MethodConfig::new(TrainConfig {
-        seed,
-        ..TrainConfig::quick()
-    });
-    cfg.kstar = kstar;
     let (r, at) = method::kstar_for(
         &robot.episodes.iter().collect::<Vec<_>>(),
         &human.episodes.iter().collect::<Vec<_>>(),
@@ -721,6 +728,9 @@ fn kstar_cmd(
             }
         }
         write_dataset(path, &human).with_context(|| format!("writing {}", path.display()))?;
+        let beside = path.with_extension("config.json");
+        xdiffusion::fsutil::write_atomic(&beside, &serde_json::to_vec_pretty(&cfg)?)
+            .with_context(|| format!("writing {}", beside.display()))?;
     }
     let s = &r.summary;
     if json {
@@ -738,6 +748,7 @@ fn kstar_cmd(
                 "classifier": r.classifier, "fallback": r.fallback,
                 "accuracy_by_k": r.accuracy_by_k,
                 "by_tau": r.by_tau, "classifier_s": r.classifier_s, "kstar_s": r.kstar_s,
+                "config": cfg,
             })
         );
     } else {
@@ -1038,18 +1049,19 @@ struct StudyArgs {
     /// A study TOML of your own (start from `xdiff study --quick --print-config`).
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Output directory; rerunning into it resumes (finished cells are skipped).
-    #[arg(long, required_unless_present_any = ["print_config", "list_cells"])]
+    /// Output directory; rerunning into it resumes (finished cells are skipped)
+    /// [default: runs/<the config's name>, e.g. runs/quick].
+    #[arg(long)]
     out: Option<PathBuf>,
     /// Override the tasks, comma-separated.
-    #[arg(long, value_delimiter = ',')]
+    #[arg(long, value_delimiter = ',', value_parser = task_names())]
     tasks: Option<Vec<String>>,
     /// Override the gap levels, comma-separated.
     #[arg(long, value_delimiter = ',')]
     gaps: Option<Vec<f32>>,
     /// Override the methods, comma-separated.
-    #[arg(long, value_delimiter = ',')]
-    methods: Option<Vec<String>>,
+    #[arg(long, value_delimiter = ',', value_enum)]
+    methods: Option<Vec<xdiffusion::method::Method>>,
     /// Override the number of training seeds per cell.
     #[arg(long)]
     seeds: Option<u64>,
@@ -1059,6 +1071,12 @@ struct StudyArgs {
     /// Override `run.parallel_cells` (cells in flight at once).
     #[arg(long)]
     parallel_cells: Option<usize>,
+    /// Override any setting, after the flags above: KEY is a dotted path into the study TOML
+    /// (`--set eval.rollouts=100 --set data.human_demos=40`), or else into the method
+    /// configuration of `xdiff train --set` (`--set horizons.t_a=8`, kept in `train.set`);
+    /// VALUE is JSON, or a bare string. Repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    sets: Vec<String>,
     /// Print the resolved configuration as TOML and exit.
     #[arg(long)]
     print_config: bool,
@@ -1094,6 +1112,7 @@ fn study_cmd(a: StudyArgs, seed: u64) -> Result<i32> {
         && a.methods.is_none()
         && a.seeds.is_none()
         && a.parallel_cells.is_none()
+        && a.sets.is_empty()
         && seed == 0;
     if a.print_config && untouched {
         // The embedded profile with its comments: the file to copy and edit.
@@ -1118,6 +1137,23 @@ fn study_cmd(a: StudyArgs, seed: u64) -> Result<i32> {
     if let Some(n) = a.parallel_cells {
         cfg.run.parallel_cells = n;
         cfg.validate("--parallel-cells")?;
+    }
+    for set in &a.sets {
+        // A key the study config lacks is a setting of the cells' method configuration, as
+        // `xdiff train --set` takes it (kept in the config's `train.set`).
+        cfg = match xdiffusion::overrides::apply(&cfg, std::slice::from_ref(set)) {
+            Ok(c) => c,
+            Err(xdiffusion::overrides::OverrideError::UnknownKey { .. }) => {
+                let mut c = cfg.clone();
+                c.train.set.push(set.clone());
+                study::runner::method_config(&c, c.base_seed).with_context(|| {
+                    format!("--set {set}: neither a study setting nor a method setting")
+                })?;
+                c
+            }
+            Err(e) => return Err(e.into()),
+        };
+        cfg.validate("--set")?;
     }
     if a.print_config {
         print!("{}", cfg.to_toml());
@@ -1148,7 +1184,21 @@ fn study_cmd(a: StudyArgs, seed: u64) -> Result<i32> {
         }
         return Ok(0);
     }
-    let out = a.out.context("--out is required")?;
+    let out = match a.out {
+        Some(out) => out,
+        None if cfg
+            .name
+            .chars()
+            .all(|c| c.is_alphanumeric() || "-_.".contains(c))
+            && !cfg.name.starts_with('.') =>
+        {
+            PathBuf::from("runs").join(&cfg.name)
+        }
+        None => bail!(
+            "the config's name {:?} is not a plain directory name; give --out",
+            cfg.name
+        ),
+    };
     let runner = study_runner()?;
     let opts = RunOptions {
         shard: a.shard,

@@ -41,8 +41,7 @@ impl Default for SyntheticConfig {
 pub const CONTROL_PERIOD_NS: u64 = 100_000_000;
 
 fn min_jerk(s: f32) -> f32 {
-    let s = s.clamp(0.0, 1.0);
-    s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
+    crate::trajectory::min_jerk(f64::from(s)).0 as f32
 }
 
 /// One synthetic episode; human episodes carry hand keypoints and k* labels.

@@ -323,7 +323,7 @@ impl HumanDriver {
         };
         let s = (k + 1) as f64 / m.ticks as f64;
         let closure =
-            m.closure_from + (m.closure_to - m.closure_from) * crate::trajectory::min_jerk(s);
+            m.closure_from + (m.closure_to - m.closure_from) * crate::trajectory::min_jerk(s).0;
         self.ctrl.command(now, wrist, m.synergy, closure as f32);
         self.tick += 1;
         true

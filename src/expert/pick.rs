@@ -99,7 +99,7 @@ pub fn run_pick(cfg: &PickConfig) -> PickReport {
     // the palm (the hand capsule reaches 8 cm below the flange; the TCP is at 10.34 cm).
     let grasp_z = h - 0.008;
     let place_y = y + cfg.carry;
-    let carry_peak = crate::trajectory::MIN_JERK_PEAK_RATIO * cfg.carry_speed;
+    let carry_peak = crate::trajectory::MIN_JERK_PEAK_RATE * cfg.carry_speed;
     let waypoints = [
         Waypoint::new(at(x, y, hover), 0.08, 0.25),
         Waypoint::new(at(x, y, grasp_z), 0.08, 0.2).dwell(0.2),

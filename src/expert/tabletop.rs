@@ -44,6 +44,24 @@ pub struct PickPlaceSpeeds {
     pub open: f64,
 }
 
+impl PickPlaceSpeeds {
+    /// Every speed times `k` (an operator's pace), the heights and the opening unchanged.
+    pub fn scaled(self, k: f64) -> Self {
+        Self {
+            travel: self.travel * k,
+            vertical: self.vertical * k,
+            carry: self.carry * k,
+            ..self
+        }
+    }
+}
+
+/// An operator's pace for one demo: a speed factor drawn from 1 ± `jitter`.
+pub fn pace(rng: &mut dyn rand::RngCore, jitter: f64) -> f64 {
+    use rand::Rng;
+    1.0 + rng.random_range(-jitter..=jitter)
+}
+
 /// The first of `fields` that is not a positive finite number, as (field, problem).
 fn first_non_positive(fields: &[(&'static str, f64)]) -> Result<(), (&'static str, &'static str)> {
     match fields.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
@@ -163,6 +181,18 @@ pub struct PushTiming {
     pub back_off: f64,
     /// How long to hold the end point (s).
     pub hold: f64,
+}
+
+impl PushTiming {
+    /// Every speed times `k` (an operator's pace), the distances and the hold unchanged.
+    pub fn scaled(self, k: f64) -> Self {
+        Self {
+            speed: self.speed * k,
+            travel: self.travel * k,
+            vertical: self.vertical * k,
+            ..self
+        }
+    }
 }
 
 /// A straight push by the closed fingers, the jaw across the push direction. Poses are TCP

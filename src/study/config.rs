@@ -9,19 +9,9 @@ use super::StudyError;
 use crate::limits::{
     Limit, MAX_BATCH, MAX_DEMOS, MAX_DRAWS, MAX_PARALLEL_CELLS, MAX_ROLLOUTS, MAX_STEPS, MAX_WIDTH,
 };
+use crate::method::Method;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
-
-/// Method names, in the order of DESIGN §5's table (the order of report columns).
-pub const METHODS: [&str; 7] = [
-    "robot-only",
-    "naive",
-    "filtered",
-    "demo-diffusion",
-    "point-policy",
-    "motion-tracks",
-    "x-diffusion",
-];
 
 /// Training seeds stay below this (test seeds start here, DESIGN §6).
 pub const SEED_LIMIT: u64 = crate::eval::FIRST_TEST_SEED;
@@ -39,8 +29,8 @@ pub struct StudyConfig {
     pub tasks: Vec<String>,
     /// Gap levels g ∈ [0, 1].
     pub gaps: Vec<f32>,
-    /// Method names (`METHODS`), in table order.
-    pub methods: Vec<String>,
+    /// Methods ([`crate::method::RECIPES`] names), in table order.
+    pub methods: Vec<Method>,
     /// Training seeds per (task, gap, method): `base_seed .. base_seed + seeds`.
     pub seeds: u64,
     /// First training seed.
@@ -90,7 +80,7 @@ impl std::fmt::Display for DenoiserKind {
 #[serde(deny_unknown_fields)]
 pub struct TrainKnobs {
     /// Trainer profile (`quick` | `paper`) the other knobs refine.
-    pub profile: String,
+    pub profile: crate::diffusion::Profile,
     /// Optimizer steps (≥ 1).
     pub steps: u64,
     /// Network kind.
@@ -108,6 +98,10 @@ pub struct TrainKnobs {
     /// (`method::NormSource`).
     #[serde(default)]
     pub normalize_on: crate::method::NormSource,
+    /// Any other setting of the method configuration, applied after the knobs above: the
+    /// `KEY=VALUE` strings of `xdiff train --set` (`["horizons.t_a=8", "kstar.draws=32"]`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub set: Vec<String>,
 }
 
 /// How a co-training batch splits between robot and human windows.
@@ -218,7 +212,7 @@ impl Default for ReportConfig {
 pub struct GridOverrides {
     pub tasks: Option<Vec<String>>,
     pub gaps: Option<Vec<f32>>,
-    pub methods: Option<Vec<String>>,
+    pub methods: Option<Vec<Method>>,
     pub seeds: Option<u64>,
     pub base_seed: Option<u64>,
 }
@@ -304,7 +298,13 @@ impl StudyConfig {
             return bad("name", "must not be empty".into());
         }
         check_names(file, "tasks", &self.tasks, &crate::task::NAMES)?;
-        check_names(file, "methods", &self.methods, &METHODS)?;
+        let methods: Vec<&str> = self.methods.iter().map(|m| m.name()).collect();
+        check_names(
+            file,
+            "methods",
+            &methods,
+            &crate::method::Method::names_list(),
+        )?;
         if self.gaps.is_empty() {
             return bad("gaps", "must list at least one gap level".into());
         }
@@ -338,12 +338,6 @@ impl StudyConfig {
         }
         within(file, "data.robot_demos", MAX_DEMOS, self.data.robot_demos)?;
         within(file, "data.human_demos", MAX_DEMOS, self.data.human_demos)?;
-        if !["quick", "paper"].contains(&self.train.profile.as_str()) {
-            return bad(
-                "train.profile",
-                format!("must be quick or paper, got {:?}", self.train.profile),
-            );
-        }
         within(file, "train.steps", MAX_STEPS, self.train.steps)?;
         within(file, "train.hidden", MAX_WIDTH, self.train.hidden)?;
         if self.train.denoiser == DenoiserKind::Unet {
@@ -419,6 +413,9 @@ impl StudyConfig {
             MAX_PARALLEL_CELLS,
             self.run.parallel_cells,
         )?;
+        if let Err(e) = super::runner::method_config(self, self.base_seed) {
+            return bad("train.set", e.to_string());
+        }
         if !(0.0..=1.0).contains(&self.report.table_gap) {
             return bad(
                 "report.table_gap",
@@ -475,17 +472,17 @@ fn within(
         .map_err(|e| invalid(file, field, e.problem()))
 }
 
-fn check_names(
+fn check_names<S: AsRef<str> + PartialEq + std::fmt::Debug>(
     file: &str,
     field: &str,
-    names: &[String],
+    names: &[S],
     known: &[&str],
 ) -> Result<(), StudyError> {
     if names.is_empty() {
         return Err(invalid(file, field, "must list at least one name"));
     }
     for (i, n) in names.iter().enumerate() {
-        if !known.contains(&n.as_str()) {
+        if !known.contains(&n.as_ref()) {
             return Err(invalid(
                 file,
                 &format!("{field}[{i}]"),

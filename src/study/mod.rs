@@ -22,7 +22,7 @@ pub mod results;
 pub mod runner;
 
 pub use cache::{Cache, CacheStats, CellContext};
-pub use config::{GridOverrides, METHODS, StudyConfig};
+pub use config::{GridOverrides, StudyConfig};
 pub use results::{StudyResults, strip_timing};
 
 use crate::fsutil::{FsError, write_atomic};
@@ -92,7 +92,7 @@ impl StudyError {
 pub struct Cell {
     pub task: String,
     pub gap: f32,
-    pub method: String,
+    pub method: crate::method::Method,
     /// Training seed (data, weights, batches); test rollouts use their own seeds ≥ 100000.
     pub seed: u64,
 }
@@ -304,7 +304,7 @@ pub fn grid(cfg: &StudyConfig) -> Vec<Cell> {
                     cells.push(Cell {
                         task: task.clone(),
                         gap,
-                        method: method.clone(),
+                        method: *method,
                         seed,
                     });
                 }

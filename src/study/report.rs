@@ -8,6 +8,7 @@
 use super::StudyError;
 use super::results::{KstarSummary, Pooled, Summary};
 use crate::fsutil::write_atomic;
+use crate::method::Method;
 use crate::plot::{Figure, Palette, Panel, Series};
 use std::fmt::Write;
 use std::path::Path;
@@ -108,11 +109,11 @@ classifier failed; **holds** when every task's human median lies within K/10 of 
 (X-Diffusion then trains as naive does; its success beside naive's is listed as evidence); \
 **inconclusive** when g = 0 is not in the grid or no cell reported the null.";
 
-fn need_methods(s: &Summary, names: &[&str]) -> Option<String> {
-    let missing: Vec<&str> = names
+fn need_methods(s: &Summary, methods: &[Method]) -> Option<String> {
+    let missing: Vec<&str> = methods
         .iter()
-        .copied()
-        .filter(|m| !s.config.methods.iter().any(|x| x == m))
+        .filter(|m| !s.config.methods.contains(m))
+        .map(|m| m.name())
         .collect();
     (!missing.is_empty()).then(|| {
         format!(
@@ -208,7 +209,7 @@ fn claim1(s: &Summary) -> Claim {
 
 fn claim2(s: &Summary) -> Claim {
     let statement = "Naive co-training can fall below robot-only as the gap grows.";
-    if let Some(m) = need_methods(s, &["naive", "robot-only"]) {
+    if let Some(m) = need_methods(s, &[Method::Naive, Method::RobotOnly]) {
         return Claim {
             statement,
             verdict: Verdict::Inconclusive,
@@ -223,7 +224,8 @@ fn claim2(s: &Summary) -> Claim {
     let mut above_at_max = 0;
     for (t, task) in s.config.tasks.iter().enumerate() {
         for (g, &gap) in gaps.iter().enumerate() {
-            let (Some(n), Some(r)) = (s.get(t, g, "naive"), s.get(t, g, "robot-only")) else {
+            let (Some(n), Some(r)) = (s.get(t, g, Method::Naive), s.get(t, g, Method::RobotOnly))
+            else {
                 continue;
             };
             let c = compare(n, r);
@@ -273,15 +275,15 @@ fn claim2(s: &Summary) -> Claim {
 }
 
 /// X-Diffusion against `other` over every (task, gap): (verdict, evidence).
-fn geq(s: &Summary, other: &str) -> (Verdict, Vec<String>) {
-    if let Some(m) = need_methods(s, &["x-diffusion", other]) {
+fn geq(s: &Summary, other: Method) -> (Verdict, Vec<String>) {
+    if let Some(m) = need_methods(s, &[Method::XDiffusion, other]) {
         return (Verdict::Inconclusive, vec![m]);
     }
     let (mut above, mut below, mut overlap) = (0, 0, 0);
     let mut ev = Vec::new();
     for (t, task) in s.config.tasks.iter().enumerate() {
         for (g, &gap) in s.config.gaps.iter().enumerate() {
-            let (Some(x), Some(o)) = (s.get(t, g, "x-diffusion"), s.get(t, g, other)) else {
+            let (Some(x), Some(o)) = (s.get(t, g, Method::XDiffusion), s.get(t, g, other)) else {
                 continue;
             };
             match compare(x, o) {
@@ -321,8 +323,8 @@ fn geq(s: &Summary, other: &str) -> (Verdict, Vec<String>) {
 
 fn claim3(s: &Summary) -> Claim {
     let statement = "X-Diffusion ≥ robot-only at every gap, and ≥ naive.";
-    let (a, mut ev) = geq(s, "robot-only");
-    let (b, ev2) = geq(s, "naive");
+    let (a, mut ev) = geq(s, Method::RobotOnly);
+    let (b, ev2) = geq(s, Method::Naive);
     ev.extend(ev2);
     let verdict = if a == Verdict::DoesNotHold || b == Verdict::DoesNotHold {
         Verdict::DoesNotHold
@@ -339,7 +341,7 @@ fn claim3(s: &Summary) -> Claim {
 }
 
 fn claim4(s: &Summary) -> Claim {
-    let (verdict, evidence) = geq(s, "filtered");
+    let (verdict, evidence) = geq(s, Method::Filtered);
     Claim {
         statement: "X-Diffusion ≥ filtered, because it still uses the infeasible demos at high noise.",
         verdict,
@@ -381,7 +383,10 @@ fn claim5(s: &Summary) -> Claim {
             apart = true;
             ev.push(format!("{task}: the classifier failed in {f} of {n} cells"));
         }
-        if let (Some(x), Some(n)) = (s.get(t, g0, "x-diffusion"), s.get(t, g0, "naive")) {
+        if let (Some(x), Some(n)) = (
+            s.get(t, g0, Method::XDiffusion),
+            s.get(t, g0, Method::Naive),
+        ) {
             ev.push(format!(
                 "{task}: x-diffusion {} vs naive {}",
                 fmt_rate(x),
@@ -453,7 +458,7 @@ pub fn write_plots(dir: &Path, s: &Summary) -> Result<Vec<PlotFile>, StudyError>
             if !pts.is_empty() {
                 panel
                     .series
-                    .push(Series::new(method.clone(), pts).with_band(band));
+                    .push(Series::new(method.name(), pts).with_band(band));
             }
         }
         fig.panels.push(panel);
@@ -614,7 +619,7 @@ pub fn report_md(s: &Summary, missing: &[super::Cell], plots: &[PlotFile]) -> St
         r,
         "Success rate [95% Wilson interval] of Panda rollouts, pooled over training seeds (the interval covers rollout noise, not the spread between seeds: see §4); bold: the highest rate in the row.\n"
     );
-    let _ = writeln!(r, "| task | {} |", cfg.methods.join(" | "));
+    let _ = writeln!(r, "| task | {} |", join_names(&cfg.methods));
     let _ = writeln!(r, "|---|{}", "---|".repeat(cfg.methods.len()));
     if let Some(g) = gi {
         let mut pooled: Vec<Pooled> = cfg.methods.iter().map(|_| Pooled::default()).collect();
@@ -742,7 +747,7 @@ pub fn report_md(s: &Summary, missing: &[super::Cell], plots: &[PlotFile]) -> St
                     .map(|(_, p)| p.clone())
                     .or_else(|| {
                         if trained {
-                            s.get(t, g, "x-diffusion").cloned()
+                            s.get(t, g, Method::XDiffusion).cloned()
                         } else {
                             None
                         }
@@ -775,7 +780,7 @@ pub fn report_md(s: &Summary, missing: &[super::Cell], plots: &[PlotFile]) -> St
     let _ = writeln!(
         r,
         "| task | g | replay-feasible | {} |",
-        cfg.methods.join(" | ")
+        join_names(&cfg.methods)
     );
     let _ = writeln!(r, "|---|---|---|{}", "---|".repeat(cfg.methods.len()));
     for (t, task) in cfg.tasks.iter().enumerate() {
@@ -795,7 +800,7 @@ pub fn report_md(s: &Summary, missing: &[super::Cell], plots: &[PlotFile]) -> St
             r,
             "\nSpread between training seeds (min–max of per-seed success):\n"
         );
-        let _ = writeln!(r, "| task | g | {} |", cfg.methods.join(" | "));
+        let _ = writeln!(r, "| task | g | {} |", join_names(&cfg.methods));
         let _ = writeln!(r, "|---|---|{}", "---|".repeat(cfg.methods.len()));
         for (t, task) in cfg.tasks.iter().enumerate() {
             for (g, &gap) in cfg.gaps.iter().enumerate() {
@@ -925,6 +930,15 @@ fn table_row(row: &[Option<&Pooled>]) -> String {
             Some(p) => fmt_rate(p),
             None => "—".into(),
         })
+        .collect::<Vec<_>>()
+        .join(" | ")
+}
+
+/// Method names for a table header.
+fn join_names(methods: &[Method]) -> String {
+    methods
+        .iter()
+        .map(|m| m.name())
         .collect::<Vec<_>>()
         .join(" | ")
 }

@@ -9,6 +9,7 @@ use super::cache::CacheStats;
 use super::{Cell, CellOutcome, StudyConfig, StudyError, cell_path, config_hash, grid, read_cell};
 use crate::eval::wilson95;
 use crate::fsutil::write_atomic;
+use crate::method::Method;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
@@ -390,9 +391,6 @@ impl RunTiming {
     }
 }
 
-/// The method whose cells carry the k* statistics the report prefers.
-const KSTAR_METHOD: &str = "x-diffusion";
-
 fn mean_curves(curves: &[&Vec<f64>]) -> Option<Vec<f64>> {
     let len = curves.iter().map(|c| c.len()).min()?;
     if len == 0 {
@@ -497,7 +495,7 @@ impl Summary {
                 // Prefer x-diffusion's cells for k* and the classifier curves; fall back to any.
                 let preferred: Vec<&CellOutcome> = here
                     .iter()
-                    .filter(|(c, o)| c.method == KSTAR_METHOD && o.kstar.is_some())
+                    .filter(|(c, o)| c.method.needs_kstar() && o.kstar.is_some())
                     .map(|(_, o)| o)
                     .collect();
                 let src: Vec<&CellOutcome> = if preferred.is_empty() {
@@ -528,7 +526,7 @@ impl Summary {
                 .collect();
                 let xd: Vec<&CellOutcome> = here
                     .iter()
-                    .filter(|(c, _)| c.method == KSTAR_METHOD)
+                    .filter(|(c, _)| c.method.needs_kstar())
                     .map(|(_, o)| o)
                     .collect();
                 let success_by_tau = by_tau(
@@ -607,8 +605,8 @@ impl Summary {
     }
 
     /// Pooled success of (task, gap, method) by name/value.
-    pub fn get(&self, task: usize, gap: usize, method: &str) -> Option<&Pooled> {
-        let m = self.config.methods.iter().position(|x| x == method)?;
+    pub fn get(&self, task: usize, gap: usize, method: Method) -> Option<&Pooled> {
+        let m = self.config.methods.iter().position(|&x| x == method)?;
         self.success[task][gap][m].as_ref()
     }
 

@@ -18,12 +18,12 @@ use super::config::{DenoiserKind, StudyConfig};
 use super::{Cell, CellContext, CellOutcome, CellRunner, StudyError};
 use crate::data::{Dataset, decode_dataset, encode_dataset};
 use crate::diffusion::{
-    DenoiserConfig, MlpConfig, Profile, SamplerConfig, SamplerKind, TrainConfig, UnetConfig,
+    DenoiserConfig, MlpConfig, SamplerConfig, SamplerKind, TrainConfig, UnetConfig,
 };
 use crate::embodiment::panda::PandaModel;
 use crate::eval::{FIRST_TEST_SEED, evaluate};
 use crate::generate::{DemoSpec, demos};
-use crate::method::{self, KstarReport, Method, MethodConfig, TrainedActor};
+use crate::method::{self, KstarReport, MethodConfig, TrainedActor};
 use crate::task;
 
 /// The runner behind `xdiff study`.
@@ -42,16 +42,7 @@ impl Default for XdiffRunner {
 /// The method settings a study config resolves to.
 pub fn method_config(cfg: &StudyConfig, seed: u64) -> Result<MethodConfig, StudyError> {
     let t = &cfg.train;
-    let profile = match t.profile.as_str() {
-        "quick" => Profile::Quick,
-        "paper" => Profile::Paper,
-        other => {
-            return Err(StudyError::runner(format!(
-                "train.profile must be quick or paper, got {other:?}"
-            )));
-        }
-    };
-    let mut tc = TrainConfig::profile(profile);
+    let mut tc = TrainConfig::profile(t.profile);
     tc.steps = t.steps;
     tc.lr = t.lr;
     tc.batch_size = t.batch_size;
@@ -88,7 +79,7 @@ pub fn method_config(cfg: &StudyConfig, seed: u64) -> Result<MethodConfig, Study
     mc.kstar.folds = cfg.kstar.folds;
     mc.kstar.k_stride = cfg.kstar.k_stride;
     mc.report_taus = cfg.kstar.taus.iter().map(|&t| t as f32).collect();
-    Ok(mc)
+    mc.with_sets(&t.set).map_err(StudyError::runner)
 }
 
 /// The classifier summary of a k\* report, with its fallback, for `results.json`.
@@ -166,7 +157,7 @@ impl XdiffRunner {
         ctx: &CellContext,
     ) -> Result<CellOutcome, StudyError> {
         let started = Instant::now();
-        let m: Method = cell.method.parse().map_err(StudyError::runner)?;
+        let m = cell.method;
         let t = task::by_name(&cell.task).map_err(StudyError::runner)?;
         let (robot, human) = self.demos(cell, cfg, ctx)?;
         let data_s = started.elapsed().as_secs_f64();
@@ -175,7 +166,7 @@ impl XdiffRunner {
         let r: Vec<_> = robot.episodes.iter().collect();
         let h: Vec<_> = human.episodes.iter().collect();
         // x-diffusion's k* through the cache: the classifier is the expensive part of a rerun.
-        let kstar = if m == Method::XDiffusion {
+        let kstar = if m.needs_kstar() {
             ctx.stage("classifier + k*");
             let key = (cell, &cfg.data, &mc);
             Some(ctx.cached_decoded(
@@ -320,37 +311,7 @@ fn actor_with_sampler(actor: TrainedActor, mc: &MethodConfig) -> TrainedActor {
     }
 }
 
-/// Methods the runner can train: all of DESIGN §5 since the keypoint baselines landed. The
-/// check stays so that a method added to [`Method`] before its trainer is refused up front.
-pub fn implemented(m: Method) -> bool {
-    Method::ALL.contains(&m)
-}
-
 impl CellRunner for XdiffRunner {
-    fn check(&self, cfg: &StudyConfig) -> Result<(), StudyError> {
-        let mut missing = Vec::new();
-        for name in &cfg.methods {
-            let m: Method = name.parse().map_err(StudyError::runner)?;
-            if !implemented(m) {
-                missing.push(m.name());
-            }
-        }
-        if missing.is_empty() {
-            return Ok(());
-        }
-        let keep: Vec<&str> = cfg
-            .methods
-            .iter()
-            .map(String::as_str)
-            .filter(|m| !missing.contains(m))
-            .collect();
-        Err(StudyError::runner(format!(
-            "methods {} are not implemented yet; nothing was run. Run the others with --methods {}",
-            missing.join(", "),
-            keep.join(",")
-        )))
-    }
-
     fn run(
         &self,
         cell: &Cell,
@@ -364,13 +325,10 @@ impl CellRunner for XdiffRunner {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::method::Method;
 
     #[test]
-    fn the_paper_profile_runs_all_seven_methods() {
-        let r = XdiffRunner::default();
-        assert!(r.check(&StudyConfig::quick()).is_ok());
-        let paper = StudyConfig::paper();
-        assert_eq!(paper.methods.len(), Method::ALL.len());
-        assert!(r.check(&paper).map_err(|e| e.to_string()).is_ok());
+    fn the_paper_profile_runs_every_method_in_table_order() {
+        assert_eq!(StudyConfig::paper().methods, Method::ALL);
     }
 }

@@ -6,7 +6,7 @@
 //! release and back off along the now horizontal approach axis.
 
 use super::scene::{Geometry, Scene, SceneError, iso};
-use super::{SceneInstance, Task, object_pose, phase, support};
+use super::{HumanPlan, SceneInstance, Task, object_pose, phase, support};
 use crate::embodiment::hand::HandSpec;
 use crate::embodiment::panda::PandaModel;
 use crate::expert::Waypoint;
@@ -108,10 +108,6 @@ fn turned(pose: &Isometry3<f64>, r: UnitQuaternion<f64>) -> Isometry3<f64> {
 }
 
 impl Task for BottleUpright {
-    fn name(&self) -> &'static str {
-        "bottle-upright"
-    }
-
     fn scene(&self) -> &Scene {
         &self.scene
     }
@@ -164,13 +160,8 @@ impl Task for BottleUpright {
     /// wrist cannot follow; the speed knob makes the flip fast. Either way the wrist may be
     /// half-turned ([`half_turned`]). The hand's own pinch, placement and release are those of
     /// [`BottleUpright::human_hold`].
-    fn human_variant(
-        &self,
-        inst: &SceneInstance,
-        gap: &crate::embodiment::gap::Gap,
-        rng: &mut dyn rand::RngCore,
-        plan: Vec<HumanWaypoint>,
-    ) -> Vec<HumanWaypoint> {
+    fn human_variant(&self, h: HumanPlan<'_>) -> Vec<HumanWaypoint> {
+        let (inst, gap, rng, plan) = h.parts();
         let plan = if takes_variant(gap, rng) {
             let start = iso(&inst.start.objects["bottle"]);
             let mut noise = jitter(rng, self.p.grasp.jitter);

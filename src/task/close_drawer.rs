@@ -1,11 +1,11 @@
 //! Close Drawer: push an open drawer shut with the closed fingertips.
 
 use super::scene::{Scene, SceneError, iso};
-use super::{SceneInstance, Task, object_pose, phase};
+use super::{HumanPlan, SceneInstance, Task, object_pose, phase};
 use crate::embodiment::hand::HandSpec;
 use crate::expert::Waypoint;
 use crate::expert::human::{HumanWaypoint, flat_hand_move, takes_variant, unrolled};
-use crate::expert::tabletop::{FINGER_HALF_DEPTH, Push, PushTiming};
+use crate::expert::tabletop::{FINGER_HALF_DEPTH, Push, PushTiming, pace};
 use crate::sim::Sim;
 use nalgebra::{Point3, Vector3};
 use rand::Rng;
@@ -101,11 +101,7 @@ impl CloseDrawer {
         let noise = across * rng.random_range(-j..=j) + Vector3::z() * rng.random_range(-j..=j);
         let face_closed = (closed_child * Point3::from(Vector3::from(p.push_point))).coords + noise;
         let face_open = face_closed + open_dir * opening;
-        let mut timing = p.push;
-        let k = 1.0 + rng.random_range(-p.speed_jitter..=p.speed_jitter);
-        timing.speed *= k;
-        timing.travel *= k;
-        timing.vertical *= k;
+        let timing = p.push.scaled(pace(rng, p.speed_jitter));
         Push {
             from: face_open - dir * (FINGER_HALF_DEPTH + p.standoff),
             to: face_closed - dir * (FINGER_HALF_DEPTH - p.overshoot),
@@ -115,10 +111,6 @@ impl CloseDrawer {
 }
 
 impl Task for CloseDrawer {
-    fn name(&self) -> &'static str {
-        "close-drawer"
-    }
-
     fn scene(&self) -> &Scene {
         &self.scene
     }
@@ -159,13 +151,8 @@ impl Task for CloseDrawer {
     /// `contact = false`, so the gap's speed ratio applies in full (a quick shove). The gap's
     /// wrist roll does not apply: a person keeps the closed tips square to the front, and a
     /// rolled pinch caught it on the back-off and dragged the drawer open again.
-    fn human_variant(
-        &self,
-        inst: &SceneInstance,
-        gap: &crate::embodiment::gap::Gap,
-        rng: &mut dyn rand::RngCore,
-        plan: Vec<HumanWaypoint>,
-    ) -> Vec<HumanWaypoint> {
+    fn human_variant(&self, h: HumanPlan<'_>) -> Vec<HumanWaypoint> {
+        let (inst, gap, rng, plan) = h.parts();
         if !takes_variant(gap, rng) {
             return unrolled(plan);
         }

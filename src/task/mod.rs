@@ -14,17 +14,21 @@ pub mod scene;
 pub mod serve_egg;
 pub mod support;
 
+use crate::embodiment::gap::Gap;
 use crate::expert::Waypoint;
+use crate::expert::human::HumanWaypoint;
 use crate::sim::Sim;
 use nalgebra::{Isometry3, Point3, Vector3};
 pub use scene::{Scene, SceneError, SceneInstance, StartState};
 
 /// A manipulation task.
 pub trait Task: Send + Sync {
-    /// The CLI name, e.g. `push-plate`.
-    fn name(&self) -> &'static str;
     /// The parsed scene file.
     fn scene(&self) -> &Scene;
+    /// The CLI name, e.g. `push-plate` (the scene's name, checked against the registry).
+    fn name(&self) -> &str {
+        &self.scene().name
+    }
     /// Whether the task is achieved in the current state.
     fn success(&self, sim: &Sim, inst: &SceneInstance) -> bool;
     /// The task's phases, for failure breakdowns ([`phase::PICK`] or [`phase::PUSH`]).
@@ -37,36 +41,78 @@ pub trait Task: Send + Sync {
     /// The task's own human mismatches (side grasps, flat-hand pushes, in-hand rolls), applied
     /// to the robot plan re-expressed for the hand. The generic knobs of the gap (speed, wrist
     /// roll, reach, style, observation noise) are applied afterwards by the shared mechanism.
-    fn human_variant(
-        &self,
-        _inst: &SceneInstance,
-        _gap: &crate::embodiment::gap::Gap,
-        _rng: &mut dyn rand::RngCore,
-        plan: Vec<crate::expert::human::HumanWaypoint>,
-    ) -> Vec<crate::expert::human::HumanWaypoint> {
-        plan
+    fn human_variant(&self, h: HumanPlan<'_>) -> Vec<HumanWaypoint> {
+        h.plan
     }
 }
 
-/// Task names, in the paper's order.
-pub const NAMES: [&str; 5] = [
-    "close-drawer",
-    "serve-egg",
-    "push-plate",
-    "mug-on-rack",
-    "bottle-upright",
+/// What [`Task::human_variant`] works from: the start, the gap, the episode's random stream
+/// and the robot plan re-expressed for the hand.
+pub struct HumanPlan<'a> {
+    pub inst: &'a SceneInstance,
+    pub gap: &'a Gap,
+    pub rng: &'a mut dyn rand::RngCore,
+    pub plan: Vec<HumanWaypoint>,
+}
+
+/// The parts of a [`HumanPlan`], to take apart in one line.
+type HumanPlanParts<'a> = (
+    &'a SceneInstance,
+    &'a Gap,
+    &'a mut dyn rand::RngCore,
+    Vec<HumanWaypoint>,
+);
+
+impl<'a> HumanPlan<'a> {
+    /// (start, gap, random stream, plan).
+    pub fn parts(self) -> HumanPlanParts<'a> {
+        (self.inst, self.gap, self.rng, self.plan)
+    }
+}
+
+/// A task's constructor: its parameters checked from a parsed scene (`file` names it in
+/// errors).
+type Build = fn(Scene, &str) -> Result<Box<dyn Task>, SceneError>;
+
+/// One registered task: its name, its scene file (embedded in the binary) and its constructor.
+pub struct Entry {
+    pub name: &'static str,
+    pub scene: &'static str,
+    build: Build,
+}
+
+fn boxed<T: Task + 'static>(t: Result<T, SceneError>) -> Result<Box<dyn Task>, SceneError> {
+    t.map(|t| Box::new(t) as Box<dyn Task>)
+}
+
+/// The task registry, in the paper's order: adding a task is its file, its scene and a line.
+#[rustfmt::skip]
+pub const REGISTRY: [Entry; 5] = [
+    Entry { name: "close-drawer", scene: include_str!("../../scenes/close-drawer.toml"), build: |s, f| boxed(close_drawer::CloseDrawer::new(s, f)) },
+    Entry { name: "serve-egg", scene: include_str!("../../scenes/serve-egg.toml"), build: |s, f| boxed(serve_egg::ServeEgg::new(s, f)) },
+    Entry { name: "push-plate", scene: include_str!("../../scenes/push-plate.toml"), build: |s, f| boxed(push_plate::PushPlate::new(s, f)) },
+    Entry { name: "mug-on-rack", scene: include_str!("../../scenes/mug-on-rack.toml"), build: |s, f| boxed(mug_on_rack::MugOnRack::new(s, f)) },
+    Entry { name: "bottle-upright", scene: include_str!("../../scenes/bottle-upright.toml"), build: |s, f| boxed(bottle_upright::BottleUpright::new(s, f)) },
 ];
+
+/// Task names, in the registry's order.
+pub const NAMES: [&str; REGISTRY.len()] = {
+    let mut names = [""; REGISTRY.len()];
+    let mut i = 0;
+    while i < REGISTRY.len() {
+        names[i] = REGISTRY[i].name;
+        i += 1;
+    }
+    names
+};
+
+fn entry(name: &str) -> Option<&'static Entry> {
+    REGISTRY.iter().find(|e| e.name == name)
+}
 
 /// The scene files shipped with the crate.
 pub fn embedded_scene(name: &str) -> Option<&'static str> {
-    match name {
-        "close-drawer" => Some(include_str!("../../scenes/close-drawer.toml")),
-        "serve-egg" => Some(include_str!("../../scenes/serve-egg.toml")),
-        "push-plate" => Some(include_str!("../../scenes/push-plate.toml")),
-        "mug-on-rack" => Some(include_str!("../../scenes/mug-on-rack.toml")),
-        "bottle-upright" => Some(include_str!("../../scenes/bottle-upright.toml")),
-        _ => None,
-    }
+    entry(name).map(|e| e.scene)
 }
 
 /// Errors of the task layer.
@@ -115,14 +161,8 @@ pub fn from_scene_text(name: &str, text: &str, file: &str) -> Result<Box<dyn Tas
         }
         .into());
     }
-    Ok(match name {
-        "close-drawer" => Box::new(close_drawer::CloseDrawer::new(scene, file)?),
-        "serve-egg" => Box::new(serve_egg::ServeEgg::new(scene, file)?),
-        "push-plate" => Box::new(push_plate::PushPlate::new(scene, file)?),
-        "mug-on-rack" => Box::new(mug_on_rack::MugOnRack::new(scene, file)?),
-        "bottle-upright" => Box::new(bottle_upright::BottleUpright::new(scene, file)?),
-        _ => return Err(TaskError::Unknown(name.to_string())),
-    })
+    let e = entry(name).ok_or_else(|| TaskError::Unknown(name.to_string()))?;
+    Ok((e.build)(scene, file)?)
 }
 
 /// All tasks, from the embedded scenes.

@@ -6,7 +6,7 @@
 //! along the peg; `hang` by lowering the top bar onto the peg; release and rise.
 
 use super::scene::{Geometry, Scene, SceneError, iso};
-use super::{SceneInstance, Task, object_pose, phase, support};
+use super::{HumanPlan, SceneInstance, Task, object_pose, phase, support};
 use crate::embodiment::hand::HandSpec;
 use crate::expert::Waypoint;
 use crate::expert::human::{
@@ -124,10 +124,6 @@ impl MugOnRack {
 }
 
 impl Task for MugOnRack {
-    fn name(&self) -> &'static str {
-        "mug-on-rack"
-    }
-
     fn scene(&self) -> &Scene {
         &self.scene
     }
@@ -190,13 +186,8 @@ impl Task for MugOnRack {
     /// joint 7 for many starts; [`half_turned`]); a side pinch is not, because thumb side down
     /// it lost 22 of 24 mugs at g = 1. Either way the pinch is aimed where its fingers stall
     /// on the walls ([`grip_squeezed`]).
-    fn human_variant(
-        &self,
-        inst: &SceneInstance,
-        gap: &crate::embodiment::gap::Gap,
-        rng: &mut dyn rand::RngCore,
-        plan: Vec<HumanWaypoint>,
-    ) -> Vec<HumanWaypoint> {
+    fn human_variant(&self, h: HumanPlan<'_>) -> Vec<HumanWaypoint> {
+        let (inst, gap, rng, plan) = h.parts();
         let side = takes_variant(gap, rng);
         let plan = if side {
             unrolled(mimic(&self.plan_from_grasp(inst, &self.side_grasp(inst))))

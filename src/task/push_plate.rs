@@ -1,6 +1,6 @@
 //! Push Plate: slide a plate into a target zone with the closed gripper.
 
-use super::{SceneInstance, Task, object_pose, phase, scene::Scene, scene::SceneError};
+use super::{HumanPlan, SceneInstance, Task, object_pose, phase, scene::Scene, scene::SceneError};
 use crate::expert::Waypoint;
 use crate::expert::human::{HumanWaypoint, flat_hand_move, takes_variant, unrolled};
 use crate::expert::moves::top_down_at_yaw;
@@ -56,10 +56,6 @@ fn facing(p: Vector3<f64>, dir: Vector3<f64>) -> Isometry3<f64> {
 }
 
 impl Task for PushPlate {
-    fn name(&self) -> &'static str {
-        "push-plate"
-    }
-
     fn scene(&self) -> &Scene {
         &self.scene
     }
@@ -129,13 +125,8 @@ impl Task for PushPlate {
     /// Humans often push with a flat hand: the palm, not the fingertips, meets the plate. The
     /// retargeted grasp point (between thumb and index tips) then sits a hand's breadth above
     /// the contact, where a parallel gripper touches nothing.
-    fn human_variant(
-        &self,
-        inst: &SceneInstance,
-        gap: &crate::embodiment::gap::Gap,
-        rng: &mut dyn rand::RngCore,
-        plan: Vec<HumanWaypoint>,
-    ) -> Vec<HumanWaypoint> {
+    fn human_variant(&self, h: HumanPlan<'_>) -> Vec<HumanWaypoint> {
+        let (inst, gap, rng, plan) = h.parts();
         if !takes_variant(gap, rng) {
             return unrolled(plan);
         }

@@ -1,12 +1,12 @@
 //! Serve Egg: pick an egg lying on the table top-down and set it on a plate.
 
 use super::scene::{Geometry, Scene, SceneError};
-use super::{SceneInstance, Task, contact, object_pose, phase};
+use super::{HumanPlan, SceneInstance, Task, contact, object_pose, phase};
 use crate::embodiment::hand::{HandSpec, Synergy};
 use crate::expert::Waypoint;
 use crate::expert::human::{HumanWaypoint, PINCH_TIP_MARGIN, grip, half_turned, takes_variant};
 use crate::expert::moves::{nearest_grasp_yaw, top_down_at_yaw};
-use crate::expert::tabletop::{PickPlace, PickPlaceSpeeds};
+use crate::expert::tabletop::{PickPlace, PickPlaceSpeeds, pace};
 use crate::sim::Sim;
 use nalgebra::{Isometry3, Matrix3, Rotation3, UnitQuaternion, Vector3};
 use rand::Rng;
@@ -97,11 +97,7 @@ impl ServeEgg {
                     + p.grasp_above_centre
                     + p.release_gap)
             + jitter(rng);
-        let mut speeds = p.speeds;
-        let k = 1.0 + rng.random_range(-p.speed_jitter..=p.speed_jitter);
-        speeds.travel *= k;
-        speeds.vertical *= k;
-        speeds.carry *= k;
+        let speeds = p.speeds.scaled(pace(rng, p.speed_jitter));
         PickPlace {
             grasp: top_down_at_yaw(grasp_at, yaw),
             place: top_down_at_yaw(place_at, yaw),
@@ -111,10 +107,6 @@ impl ServeEgg {
 }
 
 impl Task for ServeEgg {
-    fn name(&self) -> &'static str {
-        "serve-egg"
-    }
-
     fn scene(&self) -> &Scene {
         &self.scene
     }
@@ -165,13 +157,8 @@ impl Task for ServeEgg {
     /// Panda can only follow with its hand on its side at table height (collisions, joint
     /// limits). Otherwise the human pinches from above like the robot. Either way the pinch is
     /// aimed where its fingers stall on the egg ([`grip`]).
-    fn human_variant(
-        &self,
-        inst: &SceneInstance,
-        gap: &crate::embodiment::gap::Gap,
-        rng: &mut dyn rand::RngCore,
-        plan: Vec<HumanWaypoint>,
-    ) -> Vec<HumanWaypoint> {
+    fn human_variant(&self, h: HumanPlan<'_>) -> Vec<HumanWaypoint> {
+        let (inst, gap, rng, plan) = h.parts();
         let spec = HandSpec::default();
         let width = 2.0 * self.egg_radius + PINCH_TIP_MARGIN;
         if !takes_variant(gap, rng) {

@@ -23,7 +23,7 @@ use crate::diffusion::{NoiseSchedule, ObsActNormalizer, Window};
 pub const REPORT_TAUS: [f32; 3] = [0.5, 0.45, 0.4];
 
 /// How a window's curve becomes its k\*.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum KstarRule {
     /// Against the robot null ([`null_levels`]): k\* is the first k from which the window's

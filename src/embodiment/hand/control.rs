@@ -8,8 +8,8 @@
 use super::model::{Hand, carrier_axis, carrier_coords, palm_rest_rotation};
 use super::spec::HandSpec;
 use super::style::Tremor;
-use crate::geometry::{MIN_JERK_PEAK_RATE, min_jerk};
 use crate::sim::Sim;
+use crate::trajectory::{MIN_JERK_PEAK_RATE, min_jerk};
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use rapier3d::prelude::*;
 use serde::{Deserialize, Serialize};
