@@ -3,7 +3,7 @@
 //! and 50.
 //!
 //! Shapes: A = 10 (proprio action), T_p = 16, cond = T_o·S = 2·30 = 60, matching
-//! notes/ml_framework.md and `benches/reference/torch_ref.py`.
+//! docs/experiments/diffusion.md ("The ML crate") and `benches/reference/torch_ref.py`.
 //!
 //! ```text
 //! cargo bench --bench diffusion                         # divan table

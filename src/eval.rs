@@ -1,4 +1,4 @@
-//! `eval`: policies judged by rollouts on the Panda, never by loss (DESIGN §6).
+//! `eval`: policies judged by rollouts on the Panda, never by loss (docs/design.md §11).
 //!
 //! Rollouts run in lockstep, each on its own [`crate::env::Env`] (the step-level environment
 //! users drive by hand): at every re-plan, one batched network call serves all live
@@ -21,7 +21,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
-/// Test seeds start here; training seeds stay below (DESIGN §6).
+/// Test seeds start here; training seeds stay below (docs/design.md §11).
 pub const FIRST_TEST_SEED: u64 = 100_000;
 
 /// Wilson score interval for `k` successes in `n` trials at 95%.
@@ -36,7 +36,7 @@ pub fn wilson95(k: usize, n: usize) -> [f64; 2] {
     [(c - h).max(0.0), (c + h).min(1.0)]
 }
 
-/// What an evaluation measured. Keys as DESIGN §7.
+/// What an evaluation measured. Keys as docs/design.md §13.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct EvalReport {
     pub task: String,

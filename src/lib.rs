@@ -1,6 +1,6 @@
 //! xdiffusion: a pure-Rust testbed for cross-embodiment robot learning.
 //!
-//! Data flows one way (DESIGN §1): `sim` → `embodiment` → `task` → `expert` → `data` →
+//! Data flows one way (docs/design.md §1): `sim` → `embodiment` → `task` → `expert` → `data` →
 //! `diffusion` / `xdiff` → `eval` → `study`.
 
 // Joint-indexed loops over several parallel arrays read better with an index.

@@ -1,6 +1,6 @@
 //! `method`: every method of the study as a choice of training data and of a per-sample gate
-//! over the one trainer and sampler (DESIGN §5 table). No method has a training loop of its
-//! own: they differ in which windows go into the [`TrainSet`] and in each window's `k_min`.
+//! over the one trainer and sampler (docs/design.md §10 table). No method has a training loop of
+//! its own: they differ in which windows go into the [`TrainSet`] and in each window's `k_min`.
 //!
 //! | method         | robot windows | human windows                         |
 //! |----------------|---------------|---------------------------------------|
@@ -157,11 +157,10 @@ pub enum NormSource {
     #[default]
     All,
     /// The robot windows only: the deployed body's range; human values beyond it fall outside
-    /// [−1, 1] in training, and the sampler's clip keeps outputs in the robot's range. With
-    /// relative actions it helped x-diffusion on close-drawer at g = 1 (0.73 against 0.23);
-    /// with absolute actions it made the classifier collapse (held-out accuracy 0.5 at every
-    /// k on close-drawer at g ≤ 0.5 and on bottle-upright at every gap), because a dim that
-    /// barely varies over five robot demos blows the human values up (README).
+    /// [−1, 1] in training, and the sampler's clip keeps outputs in the robot's range. Not the
+    /// default: with absolute actions it can make the classifier collapse, because a dim that
+    /// barely varies over five robot demos blows the human values up (measured in
+    /// docs/experiments/study.md).
     Robot,
 }
 

@@ -1,6 +1,6 @@
 //! Robot feasibility of a human demonstration, *measured*: its retargeted actions are executed
 //! on the Panda, through the same Cartesian controller and limits, from the same initial object
-//! state. The demo is robot-feasible if the task then succeeds (DESIGN §4).
+//! state. The demo is robot-feasible if the task then succeeds (docs/design.md §5).
 
 use crate::data::Episode;
 use crate::embodiment::Proprio;
@@ -80,9 +80,9 @@ pub const GRIP_TURN: f64 = 0.01;
 /// release: a width that falls back to the held one within them was the jaw levered open by
 /// the object, or a hold wandering, never a release. The mug robot expert's slide along the
 /// peg pries its fingers from 5.7 cm to the full 8 cm and they close back to 6.2 cm 0.6 s
-/// later (seed 0); read as a release, the Panda dropped the mug off the peg (own replay
-/// 61/100, 92/100 with the look-ahead). Human holds that wander past [`GRIP_TURN`] had been
-/// dropped the same way (bottle-upright at g = 0.5: 38/100 robot-feasible, 69/100 now).
+/// later (seed 0); read as a release, the Panda dropped the mug off the peg. Human holds that
+/// wander past [`GRIP_TURN`] had been dropped the same way. What the look-ahead changed:
+/// docs/experiments/hand.md.
 pub const PRY_LOOKAHEAD: usize = 10;
 
 /// The gripper command for a closing or holding action's width (m): [`GRIP_SQUEEZE`] less than

@@ -18,7 +18,7 @@ use std::sync::Arc;
 /// Control rate of demonstrations and policies (Hz).
 pub const CONTROL_HZ: f64 = 10.0;
 
-/// The unified observation of DESIGN §3 at one control step.
+/// The unified observation of docs/design.md §3 at one control step.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Observation {
     pub proprio: Proprio,

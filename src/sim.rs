@@ -1,12 +1,12 @@
 //! `sim`: a thin, deterministic wrapper over one rapier3d world.
 //!
 //! Everything physical in the crate steps through [`Sim::step`], so the time base, the solver
-//! settings and the contact tuning live in exactly one place (DESIGN §2). The world is Z-up;
-//! the table top is the plane z = 0 and the Panda base sits at the origin on it.
+//! settings and the contact tuning live in exactly one place (docs/design.md §2). The world is
+//! Z-up; the table top is the plane z = 0 and the Panda base sits at the origin on it.
 
 use rapier3d::prelude::*;
 
-/// Physics settings. The defaults are the measured ones of `notes/physics.md`.
+/// Physics settings. The defaults are the measured ones of `docs/experiments/physics.md`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SimConfig {
     /// Physics step in seconds. 1/240 keeps grasp slip under 0.2 mm; policies run at 10 Hz.
@@ -37,7 +37,7 @@ impl Default for SimConfig {
     }
 }
 
-/// Friction coefficients of DESIGN §2.
+/// Friction coefficients of docs/design.md §2.
 pub mod friction {
     /// Finger pads and manipulated objects (MuJoCo's default).
     pub const GRIP: f32 = 1.0;
@@ -166,8 +166,8 @@ impl Sim {
     /// rapier 0.36 keeps a touching pair's contact points until the pair's relative pose has
     /// drifted by `contact_recycle_distance`, 5 cm at our length unit. On mug-on-rack the
     /// closing pads kept the manifolds made while they passed the rim ~10 mm from the walls,
-    /// stalled on them and "held" the mug through them (robot expert 81/100, 96/100 exempt;
-    /// `cargo run --release --example dev_mug_grasp -- 0 40`). rapier never recycles a pair
+    /// stalled on them and "held" the mug through them (docs/experiments/physics.md has the
+    /// figures). rapier never recycles a pair
     /// with physics hooks, and `Sim` steps with the no-op hooks `()`, so the flag costs one
     /// no-op call per manifold. Recycling stays on for the other pairs (objects resting on
     /// the table), which every expert was measured with; turning it off altogether dropped the

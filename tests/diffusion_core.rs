@@ -1,5 +1,5 @@
 //! Pure-math tests of the diffusion core: schedules, samplers, windows, normalizer, LR and EMA
-//! schedules. Reference numbers come from closed forms or notes/diffusion_policy.md.
+//! schedules. Reference numbers come from closed forms or diffusers v0.11.1's tables.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -47,7 +47,7 @@ fn linear_alpha_bar_matches_closed_form() {
         .product();
     let got = s.alpha_bar[K - 1] as f64;
     assert!((got / want - 1.0).abs() < 1e-5, "{got} vs {want}");
-    // DESIGN §5: "leaves ᾱ_K ≈ 0.36, far from pure noise".
+    // docs/design.md §8: linear over 100 steps "ends at ᾱ_K ≈ 0.36, far from pure noise".
     assert!((got - 0.36).abs() < 0.01);
     assert!((s.betas[0] - 1e-4).abs() < 1e-9 && (s.betas[99] - 0.02).abs() < 1e-9);
 }

@@ -105,8 +105,8 @@ fn hashes(blobs: Vec<(String, Vec<u8>)>) -> Vec<String> {
 
 #[test]
 fn unet_matches_reference_param_count_and_shapes() {
-    // notes/ml_framework.md: A = 10, T = 16, [64,128,256], k5, 128-d step emb, cond 60
-    // has 4,634,826 parameters in burn, candle and PyTorch alike.
+    // docs/experiments/diffusion.md ("The ML crate"): A = 10, T = 16, [64,128,256], k5,
+    // 128-d step emb, cond 60 has 4,634,826 parameters in burn, candle and PyTorch alike.
     let shape = NetShape {
         horizon: 16,
         action_dim: 10,

@@ -1,5 +1,5 @@
-//! The speed gap made physical (issue 3, DESIGN §4): a human reach at speed ratio 3 has a peak
-//! wrist speed at least 3× what the Panda follows when the same retargeted path is replayed
+//! The speed gap made physical (issue 3, docs/design.md §5): a human reach at speed ratio 3 has a
+//! peak wrist speed at least 3× what the Panda follows when the same retargeted path is replayed
 //! through its controller and limits. Both speeds are measured from the sim at physics rate.
 //!
 //! `cargo test --release --test hand_speed_gap -- --nocapture` prints both per reach.

@@ -102,7 +102,7 @@ fn human_demo_round_trips_and_keeps_the_body_difference() {
         for (p, q) in set.iter().zip(tracks.decode(&enc).unwrap()) {
             assert!((p - q).norm() <= 1e-4, "step {t}: {p:?} vs {q:?}");
         }
-        // Kabsch of the hand set: the grasp point is the retargeting's (DESIGN §3); the
+        // Kabsch of the hand set: the grasp point is the retargeting's (docs/design.md §3); the
         // opening is the hand's own tip distance (the retargeting's width is the free gap
         // between the finger surfaces), and the rotation is the hand's own, off the retargeted
         // frame: the body difference stays in the keypoints, as in Point Policy.

@@ -1,6 +1,6 @@
 //! FK of the loaded URDF against an independent Craig-convention DH implementation.
 //!
-//! The DH table is frankaemika's `control_parameters.rst` (notes/physics.md §3); the hand is the
+//! The DH table is frankaemika's `control_parameters.rst`; the hand is the
 //! flange rotated by −π/4 about z, the TCP 0.1034 m beyond the hand.
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};

@@ -1,5 +1,5 @@
 //! The robot experts of close-drawer and serve-egg are bit-identical for a seed, whatever the
-//! number of rayon threads (DESIGN §7): an episode never shares its RNG or its world.
+//! number of rayon threads (docs/design.md §14): an episode never shares its RNG or its world.
 
 use rayon::prelude::*;
 use std::sync::Arc;

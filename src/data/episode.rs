@@ -2,7 +2,7 @@
 //!
 //! Shapes, per step: `proprio: [10]` (grasp-point position 3, 6D rotation 6, gripper width 1),
 //! `keypoints: [P, 3]` (the task's keypoints, P fixed per task), `action: [10]` (the next
-//! proprio, absolute), `state_vec(): [10 + 3P]` (proprio ⊕ keypoints, DESIGN §3).
+//! proprio, absolute), `state_vec(): [10 + 3P]` (proprio ⊕ keypoints, docs/design.md §3).
 
 use std::collections::BTreeMap;
 use std::fmt;
@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 
 pub use crate::embodiment::proprio::PROPRIO_DIM;
 
-/// Number of hand keypoints: the wrist plus 4 per finger, in MANO order (DESIGN §2).
+/// Number of hand keypoints: the wrist plus 4 per finger, in MANO order (docs/design.md §4).
 pub const HAND_KEYPOINTS: usize = 21;
 
 /// Which body produced an episode. `clap::ValueEnum` so the CLI takes `--embodiment robot|human`.

@@ -1,7 +1,7 @@
 //! `data`: episodes in memory and datasets on disk.
 //!
 //! - [`episode`]: `Episode { meta, steps, scene }`, per step `state_vec(): [10 + 3P]` and
-//!   `action: [10]` (DESIGN §3);
+//!   `action: [10]` (docs/design.md §3);
 //! - [`mcap`]: one MCAP file per dataset, read back exactly, viewable in Foxglove 3D;
 //! - [`summary`]: what `xdiff inspect` prints;
 //! - [`synthetic`]: episodes of the right shape for tests and benches.

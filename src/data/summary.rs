@@ -1,4 +1,4 @@
-//! What `xdiff inspect` reports about a dataset. JSON keys per DESIGN §7: `episodes`,
+//! What `xdiff inspect` reports about a dataset. JSON keys per docs/design.md §13: `episodes`,
 //! `success_rate`, `robot_feasible_share` (null if never replayed), `per_episode[]`; more keys
 //! are added, never renamed.
 

@@ -4,7 +4,7 @@
 //! the weights and a resumed run is bit-identical.
 //!
 //! Network I/O: `x: [B, T_p, A]`, `k: [B]` (float-cast step), `cond: [B, C]` → `ε̂: [B, T_p, A]`.
-//! The U-Net works in `[B, C, T]` inside (notes/diffusion_policy.md §1).
+//! The U-Net works in `[B, C, T]` inside (as the reference does).
 
 use std::collections::HashMap;
 use std::sync::Mutex;

@@ -165,7 +165,7 @@ impl EpsModel for EmaModel<'_> {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct UnetConfig {
     /// Channels per level. [64, 128, 256] is ≈4.6 M parameters at A = 10 and trains at
-    /// ≈0.8 s/step at batch 128 on 2 cores (notes/ml_framework.md); the reference's
+    /// ≈0.8 s/step at batch 128 on 2 cores (docs/experiments/diffusion.md); the reference's
     /// [256, 512, 1024] (65 M) is far too slow here. Each must be a multiple of 8 (GroupNorm).
     pub down_dims: Vec<usize>,
     /// Conv kernel size (odd; the reference uses 5).

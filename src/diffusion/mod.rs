@@ -1,4 +1,4 @@
-//! The diffusion policy core (DESIGN §5): schedules, samplers, denoisers, data windows,
+//! The diffusion policy core (docs/design.md §8): schedules, samplers, denoisers, data windows,
 //! normalization, training, checkpoints and a batched policy.
 //!
 //! Shapes used throughout (host buffers are row-major `f32`):
@@ -39,7 +39,7 @@ pub use window::{ActionFrame, EpisodeData, GripAction, Horizons, ObsFrame, Windo
 
 use std::path::PathBuf;
 
-/// Number of diffusion steps K (DESIGN §5).
+/// Number of diffusion steps K (docs/design.md §8).
 pub const K: usize = 100;
 
 /// Everything that can go wrong in the diffusion core. Messages name the knob, field or file.

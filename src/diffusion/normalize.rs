@@ -1,5 +1,5 @@
 //! Per-dimension min–max normalization to [−1, 1] (the reference `LinearNormalizer`, mode
-//! `limits`, range_eps 1e-4; notes/diffusion_policy.md §4.1).
+//! `limits`, range_eps 1e-4; docs/design.md §8).
 //!
 //! `x_n = x · scale + offset` with `scale = 2 / (max − min)`, `offset = −1 − scale · min`.
 //! Dimensions whose range is below `range_eps` are shifted but not scaled (`scale = 1`,
@@ -86,7 +86,7 @@ impl Normalizer {
     /// Leaves `dims` as they are (scale 1, offset 0): for values already bounded in [−1, 1],
     /// such as the 6D rotation. Min–max on them would blow a few mrad of tracking jitter up to
     /// the full [−1, 1] range, and the network would spend its capacity fitting that noise
-    /// (notes/diffusion_policy.md §13.7, the robomimic-abs convention).
+    /// (the reference's robomimic-abs convention; docs/design.md §8).
     pub fn with_identity(mut self, dims: &[usize]) -> Self {
         let n = self.dim();
         for &d in dims.iter().filter(|&&d| d < n) {

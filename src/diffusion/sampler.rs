@@ -1,4 +1,5 @@
-//! Reverse-process samplers with diffusers v0.11.1 semantics (notes/diffusion_policy.md §2.2–2.3).
+//! Reverse-process samplers with diffusers v0.11.1 semantics (as the reference Diffusion Policy
+//! uses them; docs/design.md §8).
 //!
 //! `x: [B, T_p, A]` flat; every sample of a batch shares the timestep, so one network call
 //! per reverse step serves all B rollouts. Noise is drawn on the host from a caller-owned

@@ -1,4 +1,4 @@
-//! Noise schedules with diffusers v0.11.1 semantics (notes/diffusion_policy.md §2.1).
+//! Noise schedules with diffusers v0.11.1 semantics (docs/design.md §8).
 //!
 //! Tables are indexed by the noise step `k ∈ 0..K`: `beta[k]`, `alpha[k] = 1 − beta[k]`,
 //! `alpha_bar[k] = Π_{i≤k} alpha[i]`. The forward process is
@@ -13,10 +13,10 @@ use super::{DiffusionError, Result};
 #[serde(rename_all = "snake_case")]
 pub enum BetaSchedule {
     /// Linear β from `beta_start` to `beta_end` (the seeds' 1e-4 → 0.02). With K = 100 it
-    /// ends at ᾱ ≈ 0.36, far from pure noise (DESIGN §5).
+    /// ends at ᾱ ≈ 0.36, far from pure noise (docs/design.md §8).
     Linear { beta_start: f64, beta_end: f64 },
     /// iDDPM cosine, β capped at 0.999 (the reference Diffusion Policy's choice). It reaches
-    /// ᾱ ≈ 2.4e-7 at the last step, so the gated loss can reach every k* (notes/kstar_threshold.md).
+    /// ᾱ ≈ 2.4e-7 at the last step, so the gated loss can reach every k* (docs/design.md §8).
     #[default]
     SquaredcosCapV2,
 }

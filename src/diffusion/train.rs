@@ -1,5 +1,5 @@
 //! The trainer: one loop for every method, which differ only in the data and the per-sample
-//! gate (DESIGN §5 "Gated loss").
+//! gate (docs/design.md §9, the gated loss).
 //!
 //! Each step draws a batch `[B]` of windows, a step `k: [B]` and noise `ε: [B, T_p, A]`, forms
 //! `x_k`, and minimizes `Σ w_i ‖ε̂_i − ε_i‖² / Σ w_i` (per-sample mean over `T_p·A`). All draws
@@ -51,11 +51,10 @@ pub enum GateSampling {
 }
 
 /// Named presets (`--quick` vs the full study). Both default to the residual MLP, chosen from
-/// success against training time (README, "MLP vs U-Net"; robot-only, 50 demos, 1 thread on
-/// the loaded 2-core machine): the MLP reaches 84 % (push-plate) and 100 % (close-drawer) in
-/// 3–4.5 min, the [64, 128, 256] U-Net 0–26 % after 2–7 min. The U-Net stays available
-/// (`--denoiser unet`, `DenoiserConfig::Unet`); the reference's 20 000 U-Net steps would take
-/// 6–10 h per policy here.
+/// success against training time (docs/experiments/diffusion.md, "MLP vs U-Net"): within the
+/// minutes a study can give one policy, the U-Net learned next to nothing. The U-Net stays
+/// available (`--denoiser unet`, `DenoiserConfig::Unet`); the reference's 20 000 U-Net steps would
+/// take 6–10 h per policy here.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Profile {
@@ -147,28 +146,28 @@ impl TrainConfig {
     pub fn profile(p: Profile) -> Self {
         let base = Self {
             net: DenoiserConfig::Mlp(MlpConfig::default()),
-            // Cosine, measured (README): quick MLP on push-plate, 50 demos, 100 test rollouts,
-            // 78 % against linear(1e-4, 0.02)'s 61 %; it also reaches ᾱ_K ≈ 0 so every k* can be
-            // gated, which linear (ᾱ_K ≈ 0.36) cannot.
+            // Cosine, measured better than linear(1e-4, 0.02) (docs/experiments/diffusion.md,
+            // "Schedule"); it also reaches ᾱ_K ≈ 0 so every k* can be gated, which linear
+            // (ᾱ_K ≈ 0.36) cannot.
             schedule: BetaSchedule::SquaredcosCapV2,
-            // T_a 6 instead of Chi's 8: on validation seeds (200000–200099, disjoint from the
-            // test seeds) the quick MLP scored T_a 5/6/7/8 = 81/90/74/82 % (README).
+            // T_a 6 instead of Chi's 8: the best of T_a 5–8 on validation seeds (200000–200099,
+            // disjoint from the test seeds; docs/experiments/diffusion.md).
             horizons: Horizons {
                 t_a: 6,
                 ..Horizons::default()
             },
-            // Absolute, measured after the operating speed limit (README, "The quick profile's
-            // ≥ 80 %"): push-plate, 50 demos, 100 test rollouts, 95 % / 98 % on seeds 0 / 1
-            // against 78 % / 75 % relative to the TCP. The scenes' goals (target zone, rack,
-            // drawer stop, table height) are fixed in the base frame, so the end of a push or
-            // a place is one constant absolute action; relative, the network must subtract
-            // the current TCP from it, and its centimetre errors lifted the push over the plate.
+            // Absolute, measured better than relative to the TCP after the operating speed
+            // limit (docs/experiments/diffusion.md, "The quick profile's ≥ 80% after the speed
+            // limit"). The scenes' goals (target zone, rack, drawer stop, table height) are
+            // fixed in the base frame, so the end of a push or a place is one constant absolute
+            // action; relative, the network must subtract the current TCP from it, and its
+            // centimetre errors lifted the push over the plate.
             action_frame: ActionFrame::Absolute,
             grip: GripAction::Command,
             obs_frame: ObsFrame::Absolute,
             identity_dims: rot6_dims(),
-            // Measured on push-plate, 50 robot demos, MLP 256×3, 3000 steps (README, "What
-            // makes the policy learn"): ε-prediction 1–12 %, x̂₀-prediction 78 %.
+            // x̂₀ fits the quick MLP where ε-prediction did not (docs/experiments/diffusion.md,
+            // "What makes the policy learn").
             prediction: Prediction::Sample,
             steps: 3000,
             // 64 learns as much per step as 128 here (78 % both) at half the cost.

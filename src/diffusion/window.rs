@@ -1,5 +1,5 @@
 //! Training windows from episodes, with the reference `SequenceSampler` semantics
-//! (notes/diffusion_policy.md §6): `pad_before = T_o − 1`, `pad_after = T_a − 1`,
+//! (docs/design.md §8): `pad_before = T_o − 1`, `pad_after = T_a − 1`,
 //! edge-replicated, so an episode of length L yields `L − T_p + T_o + T_a − 1` windows
 //! (L − 7 at 2/16/8; none when that is ≤ 0).
 //!
@@ -55,7 +55,7 @@ impl Horizons {
 pub struct EpisodeData {
     /// State per frame.
     pub states: Vec<Vec<f32>>,
-    /// Action per frame (absolute next proprio, DESIGN §3).
+    /// Action per frame (absolute next proprio, docs/design.md §3).
     pub actions: Vec<Vec<f32>>,
     /// Embodiment or any other integer label carried by each window.
     pub tag: u32,
@@ -227,10 +227,10 @@ pub enum GripAction {
 
 /// How a chunk's actions are expressed to the network.
 ///
-/// Recorded actions are absolute (the next proprio, DESIGN §3). A relative frame makes every
-/// chunk start near zero, so the network learns *how to move from here*; that helped the
+/// Recorded actions are absolute (the next proprio, docs/design.md §3). A relative frame makes
+/// every chunk start near zero, so the network learns *how to move from here*; that helped the
 /// ε-predicting network. With x̂₀ prediction the absolute frame wins instead (the profiles'
-/// choice, README "The quick profile's ≥ 80 %"): the tasks' goals are fixed in the base
+/// choice, docs/experiments/diffusion.md): the tasks' goals are fixed in the base
 /// frame, so the goal phase of every demo is one constant absolute action, while relative
 /// the network must subtract the current TCP and its errors of 1–3 cm in z lifted the push
 /// over the plate. `Default` (what a checkpoint JSON without a frame loads as) stays

@@ -1,4 +1,4 @@
-//! `Gap`: the procedural embodiment gap of DESIGN §4, the x-axis of every study.
+//! `Gap`: the procedural embodiment gap of docs/design.md §5, the x-axis of every study.
 //!
 //! Five knob groups, each field with a physical unit and a validated range. [`Gap::level`] moves
 //! all of them together from "the human behaves like the robot" (g = 0) to "large mismatch"
@@ -7,7 +7,7 @@
 //!
 //! The gap only says *how* the human demonstrator departs from the robot; the human expert
 //! scripts turn it into motion, and replay on the Panda *measures* whether a demo stays
-//! robot-feasible (DESIGN §4).
+//! robot-feasible (docs/design.md §5).
 
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -126,7 +126,7 @@ pub struct ObservationGap {
     pub keypoint_noise_mm: f32,
 }
 
-/// The embodiment gap: every knob of DESIGN §4 in one validated value.
+/// The embodiment gap: every knob of docs/design.md §5 in one validated value.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Gap {

@@ -133,7 +133,7 @@ impl HandKeypoints {
 }
 
 /// Distance from the Panda's TCP back to its hand (flange side) along the approach axis (m),
-/// from `franka_hand.xacro` (notes/physics.md §3).
+/// from `franka_hand.xacro` (frankaemika franka_description).
 pub const PANDA_TCP_OFFSET: f32 = 0.1034;
 
 /// Offset (m) along the TCP x axis of the fifth gripper keypoint, on the side of the hand body.

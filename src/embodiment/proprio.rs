@@ -1,4 +1,4 @@
-//! The unified proprioception of DESIGN §3, shared by the Panda and the retargeted hand.
+//! The unified proprioception of docs/design.md §3, shared by the Panda and the retargeted hand.
 
 use crate::geometry::{Rot6, quat_from_rot6, rot6_from_quat};
 use nalgebra::{UnitQuaternion, Vector3};

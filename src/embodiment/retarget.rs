@@ -1,4 +1,4 @@
-//! Retargeting: 21 hand keypoints → the unified [`Proprio`] of DESIGN §3.
+//! Retargeting: 21 hand keypoints → the unified [`Proprio`] of docs/design.md §3.
 //!
 //! - position = midpoint of the thumb tip and the index tip;
 //! - orientation = Kabsch fit of the hand frame (canonical palm keypoints → observed ones),

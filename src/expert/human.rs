@@ -17,7 +17,7 @@ use crate::trajectory::duration_for_peak_speed;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::Rng;
 
-/// One move of the human plan, in the grasp frame of DESIGN §3 (the thumb–index midpoint).
+/// One move of the human plan, in the grasp frame of docs/design.md §3 (the thumb–index midpoint).
 #[derive(Clone, Copy, Debug)]
 pub struct HumanWaypoint {
     pub grasp: Isometry3<f64>,

@@ -1,6 +1,6 @@
-//! `keyspace`: the keypoint-space baselines' representation (DESIGN §5 table: `point-policy`,
-//! `motion-tracks`). Both train the one diffusion trainer on keypoints instead of the unified
-//! proprio, and map predictions back to a pose for the Panda.
+//! `keyspace`: the keypoint-space baselines' representation (docs/design.md §10 table:
+//! `point-policy`, `motion-tracks`). Both train the one diffusion trainer on keypoints instead of
+//! the unified proprio, and map predictions back to a pose for the Panda.
 //!
 //! Shapes, per frame (B body points = 5, P task keypoints):
 //! - [`Representation::Points`]: state `[5·3 + P·3]` = body set ⊕ task keypoints (m, world);

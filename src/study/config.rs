@@ -12,7 +12,7 @@ use crate::limits::{
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-/// Method names, in the order of DESIGN §5's table (the order of report columns).
+/// Method names, in the order of docs/design.md §10's table (the order of report columns).
 pub const METHODS: [&str; 7] = [
     "robot-only",
     "naive",
@@ -23,7 +23,7 @@ pub const METHODS: [&str; 7] = [
     "x-diffusion",
 ];
 
-/// Training seeds stay below this (test seeds start here, DESIGN §6).
+/// Training seeds stay below this (test seeds start here, docs/design.md §11).
 pub const SEED_LIMIT: u64 = crate::eval::FIRST_TEST_SEED;
 
 const QUICK: &str = include_str!("../../studies/quick.toml");

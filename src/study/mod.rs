@@ -1,4 +1,4 @@
-//! `study`: the gap study harness (DESIGN §6). It sweeps tasks × gaps × methods × seeds,
+//! `study`: the gap study harness (docs/design.md §12). It sweeps tasks × gaps × methods × seeds,
 //! runs each cell through a [`CellRunner`], and turns the cell files into `results.json`,
 //! `results.csv`, `config.toml`, `report.md` and SVG plots.
 //!
@@ -104,7 +104,7 @@ impl Cell {
     }
 }
 
-/// What a runner measured for one cell. Keys as DESIGN §7.
+/// What a runner measured for one cell. Keys as docs/design.md §13.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CellOutcome {
     /// Successes / rollouts on the Panda.

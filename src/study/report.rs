@@ -1,6 +1,6 @@
-//! `report.md` and the plots of a study: the paper-style table, the five claims of DESIGN §6
-//! with verdicts decided by stated rules on Wilson intervals, the τ sensitivity of k*, and
-//! the figures.
+//! `report.md` and the plots of a study: the paper-style table, the five claims of
+//! docs/design.md §12 with verdicts decided by stated rules on Wilson intervals, the τ
+//! sensitivity of k*, and the figures.
 //!
 //! The rules are deliberately plain, so a reader can check a verdict by hand from the tables:
 //! two success rates differ only when their 95% Wilson intervals are disjoint.
@@ -403,7 +403,7 @@ fn claim5(s: &Summary) -> Claim {
     }
 }
 
-/// The five claims of DESIGN §6, decided by [`RULES`].
+/// The five claims of docs/design.md §12, decided by [`RULES`].
 pub fn claims(s: &Summary) -> Vec<Claim> {
     vec![claim1(s), claim2(s), claim3(s), claim4(s), claim5(s)]
 }

@@ -320,7 +320,7 @@ fn actor_with_sampler(actor: TrainedActor, mc: &MethodConfig) -> TrainedActor {
     }
 }
 
-/// Methods the runner can train: all of DESIGN §5 since the keypoint baselines landed. The
+/// Methods the runner can train: all of docs/design.md §10 since the keypoint baselines landed. The
 /// check stays so that a method added to [`Method`] before its trainer is refused up front.
 pub fn implemented(m: Method) -> bool {
     Method::ALL.contains(&m)

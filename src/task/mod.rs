@@ -138,7 +138,7 @@ pub fn object_pose(sim: &Sim, inst: &SceneInstance, name: &str) -> Isometry3<f64
     crate::embodiment::panda::robot::isometry(sim.world.bodies[inst.body(name)].position())
 }
 
-/// The task keypoints of DESIGN §3, in the scene file's order.
+/// The task keypoints of docs/design.md §3, in the scene file's order.
 pub fn keypoints(task: &dyn Task, sim: &Sim, inst: &SceneInstance) -> Vec<[f32; 3]> {
     task.scene()
         .keypoints

@@ -22,7 +22,8 @@ pub struct Scene {
     pub objects: Vec<ObjectSpec>,
     #[serde(default)]
     pub joints: Vec<JointSpec>,
-    /// Task keypoints: the fixed list of 3D points on objects that the state carries (DESIGN §3).
+    /// Task keypoints: the fixed list of 3D points on objects that the state carries
+    /// (docs/design.md §3).
     pub keypoints: Vec<KeypointSpec>,
     /// Task-specific parameters (targets, tolerances): read by the task's own code.
     #[serde(default)]

@@ -1,4 +1,4 @@
-//! The noise-level classifier c_φ(k, A^k, s) → P(robot) (DESIGN §5 "Classifier").
+//! The noise-level classifier c_φ(k, A^k, s) → P(robot) (docs/design.md §9).
 //!
 //! Shapes (host buffers, row-major `f32`, everything in normalized units):
 //! - `k: [B]`, integer noise step in `0..K`;
@@ -91,7 +91,7 @@ pub enum ClassifierArch {
     },
     /// The down half of a ConditionalUnet1D (two FiLM residual blocks per level, stride-2 conv
     /// between levels), global-average-pooled over time, then a linear logit — the layout of
-    /// third-party X-Diffusion code (notes/paper.md §2), sized for CPU.
+    /// third-party X-Diffusion code, sized for CPU.
     UnetDown {
         /// Channels per level, each a multiple of 8 (GroupNorm(8)); T_p must be divisible by
         /// 2^(levels − 1).
@@ -123,8 +123,8 @@ pub struct ClassifierConfig {
     /// Seed of the weights, the batches, k and the noise.
     pub seed: u64,
     /// Noise the normalized observation stack with the same k as the chunk. Remedy for the
-    /// DESIGN §5 pitfall (a state that gives the embodiment away makes k* "never" for everyone);
-    /// third-party code of the method does it. On by default.
+    /// docs/design.md §9 pitfall (a state that gives the embodiment away makes k* "never" for
+    /// everyone); third-party code of the method does it. On by default.
     pub noise_state: bool,
     /// Share of episodes (per embodiment, chosen evenly by episode index) held out of training
     /// to measure `accuracy_by_k`. 0 disables the curve and trains on everything. In [0, 0.5].
@@ -691,7 +691,7 @@ fn spread<T: Copy>(v: &[T], max: usize) -> Vec<T> {
 /// but nothing promises there is none; where rayon sees one thread, every product is computed
 /// the same way whatever `RAYON_NUM_THREADS` says, by construction. Parallelism comes from
 /// independent batches on separate threads instead (gemm's own threading gained only ≈ 1.1×
-/// in notes/ml_framework.md; the gain of this split is unmeasured: on the shared machine,
+/// in docs/experiments/diffusion.md; the gain of this split is unmeasured: on the shared machine,
 /// at load ≈ 4.5 on 2 cores, `cargo bench --bench kstar -- curves` took 722 ms with 1 thread
 /// and 734 ms with 2). Plain threads (not rayon workers) wait by blocking, so a caller inside
 /// a rayon pool cannot re-enter.

@@ -1,11 +1,11 @@
-//! k*: the smallest noise step from which a human chunk passes for a robot one (DESIGN §5 "k*").
+//! k*: the smallest noise step from which a human chunk passes for a robot one (docs/design.md §9).
 //!
 //! Shapes: [`curves`] returns `[N][K]`, per human window the P(robot) averaged over M noise
 //! draws at every k. [`kstar_from_curve`] turns one curve into `Option<u16>` (None = never
-//! admitted); [`summarize`] turns `[N]` k* values into the DESIGN §7 `kstar` JSON keys.
+//! admitted); [`summarize`] turns `[N]` k* values into the docs/design.md §13 `kstar` JSON keys.
 //!
 //! τ = 0.5 − ε (ε = 0.05 by default): a calibrated classifier's averaged P(robot) for a truly
-//! human sample approaches 0.5 from below and never crosses it (notes/kstar_threshold.md), so
+//! human sample approaches 0.5 from below and never crosses it (docs/design.md §9), so
 //! the paper's literal 0.5 admits only by chance. Curves are kept so that the summaries at
 //! every τ of [`REPORT_TAUS`] cost one pass over them, not another classifier run.
 //!
@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 use super::classifier::{Classifier, Result, XdiffError, normalize, window_shape};
 use crate::diffusion::{NoiseSchedule, ObsActNormalizer, Window};
 
-/// The thresholds studies report k* at (DESIGN §5).
+/// The thresholds studies report k* at (docs/design.md §9).
 pub const REPORT_TAUS: [f32; 3] = [0.5, 0.45, 0.4];
 
 /// How a window's curve becomes its k\*.
@@ -308,7 +308,7 @@ pub struct Quantiles {
     pub p90: Option<f64>,
 }
 
-/// The k* distribution at one τ (DESIGN §7 keys `kstar`, `never_share`, `admitted_by_k`).
+/// The k* distribution at one τ (docs/design.md §13 keys `kstar`, `never_share`, `admitted_by_k`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct KstarSummary {
     /// The threshold; NaN when the rule has no single τ (robot-null), which JSON stores as

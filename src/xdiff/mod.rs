@@ -1,4 +1,4 @@
-//! X-Diffusion (DESIGN §5): the noise-level classifier c_φ(k, A^k, s) → P(robot) and the
+//! X-Diffusion (docs/design.md §9): the noise-level classifier c_φ(k, A^k, s) → P(robot) and the
 //! per-sample k* it yields.
 //!
 //! Shapes: a human sample is one window, `obs: [T_o·S]`, `actions: [T_p·A]` (raw units,

@@ -1,4 +1,4 @@
-//! `hand`: the synthetic adult right hand of DESIGN §2 — a floating wrist on six motorised
+//! `hand`: the synthetic adult right hand of docs/design.md §4 — a floating wrist on six motorised
 //! carrier DoFs, a palm, a thumb with a 2-DoF CMC (palmar abduction, flexion/opposition), MCP
 //! and IP, and index and middle fingers with MCP, PIP and DIP (10 finger DoFs, force-limited).
 //!

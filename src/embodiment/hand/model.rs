@@ -7,8 +7,8 @@
 //! 14 links and 16 DoFs.
 //!
 //! Why a fixed root and carriers: a kinematic multibody root is overwritten by the step
-//! (notes/physics.md, pitfall b). Why one multibody: the carrier, palm and fingers then solve
-//! as one exact tree, so a squeezing finger cannot drift the palm.
+//! (docs/experiments/physics.md, pitfalls). Why one multibody: the carrier, palm and fingers then
+//! solve as one exact tree, so a squeezing finger cannot drift the palm.
 //!
 //! Wrist orientation is `Rz(yaw)·Ry(pitch)·Rx(roll)·R₀` with `R₀ = Rx(π)` (palm down, fingers
 //! along +x), so the common poses — top-down (all zero), side grasps (roll ±90°), any yaw — stay
@@ -76,7 +76,7 @@ fn carrier_gains(spec: &HandSpec) -> (f32, f32) {
 impl Hand {
     /// Add the hand to `sim` with its wrist at `wrist` and its fingers at `dofs` (rad; the
     /// `open` synergy if `None`). Fails if any hand collider starts inside another collider,
-    /// the initial-overlap trap of notes/physics.md §4.
+    /// the initial-overlap trap of docs/experiments/physics.md.
     pub fn build(
         sim: &mut Sim,
         spec: &HandSpec,

@@ -1,4 +1,4 @@
-//! Human motion style (the style knobs of DESIGN §4) as wrist-level signals.
+//! Human motion style (the style knobs of docs/design.md §5) as wrist-level signals.
 //!
 //! Hesitation and overshoot are plans of segments ([`super::MinJerkSegment::hold_for`],
 //! [`super::MinJerkSegment::overshoot`]); tremor is an additive offset, here.

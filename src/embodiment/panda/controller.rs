@@ -38,7 +38,7 @@ pub struct ControllerConfig {
     pub position_margin: f64,
     /// Operating TCP speed limit (m/s, > 0; `f64::INFINITY` leaves only the hardware limits).
     /// Default [`OPERATING_TCP_SPEED`]: a lab Panda runs capped far below its 1.7 m/s hardware
-    /// limit, and this cap is what a fast human demonstrator outpaces (DESIGN §4). The same
+    /// limit, and this cap is what a fast human demonstrator outpaces (docs/design.md §5). The same
     /// controller serves robot experts, replays of human demos and policy rollouts, so all
     /// three meet the same cap.
     pub tcp_speed_limit: f64,

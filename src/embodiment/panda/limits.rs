@@ -24,8 +24,8 @@ pub const CARTESIAN_ANGULAR_SPEED: f64 = 2.5;
 /// A teleoperated or policy-driven Panda in a lab runs capped well below the 1.7 m/s hardware
 /// limit ([`CARTESIAN_SPEED`]), and its joint limits alone would allow over 1 m/s (1.13 m/s
 /// measured on a retargeted human reach). This cap is the robot's side of the speed gap
-/// (DESIGN §4): a human reaching at 0.9–1 m/s outpaces it 3–4×, while the robot experts plan
-/// at ≤ 0.25 m/s and so are never limit-bound.
+/// (docs/design.md §5): a human reaching at 0.9–1 m/s outpaces it 3–4×, while the robot experts
+/// plan at ≤ 0.25 m/s and so are never limit-bound.
 pub const OPERATING_TCP_SPEED: f64 = 0.3;
 
 /// Gripper limits: each finger's stroke, and the opening speed of the whole gripper.

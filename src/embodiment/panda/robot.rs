@@ -229,7 +229,7 @@ impl Panda {
         })
     }
 
-    /// The unified state of DESIGN §3.
+    /// The unified state of docs/design.md §3.
     pub fn proprio(&self, sim: &Sim) -> Proprio {
         let t = self.tcp_pose(sim);
         Proprio::new(
