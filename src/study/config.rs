@@ -13,7 +13,7 @@ use crate::method::Method;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-/// Training seeds stay below this (test seeds start here, DESIGN §6).
+/// Training seeds stay below this (test seeds start here, docs/design.md §11).
 pub const SEED_LIMIT: u64 = crate::eval::FIRST_TEST_SEED;
 
 const QUICK: &str = include_str!("../../studies/quick.toml");
