@@ -20,6 +20,7 @@ pub mod config;
 pub mod report;
 pub mod results;
 pub mod runner;
+pub mod stats;
 
 pub use cache::{Cache, CacheStats, CellContext};
 pub use config::{GridOverrides, StudyConfig};

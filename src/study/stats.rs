@@ -1,0 +1,339 @@
+//! The statistics the claims rest on: exact paired tests on shared test seeds, a hierarchical
+//! bootstrap over training seeds and rollouts, Holm's correction, equivalence by two one-sided
+//! tests, and the smallest effect a study had the power to see.
+//!
+//! Every method of a (task, gap, seed) cell is rolled out on the same test seeds, so two methods
+//! are compared rollout by rollout (paired), never by overlapping intervals. The bootstrap is
+//! seeded: the same results give the same intervals on every machine and thread count.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// z of the two-sided 5 % level, Φ⁻¹(0.975).
+pub const Z_975: f64 = 1.959_963_984_540_054;
+/// z of 80 % power, Φ⁻¹(0.8).
+pub const Z_80: f64 = 0.841_621_233_572_914_3;
+/// z of a one-sided 5 % level, Φ⁻¹(0.95) (each half of an equivalence test).
+pub const Z_95: f64 = 1.644_853_626_951_472_2;
+
+/// The standard normal CDF Φ.
+pub fn normal_cdf(x: f64) -> f64 {
+    0.5 * libm::erfc(-x / std::f64::consts::SQRT_2)
+}
+
+/// Two-sided exact McNemar test: `b` pairs where only A succeeded, `c` where only B did. Under
+/// "no difference" each discordant pair is a fair coin, so the p-value is the two-sided
+/// binomial tail of min(b, c) in b + c draws (1 when there is no discordant pair).
+pub fn mcnemar_exact(b: usize, c: usize) -> f64 {
+    let n = b + c;
+    if n == 0 {
+        return 1.0;
+    }
+    let k = b.min(c);
+    // ln C(n, i) − n ln 2, summed in linear space from the largest term down.
+    let ln_half_n = n as f64 * std::f64::consts::LN_2;
+    let ln_choose = |i: usize| {
+        libm::lgamma(n as f64 + 1.0)
+            - libm::lgamma(i as f64 + 1.0)
+            - libm::lgamma((n - i) as f64 + 1.0)
+    };
+    let tail: f64 = (0..=k).map(|i| (ln_choose(i) - ln_half_n).exp()).sum();
+    (2.0 * tail).min(1.0)
+}
+
+/// Holm's step-down adjustment of `p` (family-wise error at the nominal level): the adjusted
+/// p-values, in the input order.
+pub fn holm(p: &[f64]) -> Vec<f64> {
+    let m = p.len();
+    let mut order: Vec<usize> = (0..m).collect();
+    order.sort_by(|&a, &b| p[a].total_cmp(&p[b]));
+    let mut adjusted = vec![0.0; m];
+    let mut running: f64 = 0.0;
+    for (rank, &i) in order.iter().enumerate() {
+        running = running.max(((m - rank) as f64 * p[i]).min(1.0));
+        adjusted[i] = running;
+    }
+    adjusted
+}
+
+/// Two one-sided tests of |effect| < `margin` from an estimate and its standard error: the
+/// larger of the two one-sided p-values (equivalence is shown when it is below the level).
+pub fn tost(estimate: f64, se: f64, margin: f64) -> f64 {
+    if se <= 0.0 {
+        return if estimate.abs() < margin { 0.0 } else { 1.0 };
+    }
+    let lower = 1.0 - normal_cdf((estimate + margin) / se);
+    let upper = normal_cdf((estimate - margin) / se);
+    lower.max(upper)
+}
+
+/// The smallest true effect a two-sided 5 % test detects with 80 % power, given the standard
+/// error of its estimate.
+pub fn mde80(se: f64) -> f64 {
+    (Z_975 + Z_80) * se
+}
+
+/// Two methods' rollouts of one (task, gap, training seed) cell, on the same test seeds.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PairedRollouts {
+    pub a: Vec<bool>,
+    pub b: Vec<bool>,
+}
+
+impl PairedRollouts {
+    /// Pairs of the two success vectors; the shorter length when they differ.
+    pub fn new(a: &[bool], b: &[bool]) -> Self {
+        let n = a.len().min(b.len());
+        Self {
+            a: a[..n].to_vec(),
+            b: b[..n].to_vec(),
+        }
+    }
+
+    /// Success of A minus success of B.
+    pub fn difference(&self) -> f64 {
+        let n = self.a.len().max(1) as f64;
+        let (a, b) = (count(&self.a), count(&self.b));
+        (a as f64 - b as f64) / n
+    }
+
+    /// (only A succeeded, only B succeeded).
+    pub fn discordant(&self) -> (usize, usize) {
+        self.a.iter().zip(&self.b).fold((0, 0), |(x, y), (&a, &b)| {
+            (x + (a && !b) as usize, y + (b && !a) as usize)
+        })
+    }
+
+    /// The exact McNemar p-value of this cell.
+    pub fn mcnemar(&self) -> f64 {
+        let (b, c) = self.discordant();
+        mcnemar_exact(b, c)
+    }
+}
+
+fn count(v: &[bool]) -> usize {
+    v.iter().filter(|&&s| s).count()
+}
+
+/// A pooled effect with its uncertainty.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Effect {
+    /// The point estimate.
+    pub effect: f64,
+    /// 95 % percentile interval of the bootstrap.
+    pub ci95: [f64; 2],
+    /// The bootstrap's standard deviation of the estimate.
+    pub se: f64,
+    /// Two-sided p-value of "no effect": twice the bootstrap share on the far side of 0 (at
+    /// least 1 / draws).
+    pub p_value: f64,
+    /// [`mde80`] of `se`.
+    pub mde80: f64,
+}
+
+/// The effect of A against B pooled over `units` (for example the tasks of one gap), each a list
+/// of training seeds' paired rollouts: the mean over units of the mean over seeds of the
+/// success difference. The bootstrap resamples, within each unit, the training seeds and then
+/// each seed's rollouts (pairs kept together), so both the spread between training seeds and the
+/// binomial noise of the rollouts enter the interval. `None` when no unit has a rollout.
+pub fn paired_bootstrap(units: &[Vec<PairedRollouts>], draws: usize, seed: u64) -> Option<Effect> {
+    let units: Vec<&Vec<PairedRollouts>> = units
+        .iter()
+        .filter(|u| u.iter().any(|p| !p.a.is_empty()))
+        .collect();
+    if units.is_empty() {
+        return None;
+    }
+    let estimate = |pick: &mut dyn FnMut(&[PairedRollouts]) -> f64| {
+        units.iter().map(|u| pick(u)).sum::<f64>() / units.len() as f64
+    };
+    let point =
+        estimate(&mut |u| u.iter().map(PairedRollouts::difference).sum::<f64>() / u.len() as f64);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut samples: Vec<f64> = (0..draws.max(1))
+        .map(|_| {
+            estimate(&mut |u| {
+                let mut sum = 0.0;
+                for _ in 0..u.len() {
+                    let s = &u[rng.random_range(0..u.len())];
+                    let n = s.a.len();
+                    let mut d = 0i64;
+                    for _ in 0..n {
+                        let i = rng.random_range(0..n);
+                        d += s.a[i] as i64 - s.b[i] as i64;
+                    }
+                    sum += d as f64 / n.max(1) as f64;
+                }
+                sum / u.len() as f64
+            })
+        })
+        .collect();
+    Some(summarize(point, &mut samples))
+}
+
+/// The effect at `point` with the interval, standard error and p-value of its bootstrap
+/// `samples` (sorted in place).
+pub fn summarize(point: f64, samples: &mut [f64]) -> Effect {
+    samples.sort_by(f64::total_cmp);
+    let n = samples.len() as f64;
+    let mean = samples.iter().sum::<f64>() / n;
+    let se = (samples.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
+    let at = |q: f64| samples[((q * (n - 1.0)).round() as usize).min(samples.len() - 1)];
+    let below = samples.iter().filter(|&&x| x <= 0.0).count() as f64 / n;
+    let above = samples.iter().filter(|&&x| x >= 0.0).count() as f64 / n;
+    Effect {
+        effect: point,
+        ci95: [at(0.025), at(0.975)],
+        se,
+        p_value: (2.0 * below.min(above)).clamp(1.0 / n, 1.0),
+        mde80: mde80(se),
+    }
+}
+
+/// The median of `values` (`None` counts as `never`, above every step: `k_never`).
+pub fn median_kstar(values: &[Option<u16>], k_never: f64) -> f64 {
+    let mut v: Vec<f64> = values
+        .iter()
+        .map(|k| k.map_or(k_never, f64::from))
+        .collect();
+    v.sort_by(f64::total_cmp);
+    match v.len() {
+        0 => f64::NAN,
+        n if n % 2 == 1 => v[n / 2],
+        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
+    }
+}
+
+/// The difference of median k\* between two window sets (`a − b`), pooled as the mean over
+/// `units` (for example tasks), with a bootstrap over each set's windows.
+pub fn median_difference_bootstrap(
+    units: &[(Vec<Option<u16>>, Vec<Option<u16>>)],
+    k_never: f64,
+    draws: usize,
+    seed: u64,
+) -> Option<Effect> {
+    let units: Vec<_> = units
+        .iter()
+        .filter(|(a, b)| !a.is_empty() && !b.is_empty())
+        .collect();
+    if units.is_empty() {
+        return None;
+    }
+    let n_units = units.len() as f64;
+    let point = units
+        .iter()
+        .map(|(a, b)| median_kstar(a, k_never) - median_kstar(b, k_never))
+        .sum::<f64>()
+        / n_units;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let resample = |v: &[Option<u16>], rng: &mut ChaCha8Rng| -> f64 {
+        let r: Vec<Option<u16>> = (0..v.len())
+            .map(|_| v[rng.random_range(0..v.len())])
+            .collect();
+        median_kstar(&r, k_never)
+    };
+    let mut samples: Vec<f64> = (0..draws.max(1))
+        .map(|_| {
+            units
+                .iter()
+                .map(|(a, b)| resample(a, &mut rng) - resample(b, &mut rng))
+                .sum::<f64>()
+                / n_units
+        })
+        .collect();
+    Some(summarize(point, &mut samples))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mcnemar_matches_the_binomial_tail() {
+        // b = 1, c = 9: 2 · (C(10,0) + C(10,1)) / 2^10 = 22 / 1024.
+        assert!((mcnemar_exact(1, 9) - 22.0 / 1024.0).abs() < 1e-12);
+        assert!((mcnemar_exact(9, 1) - 22.0 / 1024.0).abs() < 1e-12);
+        // b = c: the tail passes one half, p = 1.
+        assert_eq!(mcnemar_exact(5, 5), 1.0);
+        assert_eq!(mcnemar_exact(0, 0), 1.0);
+        // b = 0, c = 20: 2 / 2^20.
+        assert!((mcnemar_exact(0, 20) - 2.0 / 1_048_576.0).abs() < 1e-15);
+        // Large counts stay finite: 400 vs 600 is far beyond chance (p ≈ 2.7e-10).
+        let p = mcnemar_exact(400, 600);
+        assert!(p > 0.0 && p < 1e-9, "{p}");
+    }
+
+    #[test]
+    fn holm_adjusts_step_down_in_input_order() {
+        // Sorted 0.01, 0.02, 0.04 → 3·0.01, max(0.03, 2·0.02), max(0.04, 1·0.04).
+        let a = holm(&[0.04, 0.01, 0.02]);
+        let want = [0.04, 0.03, 0.04];
+        for (x, y) in a.iter().zip(want) {
+            assert!((x - y).abs() < 1e-12, "{a:?}");
+        }
+        assert_eq!(holm(&[0.6, 0.9]), vec![1.0, 1.0]);
+    }
+
+    #[test]
+    fn tost_and_power_match_the_normal_quantiles() {
+        assert!((normal_cdf(Z_975) - 0.975).abs() < 1e-12);
+        assert!((normal_cdf(-Z_95) - 0.05).abs() < 1e-12);
+        // Estimate 0, SE 1, margin z_0.95: each one-sided test sits exactly at 5 %.
+        assert!((tost(0.0, 1.0, Z_95) - 0.05).abs() < 1e-12);
+        // An estimate at the margin is never shown equivalent (p = 1/2).
+        assert!((tost(2.0, 0.5, 2.0) - 0.5).abs() < 1e-12);
+        assert!((mde80(0.025) - 0.070_039).abs() < 1e-5);
+    }
+
+    #[test]
+    fn the_bootstrap_of_a_constant_difference_is_that_difference() {
+        // Every pair is (success, failure) in half the rollouts and (success, success) in the
+        // rest: every resample has difference 0.5 exactly.
+        let a = vec![true; 10];
+        let b: Vec<bool> = (0..10).map(|i| i % 2 == 0).collect();
+        let cell = PairedRollouts::new(&a, &b);
+        assert_eq!(cell.discordant(), (5, 0));
+        let e = paired_bootstrap(&[vec![cell.clone(), cell.clone()]], 500, 1).unwrap();
+        // Resampled rollouts vary the count, so only the point and the sign are exact.
+        assert_eq!(e.effect, 0.5);
+        assert!(e.ci95[0] > 0.0 && e.ci95[1] <= 1.0, "{e:?}");
+        assert!(e.p_value <= 2.0 / 500.0, "{e:?}");
+        // Identical methods: effect 0, interval [0, 0], no evidence against equality.
+        let same = PairedRollouts::new(&a, &a);
+        let e = paired_bootstrap(&[vec![same]], 200, 1).unwrap();
+        assert_eq!(
+            (e.effect, e.ci95, e.p_value, e.se),
+            (0.0, [0.0, 0.0], 1.0, 0.0)
+        );
+        assert_eq!(paired_bootstrap(&[], 10, 1), None);
+    }
+
+    #[test]
+    fn the_bootstrap_interval_covers_the_binomial_spread_of_one_cell() {
+        // 100 paired rollouts, A 60 %, B 40 %, independent: the difference has SD
+        // sqrt((0.6·0.4 + 0.4·0.6)/100) ≈ 0.069 under the bootstrap; its interval is about
+        // ±1.96 · 0.069 around 0.2.
+        let a: Vec<bool> = (0..100).map(|i| i % 5 < 3).collect();
+        let b: Vec<bool> = (0..100).map(|i| (i / 5) % 5 < 2).collect();
+        let e = paired_bootstrap(&[vec![PairedRollouts::new(&a, &b)]], 4000, 7).unwrap();
+        assert!((e.effect - 0.2).abs() < 1e-12);
+        assert!((e.se - 0.069).abs() < 0.008, "{e:?}");
+        assert!(
+            (e.ci95[0] - 0.065).abs() < 0.03 && (e.ci95[1] - 0.335).abs() < 0.03,
+            "{e:?}"
+        );
+        // Bit-identical for one seed.
+        let again = paired_bootstrap(&[vec![PairedRollouts::new(&a, &b)]], 4000, 7).unwrap();
+        assert_eq!(e, again);
+    }
+
+    #[test]
+    fn median_kstar_counts_never_as_the_top() {
+        assert_eq!(median_kstar(&[Some(2), None, Some(4)], 100.0), 4.0);
+        assert_eq!(median_kstar(&[None, None], 100.0), 100.0);
+        assert_eq!(median_kstar(&[Some(1), Some(3)], 100.0), 2.0);
+        let same = vec![Some(5u16); 50];
+        let e = median_difference_bootstrap(&[(same.clone(), same)], 100.0, 100, 3).unwrap();
+        assert_eq!((e.effect, e.ci95), (0.0, [0.0, 0.0]));
+    }
+}
