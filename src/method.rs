@@ -359,6 +359,10 @@ pub struct KstarReport {
     pub fallback: Option<String>,
     /// k\* per human window, in window order (`None`: never robot-like, never trained on).
     pub kstar: Vec<Option<u16>>,
+    /// k\* per held-out robot window, by the same rule: the null's own distribution, whole
+    /// (empty in reports cached before it was kept).
+    #[serde(default)]
+    pub robot_null_kstar: Vec<Option<u16>>,
     pub classifier_s: f64,
     pub kstar_s: f64,
 }
@@ -465,6 +469,7 @@ pub fn compute_kstar(
         classifier: fit.summary,
         fallback,
         kstar: human_k,
+        robot_null_kstar: null,
     })
 }
 

@@ -135,9 +135,24 @@ impl CellRunner for HashRunner {
             // Real wall time: the comparisons below must ignore it.
             train_s: t0.elapsed().as_secs_f64() + call as f64 * 1e-3,
             eval_s: t0.elapsed().as_secs_f64(),
-            extra: serde_json::json!({"note": "test runner", "classifier_s": t0.elapsed().as_secs_f64()}),
+            extra: serde_json::json!({
+                "note": "test runner",
+                "classifier_s": t0.elapsed().as_secs_f64(),
+                "kstar_windows": xd.then(|| windows(med, 2.0)),
+            }),
         })
     }
+}
+
+/// k* of 40 human windows spread ±3 around `human`, and of 40 robot-null windows ±2 around
+/// `null` (`extra.kstar_windows`).
+fn windows(human: f64, null: f64) -> serde_json::Value {
+    let spread = |m: f64, w: i64| -> Vec<u16> {
+        (0..40)
+            .map(|i| (m as i64 + i % (2 * w + 1) - w).max(0) as u16)
+            .collect()
+    };
+    serde_json::json!({"human": spread(human, 3), "robot_null": spread(null, 2)})
 }
 
 /// A fresh directory under the temp dir, removed when the guard drops (kept on failure, or
@@ -613,7 +628,7 @@ fn made(
         failures: Vec::new(),
         train_s: 0.0,
         eval_s: 0.0,
-        extra: serde_json::Value::Null,
+        extra: serde_json::json!({"kstar_windows": kstar.map(|m| windows(m, 2.0))}),
     };
     (cell, outcome)
 }
@@ -633,9 +648,9 @@ fn hand_made_verdicts(cells: &[(Cell, CellOutcome)]) -> Vec<Verdict> {
 }
 
 #[test]
-fn claims_decide_from_wilson_intervals_on_hand_made_cells() {
-    // 50 rollouts: 30 vs 45 successes are apart (Wilson [0.46, 0.73] vs [0.79, 0.96]), and
-    // 10 vs 30 (10: [0.11, 0.33]); 25 vs 30 overlap.
+fn claims_decide_from_paired_statistics_on_hand_made_cells() {
+    // 50 rollouts on shared test seeds, the first k succeeding: 30 vs 45 successes differ in
+    // 15 pairs all one way (McNemar p ≈ 6e-5), 10 vs 30 in 20; equal counts never differ.
     let t = "push-plate";
     let mut cells = vec![
         made(t, 0.0, "robot-only", 25, 50, None),
@@ -683,7 +698,7 @@ fn claims_decide_from_wilson_intervals_on_hand_made_cells() {
                 Some(if c.gap == 0.0 { 2.0 } else { 60.0 }),
             )
             .1;
-            (o.kstar, o.robot_null) = (m.kstar, m.robot_null);
+            (o.kstar, o.robot_null, o.extra) = (m.kstar, m.robot_null, m.extra);
         }
     }
     let v = hand_made_verdicts(&cells);

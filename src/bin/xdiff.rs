@@ -1241,9 +1241,7 @@ fn print_study(res: &study::StudyResults, wall_s: f64, json: bool) -> Result<()>
             "ran": res.ran,
             "resumed": res.resumed,
             "wall_s": wall_s,
-            "claims": claims.iter().map(|c| serde_json::json!({
-                "claim": c.statement, "verdict": c.verdict.to_string(),
-            })).collect::<Vec<_>>(),
+            "claims": study::claims::claims_json(&claims),
         });
         println!("{v}");
     } else {
@@ -1255,10 +1253,16 @@ fn print_study(res: &study::StudyResults, wall_s: f64, json: bool) -> Result<()>
             res.resumed,
             res.missing.len()
         );
-        for (i, c) in claims.iter().enumerate() {
+        for c in &claims {
+            let effect = c.effect.as_ref().map_or(String::new(), |e| {
+                format!(
+                    " ({:+.3} [{:+.3}, {:+.3}], p = {:.3}, mde80 {:.3})",
+                    e.effect, e.ci95[0], e.ci95[1], e.p_value, e.mde80
+                )
+            });
             println!(
-                "  claim {}: {:<14} {}",
-                i + 1,
+                "  claim {}: {:<14} {}{effect}",
+                c.id,
                 c.verdict.to_string(),
                 c.statement
             );

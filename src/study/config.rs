@@ -199,11 +199,28 @@ pub struct RunConfig {
 pub struct ReportConfig {
     /// Gap of the paper-style table (the nearest grid gap is used).
     pub table_gap: f32,
+    /// Claim 5's equivalence margin: human and robot-null median k\* within this many steps.
+    #[serde(default = "default_kstar_margin")]
+    pub kstar_margin: f64,
+    /// Resamples of every bootstrap of the claims (≥ 100).
+    #[serde(default = "default_bootstrap_draws")]
+    pub bootstrap_draws: usize,
+}
+
+fn default_kstar_margin() -> f64 {
+    10.0
+}
+fn default_bootstrap_draws() -> usize {
+    2000
 }
 
 impl Default for ReportConfig {
     fn default() -> Self {
-        Self { table_gap: 0.5 }
+        Self {
+            table_gap: 0.5,
+            kstar_margin: default_kstar_margin(),
+            bootstrap_draws: default_bootstrap_draws(),
+        }
     }
 }
 
@@ -415,6 +432,27 @@ impl StudyConfig {
         )?;
         if let Err(e) = super::runner::method_config(self, self.base_seed) {
             return bad("train.set", e.to_string());
+        }
+        if !(self.report.kstar_margin > 0.0
+            && self.report.kstar_margin < crate::diffusion::K as f64)
+        {
+            return bad(
+                "report.kstar_margin",
+                format!(
+                    "must be in (0, {}) steps, got {}",
+                    crate::diffusion::K,
+                    self.report.kstar_margin
+                ),
+            );
+        }
+        if !(100..=100_000).contains(&self.report.bootstrap_draws) {
+            return bad(
+                "report.bootstrap_draws",
+                format!(
+                    "must be in 100..=100000, got {}",
+                    self.report.bootstrap_draws
+                ),
+            );
         }
         if !(0.0..=1.0).contains(&self.report.table_gap) {
             return bad(

@@ -16,6 +16,7 @@
 //! `results.json` apart from the timing fields ([`results::TIMING_KEYS`]).
 
 pub mod cache;
+pub mod claims;
 pub mod config;
 pub mod report;
 pub mod results;

@@ -1,9 +1,6 @@
 //! `report.md` and the plots of a study: the paper-style table, the five claims of
-//! docs/design.md §12 with verdicts decided by stated rules on Wilson intervals, the τ
-//! sensitivity of k*, and the figures.
-//!
-//! The rules are deliberately plain, so a reader can check a verdict by hand from the tables:
-//! two success rates differ only when their 95% Wilson intervals are disjoint.
+//! docs/design.md §12 with their paired statistics ([`super::claims`]), the τ sensitivity of
+//! k*, and the figures.
 
 use super::StudyError;
 use super::results::{KstarSummary, Pooled, Summary};
@@ -13,53 +10,7 @@ use crate::plot::{Figure, Palette, Panel, Series};
 use std::fmt::Write;
 use std::path::Path;
 
-/// A verdict of one claim.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Verdict {
-    Holds,
-    DoesNotHold,
-    Inconclusive,
-}
-
-impl std::fmt::Display for Verdict {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            Verdict::Holds => "holds",
-            Verdict::DoesNotHold => "does not hold",
-            Verdict::Inconclusive => "inconclusive",
-        })
-    }
-}
-
-/// One claim: its statement, the verdict and the evidence lines behind it.
-#[derive(Clone, Debug)]
-pub struct Claim {
-    pub statement: &'static str,
-    pub verdict: Verdict,
-    pub evidence: Vec<String>,
-}
-
-/// How A compares with B by their Wilson intervals.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Comparison {
-    /// A's interval lies wholly above B's.
-    Above,
-    /// A's interval lies wholly below B's.
-    Below,
-    /// The intervals overlap: no difference shown.
-    Overlap,
-}
-
-pub fn compare(a: &Pooled, b: &Pooled) -> Comparison {
-    let (ca, cb) = (a.ci(), b.ci());
-    if ca[0] > cb[1] {
-        Comparison::Above
-    } else if ca[1] < cb[0] {
-        Comparison::Below
-    } else {
-        Comparison::Overlap
-    }
-}
+pub use super::claims::{Claim, RULES, Verdict, claims};
 
 /// "0.53 [0.40, 0.66]".
 pub fn fmt_rate(p: &Pooled) -> String {
@@ -81,336 +32,6 @@ fn fmt_kstar(k: &KstarSummary) -> String {
 
 fn gap_label(g: f32) -> String {
     format!("g = {g}")
-}
-
-/// The decision rules, printed in the report verbatim.
-pub const RULES: &str = "\
-Decision rules. Success rates are pooled over training seeds; an interval is the 95% Wilson \
-interval of the pooled count. A is *above* B when A's interval lies wholly above B's, *below* \
-when wholly below; otherwise they *overlap* (no difference shown). k* statistics are the means \
-over seeds of each cell's quantiles (a quantile that never crosses counts as \"never\", above \
-every k); a k* *rises* from g_min to g_max when the k* IQR at g_max lies wholly above the one at \
-g_min.
-
-1. k* rises with the gap and depends on the task: **holds** when the k* IQR rises in every task \
-and, at some gap, the IQRs of two tasks are disjoint; **does not hold** when it falls (IQRs \
-disjoint, the other way) in some task; otherwise **inconclusive**.
-2. Naive can fall below robot-only as the gap grows: **holds** when naive is below robot-only \
-in some task at some gap above the smallest; **does not hold** when at the largest gap naive \
-is above robot-only in every task; otherwise **inconclusive**.
-3. X-Diffusion ≥ robot-only at every gap, and ≥ naive; 4. X-Diffusion ≥ filtered: per \
-comparison over all (task, gap), **does not hold** when X-Diffusion is below in any cell; \
-**holds** when it is never below and above in at least one (the study had the power to show a \
-gain); **inconclusive** when every cell overlaps. Claim 3 holds when both of its comparisons \
-hold, and does not hold when either does not.
-5. At g = 0 the humans pass for robots (human k* ≈ robot-null k*): **does not hold** when in \
-some task at g = 0 the human median k* exceeds the robot null's by more than K/10, or the \
-classifier failed; **holds** when every task's human median lies within K/10 of its null's \
-(X-Diffusion then trains as naive does; its success beside naive's is listed as evidence); \
-**inconclusive** when g = 0 is not in the grid or no cell reported the null.";
-
-fn need_methods(s: &Summary, methods: &[Method]) -> Option<String> {
-    let missing: Vec<&str> = methods
-        .iter()
-        .filter(|m| !s.config.methods.contains(m))
-        .map(|m| m.name())
-        .collect();
-    (!missing.is_empty()).then(|| {
-        format!(
-            "not measured: method(s) {} not in the study",
-            missing.join(", ")
-        )
-    })
-}
-
-fn claim1(s: &Summary) -> Claim {
-    let statement = "k* rises with the gap, and it depends on the task.";
-    let mut ev = Vec::new();
-    let gaps = &s.config.gaps;
-    let (imin, imax) = {
-        let mut idx: Vec<usize> = (0..gaps.len()).collect();
-        idx.sort_by(|&a, &b| gaps[a].total_cmp(&gaps[b]));
-        (idx[0], idx[idx.len() - 1])
-    };
-    if imin == imax {
-        ev.push("not measured: the study has a single gap level".into());
-        return Claim {
-            statement,
-            verdict: Verdict::Inconclusive,
-            evidence: ev,
-        };
-    }
-    let mut rises = 0;
-    let mut falls = 0;
-    let mut with_data = 0;
-    for (t, task) in s.config.tasks.iter().enumerate() {
-        let (a, b) = (&s.per_gap[t][imin].kstar, &s.per_gap[t][imax].kstar);
-        match (a, b) {
-            (Some(a), Some(b)) => {
-                with_data += 1;
-                let how = if b.p25 > a.p75 {
-                    rises += 1;
-                    "rises"
-                } else if b.p75 < a.p25 {
-                    falls += 1;
-                    "falls"
-                } else {
-                    "IQRs overlap"
-                };
-                ev.push(format!(
-                    "{task}: median k* [IQR] {} at g = {} → {} at g = {}: {how}",
-                    fmt_kstar(a),
-                    gaps[imin],
-                    fmt_kstar(b),
-                    gaps[imax]
-                ));
-            }
-            _ => ev.push(format!(
-                "{task}: no k* reported at g = {} or g = {}",
-                gaps[imin], gaps[imax]
-            )),
-        }
-    }
-    let mut depends = None;
-    'outer: for (g, &gap) in gaps.iter().enumerate() {
-        for a in 0..s.config.tasks.len() {
-            for b in a + 1..s.config.tasks.len() {
-                if let (Some(x), Some(y)) = (&s.per_gap[a][g].kstar, &s.per_gap[b][g].kstar)
-                    && (x.p25 > y.p75 || y.p25 > x.p75)
-                {
-                    depends = Some(format!(
-                        "task dependence: at g = {gap}, {} has k* {} and {} has {} (IQRs disjoint)",
-                        s.config.tasks[a],
-                        fmt_kstar(x),
-                        s.config.tasks[b],
-                        fmt_kstar(y)
-                    ));
-                    break 'outer;
-                }
-            }
-        }
-    }
-    ev.push(depends.clone().unwrap_or_else(|| {
-        "task dependence not shown: no two tasks have disjoint k* IQRs at any gap".into()
-    }));
-    let verdict = if falls > 0 {
-        Verdict::DoesNotHold
-    } else if with_data > 0 && rises == s.config.tasks.len() && depends.is_some() {
-        Verdict::Holds
-    } else {
-        Verdict::Inconclusive
-    };
-    Claim {
-        statement,
-        verdict,
-        evidence: ev,
-    }
-}
-
-fn claim2(s: &Summary) -> Claim {
-    let statement = "Naive co-training can fall below robot-only as the gap grows.";
-    if let Some(m) = need_methods(s, &[Method::Naive, Method::RobotOnly]) {
-        return Claim {
-            statement,
-            verdict: Verdict::Inconclusive,
-            evidence: vec![m],
-        };
-    }
-    let gaps = &s.config.gaps;
-    let gmin = gaps.iter().copied().fold(f32::INFINITY, f32::min);
-    let gmax = gaps.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-    let mut ev = Vec::new();
-    let mut below = 0;
-    let mut above_at_max = 0;
-    for (t, task) in s.config.tasks.iter().enumerate() {
-        for (g, &gap) in gaps.iter().enumerate() {
-            let (Some(n), Some(r)) = (s.get(t, g, Method::Naive), s.get(t, g, Method::RobotOnly))
-            else {
-                continue;
-            };
-            let c = compare(n, r);
-            if c == Comparison::Below && gap > gmin {
-                below += 1;
-                ev.push(format!(
-                    "{task}, g = {gap}: naive {} is below robot-only {}",
-                    fmt_rate(n),
-                    fmt_rate(r)
-                ));
-            }
-            if gap == gmax && c == Comparison::Above {
-                above_at_max += 1;
-            }
-            if gap == gmax && c != Comparison::Below {
-                ev.push(format!(
-                    "{task}, g = {gap}: naive {} vs robot-only {}: {}",
-                    fmt_rate(n),
-                    fmt_rate(r),
-                    if c == Comparison::Above {
-                        "naive above"
-                    } else {
-                        "overlap"
-                    }
-                ));
-            }
-        }
-    }
-    let verdict = if below > 0 {
-        Verdict::Holds
-    } else if above_at_max == s.config.tasks.len() {
-        Verdict::DoesNotHold
-    } else {
-        Verdict::Inconclusive
-    };
-    if below == 0 {
-        ev.insert(
-            0,
-            "naive is never below robot-only beyond the intervals".into(),
-        );
-    }
-    Claim {
-        statement,
-        verdict,
-        evidence: ev,
-    }
-}
-
-/// X-Diffusion against `other` over every (task, gap): (verdict, evidence).
-fn geq(s: &Summary, other: Method) -> (Verdict, Vec<String>) {
-    if let Some(m) = need_methods(s, &[Method::XDiffusion, other]) {
-        return (Verdict::Inconclusive, vec![m]);
-    }
-    let (mut above, mut below, mut overlap) = (0, 0, 0);
-    let mut ev = Vec::new();
-    for (t, task) in s.config.tasks.iter().enumerate() {
-        for (g, &gap) in s.config.gaps.iter().enumerate() {
-            let (Some(x), Some(o)) = (s.get(t, g, Method::XDiffusion), s.get(t, g, other)) else {
-                continue;
-            };
-            match compare(x, o) {
-                Comparison::Above => {
-                    above += 1;
-                    ev.push(format!(
-                        "{task}, g = {gap}: x-diffusion {} above {other} {}",
-                        fmt_rate(x),
-                        fmt_rate(o)
-                    ));
-                }
-                Comparison::Below => {
-                    below += 1;
-                    ev.push(format!(
-                        "{task}, g = {gap}: x-diffusion {} **below** {other} {}",
-                        fmt_rate(x),
-                        fmt_rate(o)
-                    ));
-                }
-                Comparison::Overlap => overlap += 1,
-            }
-        }
-    }
-    ev.insert(
-        0,
-        format!("vs {other}: above in {above}, overlapping in {overlap}, below in {below} (task, gap) cells"),
-    );
-    let v = if below > 0 {
-        Verdict::DoesNotHold
-    } else if above > 0 {
-        Verdict::Holds
-    } else {
-        Verdict::Inconclusive
-    };
-    (v, ev)
-}
-
-fn claim3(s: &Summary) -> Claim {
-    let statement = "X-Diffusion ≥ robot-only at every gap, and ≥ naive.";
-    let (a, mut ev) = geq(s, Method::RobotOnly);
-    let (b, ev2) = geq(s, Method::Naive);
-    ev.extend(ev2);
-    let verdict = if a == Verdict::DoesNotHold || b == Verdict::DoesNotHold {
-        Verdict::DoesNotHold
-    } else if a == Verdict::Holds && b == Verdict::Holds {
-        Verdict::Holds
-    } else {
-        Verdict::Inconclusive
-    };
-    Claim {
-        statement,
-        verdict,
-        evidence: ev,
-    }
-}
-
-fn claim4(s: &Summary) -> Claim {
-    let (verdict, evidence) = geq(s, Method::Filtered);
-    Claim {
-        statement: "X-Diffusion ≥ filtered, because it still uses the infeasible demos at high noise.",
-        verdict,
-        evidence,
-    }
-}
-
-fn claim5(s: &Summary) -> Claim {
-    let statement = "At g = 0 the humans pass for robots: human k* ≈ robot-null k*.";
-    let Some(g0) = s.config.gaps.iter().position(|&g| g == 0.0) else {
-        return Claim {
-            statement,
-            verdict: Verdict::Inconclusive,
-            evidence: vec!["not measured: g = 0 is not in the grid".into()],
-        };
-    };
-    let k_limit = s.k_steps() as f64 / 10.0;
-    let mut ev = Vec::new();
-    let (mut apart, mut any) = (false, false);
-    for (t, task) in s.config.tasks.iter().enumerate() {
-        let gs = &s.per_gap[t][g0];
-        match (&gs.kstar, &gs.robot_null) {
-            (Some(h), Some(n)) => {
-                any = true;
-                let far = h.p50.is_nan() || n.p50.is_nan() || h.p50 > n.p50 + k_limit;
-                apart |= far;
-                ev.push(format!(
-                    "{task}: median k* at g = 0: humans {}, robot null {} (margin K/10 = {k_limit:.1}){}",
-                    fmt_kstar(h),
-                    fmt_kstar(n),
-                    if far { ": humans above the null" } else { "" }
-                ));
-            }
-            _ => ev.push(format!("{task}: no k* or robot null reported at g = 0")),
-        }
-        if let Some((f, n)) = gs.classifier_failed
-            && f > 0
-        {
-            apart = true;
-            ev.push(format!("{task}: the classifier failed in {f} of {n} cells"));
-        }
-        if let (Some(x), Some(n)) = (
-            s.get(t, g0, Method::XDiffusion),
-            s.get(t, g0, Method::Naive),
-        ) {
-            ev.push(format!(
-                "{task}: x-diffusion {} vs naive {}",
-                fmt_rate(x),
-                fmt_rate(n)
-            ));
-        }
-    }
-    let verdict = if !any {
-        Verdict::Inconclusive
-    } else if apart {
-        Verdict::DoesNotHold
-    } else {
-        Verdict::Holds
-    };
-    Claim {
-        statement,
-        verdict,
-        evidence: ev,
-    }
-}
-
-/// The five claims of docs/design.md §12, decided by [`RULES`].
-pub fn claims(s: &Summary) -> Vec<Claim> {
-    vec![claim1(s), claim2(s), claim3(s), claim4(s), claim5(s)]
 }
 
 /// A written plot: file name (under `plots/`) and caption.
@@ -646,20 +267,37 @@ pub fn report_md(s: &Summary, missing: &[super::Cell], plots: &[PlotFile]) -> St
     // (b) Claims.
     let _ = writeln!(r, "## 2. The five claims (docs/design.md §12)\n");
     let _ = writeln!(r, "{RULES}\n");
-    let _ = writeln!(r, "| # | claim | verdict |\n|---|---|---|");
+    let _ = writeln!(
+        r,
+        "| # | claim | verdict | effect | 95 % interval | p | mde80 |\n|---|---|---|---|---|---|---|"
+    );
     let cs = claims(s);
-    for (i, c) in cs.iter().enumerate() {
-        let _ = writeln!(r, "| {} | {} | **{}** |", i + 1, c.statement, c.verdict);
+    for c in &cs {
+        let (effect, ci, p, mde) = match &c.effect {
+            Some(e) => (
+                format!("{:+.3}", e.effect),
+                format!("[{:+.3}, {:+.3}]", e.ci95[0], e.ci95[1]),
+                format!("{:.3}", e.p_value),
+                format!("{:.3}", e.mde80),
+            ),
+            None => ("–".into(), "–".into(), "–".into(), "–".into()),
+        };
+        let _ = writeln!(
+            r,
+            "| {} | {} | **{}** | {effect} | {ci} | {p} | {mde} |",
+            c.id, c.statement, c.verdict
+        );
     }
     r.push('\n');
-    for (i, c) in cs.iter().enumerate() {
+    for c in &cs {
         let _ = writeln!(
             r,
             "### Claim {}: {} — **{}**\n",
-            i + 1,
-            c.statement,
-            c.verdict
+            c.id, c.statement, c.verdict
         );
+        if !c.measure.is_empty() {
+            let _ = writeln!(r, "Effect: {}. Power: {}.\n", c.measure, c.power_line());
+        }
         for e in &c.evidence {
             let _ = writeln!(r, "- {e}");
         }

@@ -143,6 +143,8 @@ struct ResultsJson<'a> {
     /// The resolved configuration without `[run]` (which never changes results, and may
     /// differ between the shards of one study); `config.toml` has all of it.
     config: serde_json::Value,
+    /// The five claims with their statistics (`claims::claims_json`).
+    claims: serde_json::Value,
     cells: Vec<ResultCell<'a>>,
 }
 
@@ -201,6 +203,7 @@ pub fn rebuild_outputs(out: &Path, cfg: &StudyConfig) -> Result<StudyResults, St
             }
             v
         },
+        claims: super::claims::claims_json(&super::claims::claims(&Summary::new(cfg, &res.cells))),
         cells: res
             .cells
             .iter()
@@ -293,6 +296,9 @@ pub struct Pooled {
     pub per_seed: Vec<f64>,
     /// Where the failed rollouts stopped, added up over the seeds.
     pub failures: Vec<crate::task::phase::FailureCount>,
+    /// Per training seed, the success of every rollout in test-seed order (cells that stored
+    /// them): what paired comparisons between methods read.
+    pub by_seed: Vec<(u64, Vec<bool>)>,
 }
 
 impl Pooled {
@@ -339,6 +345,16 @@ pub struct GapSummary {
     pub replay_feasible_share: Option<f64>,
     /// τ → pooled x-diffusion success at τ (from `extra.success_by_tau`).
     pub success_by_tau: Vec<(f64, Pooled)>,
+    /// Per training seed, k\* of every human window and of every held-out robot window (the
+    /// null), from the k\* method's cells (`extra.kstar_windows`); `None` is "never".
+    pub kstar_windows: Vec<(u64, KstarWindows)>,
+}
+
+/// k\* per window of one cell: the humans' and the robot null's.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct KstarWindows {
+    pub human: Vec<Option<u16>>,
+    pub robot_null: Vec<Option<u16>>,
 }
 
 /// Everything the report and the plots need, indexed `[task][gap][method]` in config order.
@@ -476,11 +492,14 @@ impl Summary {
                             return None;
                         }
                         let mut p = Pooled::default();
-                        for o in &mine {
+                        for (c, o) in here.iter().filter(|(c, _)| &c.method == m) {
                             let (k, n) = o.counts();
                             p.successes += k;
                             p.rollouts += n;
                             p.per_seed.push(o.success_rate);
+                            if !o.successes.is_empty() {
+                                p.by_seed.push((c.seed, o.successes.clone()));
+                            }
                         }
                         if let Ok(t) = crate::task::by_name(task) {
                             p.failures = crate::task::phase::pooled(
@@ -556,7 +575,16 @@ impl Summary {
                     .iter()
                     .filter_map(|o| o.classifier.as_ref()?.get("failed")?.as_bool())
                     .collect();
+                let kstar_windows = here
+                    .iter()
+                    .filter(|(c, _)| c.method.needs_kstar())
+                    .filter_map(|(c, o)| {
+                        let w = o.extra.get("kstar_windows")?;
+                        Some((c.seed, serde_json::from_value(w.clone()).ok()?))
+                    })
+                    .collect();
                 g_t.push(GapSummary {
+                    kstar_windows,
                     kstar: kstar_summary(&kobjs),
                     robot_null: kstar_summary(&nulls),
                     classifier_failed: (!failed.is_empty())

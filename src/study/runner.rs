@@ -266,6 +266,10 @@ impl XdiffRunner {
                 "classifier_s": kstar.as_ref().map(|k| k.classifier_s),
                 "kstar_s": kstar.as_ref().map(|k| k.kstar_s),
                 "non_finite_actions": ev.non_finite_actions,
+                // Whole distributions, for the claims' bootstrap (`results::KstarWindows`).
+                "kstar_windows": kstar.as_ref().filter(|k| !k.robot_null_kstar.is_empty()).map(|k| {
+                    serde_json::json!({"human": k.kstar, "robot_null": k.robot_null_kstar})
+                }),
             }),
         })
     }

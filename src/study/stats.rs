@@ -204,10 +204,13 @@ pub fn median_kstar(values: &[Option<u16>], k_never: f64) -> f64 {
     }
 }
 
+/// k\* of the windows of two sets to compare (`None`: never robot-like).
+pub type WindowSets = (Vec<Option<u16>>, Vec<Option<u16>>);
+
 /// The difference of median k\* between two window sets (`a − b`), pooled as the mean over
 /// `units` (for example tasks), with a bootstrap over each set's windows.
 pub fn median_difference_bootstrap(
-    units: &[(Vec<Option<u16>>, Vec<Option<u16>>)],
+    units: &[WindowSets],
     k_never: f64,
     draws: usize,
     seed: u64,
