@@ -167,11 +167,11 @@ impl Sim {
     /// drifted by `contact_recycle_distance`, 5 cm at our length unit. On mug-on-rack the
     /// closing pads kept the manifolds made while they passed the rim ~10 mm from the walls,
     /// stalled on them and "held" the mug through them (robot expert 81/100, 96/100 exempt;
-    /// `cargo run --release --example dev_mug_grasp -- 0 40`). rapier never recycles a pair
-    /// with physics hooks, and `Sim` steps with the no-op hooks `()`, so the flag costs one
-    /// no-op call per manifold. Recycling stays on for the other pairs (objects resting on
-    /// the table), which every expert was measured with; turning it off altogether dropped the
-    /// hand's egg pinch (`tests/hand_grasp.rs`).
+    /// `examples/dev_mug_grasp.rs -- 0 40` at commit cd2963b, docs/experiments/tools.md).
+    /// rapier never recycles a pair with physics hooks, and `Sim` steps with the no-op hooks
+    /// `()`, so the flag costs one no-op call per manifold. Recycling stays on for the other
+    /// pairs (objects resting on the table), which every expert was measured with; turning it
+    /// off altogether dropped the hand's egg pinch (`tests/hand_grasp.rs`).
     fn exact_multibody_contacts(&mut self) {
         let w = &mut self.world;
         for mb in w.multibody_joints.multibodies() {

@@ -42,9 +42,9 @@ fn open_stays_open_shut_stays_shut_and_the_map_is_monotone() {
     }
 }
 
-/// Widths of a g = 0 human serve (`TRACE=0 cargo run --release --example dev_seeds --
-/// serve-egg 0 1`): open, closing on the 4.4 cm egg, held at 4.12–4.40 cm through the carry,
-/// then the release, which opens only to 6.0 cm.
+/// Widths of a g = 0 human serve (`cargo run --release -p xdiffusion-tools -- seeds
+/// serve-egg --gap 0 --trace 0`): open, closing on the 4.4 cm egg, held at 4.12–4.40 cm
+/// through the carry, then the release, which opens only to 6.0 cm.
 const HUMAN_EGG_SERVE: [f64; 12] = [
     0.08, 0.08, 0.0674, 0.0435, 0.0412, 0.0422, 0.0440, 0.0431, 0.0499, 0.0595, 0.0602, 0.0602,
 ];
@@ -97,9 +97,10 @@ fn a_fresh_latch_commands_the_width_map() {
     }
 }
 
-/// Widths of the mug robot expert's hang and release, seed 0 (steps 103–147; the trace of
-/// `examples/dev_mug_replay.rs`'s replay): held at 5.7 cm, levered open to the full 8 cm by the
-/// slide along the peg while the gripper squeezes, back to 5.9–6.5 cm, then the release.
+/// Widths of the mug robot expert's hang and release, seed 0 (steps 103–147; the replay of
+/// `cargo run --release -p xdiffusion-tools -- mug-replay --seeds 0..1`): held at 5.7 cm,
+/// levered open to the full 8 cm by the slide along the peg while the gripper squeezes, back
+/// to 5.9–6.5 cm, then the release.
 const MUG_HANG: [f64; 45] = [
     0.057, 0.057, 0.057, 0.057, 0.057, 0.057, 0.057, 0.061, 0.070, 0.080, 0.080, 0.080, 0.062,
     0.062, 0.062, 0.062, 0.062, 0.063, 0.064, 0.064, 0.064, 0.065, 0.065, 0.064, 0.061, 0.060,

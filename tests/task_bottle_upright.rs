@@ -132,7 +132,7 @@ fn a_prism_with_too_few_sides_is_rejected_by_field() {
 
 /// At g = 0 the human does what the robot does, so its demos replay on the Panda: the pinned
 /// floor of issue 4's "≥ 80 % robot-feasible at g = 0", on a few seeds (the 20-seed figure is
-/// in `examples/expert_tables`).
+/// from `cargo run --release -p xdiffusion-tools -- expert-tables --tasks bottle-upright`).
 #[test]
 fn human_demos_at_gap_zero_are_robot_feasible() {
     use xdiffusion::embodiment::gap::Gap;
@@ -157,7 +157,7 @@ fn human_demos_at_gap_zero_are_robot_feasible() {
 /// each on seeds 0-19 with the turned pinch and the hold of `BottleUpright::human_hold`;
 /// 2/20 and 11/20 before, when the square pinch yawed the bottle in the hand and the release
 /// tipped it over;
-/// `cargo run --release --example dev_bottle_human -- <g> 0..20`).
+/// `cargo run --release -p xdiffusion-tools -- seeds bottle-upright --gap <g> --seeds 0..20`).
 #[test]
 fn human_expert_stands_the_bottle_up_in_its_own_body_at_gap_half_and_full() {
     use rayon::prelude::*;

@@ -102,7 +102,8 @@ fn flat_hand_close_is_horizontal_and_succeeds() {
 /// the drawer front whatever the wrist does. Rolled, the closed pinch caught the front on the
 /// back-off and dragged the drawer 3 cm open again: with the full 90° roll alone it closed 33
 /// of seeds 0–49 (seed 5 among the failures), 50 now; at g = 0.5 44/50 before, 50/50 now
-/// (`cargo run --release --example expert_tables -- --tasks close-drawer --robot 0 --human 50`).
+/// (`cargo run --release -p xdiffusion-tools -- expert-tables --tasks close-drawer --robot 0
+/// --human 50`).
 #[test]
 fn the_fingertip_push_is_not_rolled_and_closes_the_drawer() {
     let t = task();

@@ -149,7 +149,7 @@ fn no_start_of_100_seeds_overlaps_the_robot_or_the_rack() {
 
 /// At g = 0 the human does what the robot does, so its demos replay on the Panda: the pinned
 /// floor of issue 4's "≥ 80 % robot-feasible at g = 0", on a few seeds (the 20-seed figure is
-/// in `examples/expert_tables`).
+/// from `cargo run --release -p xdiffusion-tools -- expert-tables --tasks mug-on-rack`).
 #[test]
 fn human_demos_at_gap_zero_are_robot_feasible() {
     use xdiffusion::embodiment::gap::Gap;
@@ -217,8 +217,8 @@ fn the_human_steadies_its_tremor_while_grasping_and_hanging() {
 }
 
 /// Issue 4's ≥ 90 % own-body success at g = 0.5, on 10 seeds (29/30 on seeds 0–29 with
-/// `cargo run --release --example dev_mug_human -- mug-on-rack 0.5 0..30`; 15/20 before the
-/// close-work steadying).
+/// `cargo run --release -p xdiffusion-tools -- seeds mug-on-rack --gap 0.5 --seeds 0..30`;
+/// 15/20 before the close-work steadying).
 #[test]
 fn the_human_at_gap_half_hangs_the_mug_in_its_own_body() {
     let t = task();
@@ -228,9 +228,9 @@ fn the_human_at_gap_half_hangs_the_mug_in_its_own_body() {
 }
 
 /// Issue 4's ≥ 90 % own-body success at g = 1, on 20 seeds (94/100 on seeds 0–99 with
-/// `cargo run --release --example dev_mug_human -- mug-on-rack 1 0..100`; 22/50 before the side
-/// pinch took the handshake posture, 2/20 before the close-work steadying). Four in five g = 1
-/// demos grasp from the side.
+/// `cargo run --release -p xdiffusion-tools -- seeds mug-on-rack --gap 1 --seeds 0..100`;
+/// 22/50 before the side pinch took the handshake posture, 2/20 before the close-work
+/// steadying). Four in five g = 1 demos grasp from the side.
 #[test]
 fn the_human_at_gap_one_hangs_the_mug_in_its_own_body() {
     let t = task();

@@ -11,9 +11,10 @@
 //! slides past the index; the Panda reads 0 there) and 5.1 cm on a 4.4 cm egg. That constant
 //! offset alone let the k* classifier tell the bodies apart at g = 0 (held-out accuracy 1.00 at
 //! k = 0, median k* 93 on push-plate; 0.96 and 72 with the width blanked in both bodies:
-//! `cargo run --release --example dev_g0_probe`). The gap is measured between the capsules the
-//! hand spec gives the thumb's distal phalanx and the index's middle and distal phalanges, built
-//! on the keypoints alone (what a hand-pose estimator reports) with the spec's radii.
+//! `cargo run --release -p xdiffusion-tools -- g0-probe`). The gap is measured between the
+//! capsules the hand spec gives the thumb's distal phalanx and the index's middle and distal
+//! phalanges, built on the keypoints alone (what a hand-pose estimator reports) with the spec's
+//! radii.
 //!
 //! Grasp frame, in hand-frame axes (x distal, y ulnar, z palmar): `z_g = z` (the approach: out
 //! of the palm), `y_g = x` (the opening: thumb-to-index runs distally in a pinch), `x_g = y_g × z_g

@@ -388,8 +388,8 @@ pub fn grip(spec: &HandSpec, plan: &[HumanWaypoint], width: f64) -> Vec<HumanWay
 /// [`grip`] with the squeeze stopping `squeeze` past the contact closure (capped at 1) instead
 /// of at the fully closed shape. Fingers that keep curling on a light, tall object roll it in
 /// the hand: a full squeeze on the mug's walls dragged the pinch point 2 cm along the wall and
-/// tipped the mug 15° in the hand at g = 0 (`cargo run --release --example dev_mug_human --
-/// mug-on-rack 0 0 1`).
+/// tipped the mug 15° in the hand at g = 0 (the step trace of `examples/dev_mug_human.rs --
+/// mug-on-rack 0 0 1` at commit cd2963b, docs/experiments/tools.md).
 pub fn grip_squeezed(
     spec: &HandSpec,
     plan: &[HumanWaypoint],

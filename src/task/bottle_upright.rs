@@ -213,8 +213,8 @@ impl BottleUpright {
     ///   the hand.
     ///
     /// With the pinch turned −20°, seeds 0-19, own body at g = 0 / 0.5 / 1: neither 18/10/13, the
-    /// lowering alone 20/14/13, both 20/20/20 (`cargo run --release --example
-    /// dev_bottle_human -- <g> 0..20`).
+    /// lowering alone 20/14/13, both 20/20/20 (`cargo run --release -p xdiffusion-tools --
+    /// seeds bottle-upright --gap <g> --seeds 0..20`).
     fn human_hold(&self, mut plan: Vec<HumanWaypoint>) -> Vec<HumanWaypoint> {
         let spec = HandSpec::default();
         let width = self.body_width + PINCH_TIP_MARGIN;

@@ -265,8 +265,9 @@ const SIDE_GRASP_LIFT: f64 = 0.004;
 /// the approach (m). The finger pads touch with their sides behind the tips, so with the tips
 /// at the centre the egg hung off the front of the pads and crept out of a slow carry (seed 2
 /// at the robot's 0.22 m/s, 29/30 side grasps; a 0.35 m/s carry lost seed 19 instead); with
-/// the pads across the centre 30/30 hold at 0.22 m/s and 30/30 at g = 0.5 and 1 (`SIDE=1
-/// cargo run --release --example dev_seeds -- serve-egg 1.0 30`).
+/// the pads across the centre 30/30 hold at 0.22 m/s and 30/30 at g = 0.5 and 1 (`cargo run
+/// --release -p xdiffusion-tools -- seeds serve-egg --gap 1 --set grasp.side_share=1 --seeds
+/// 30`).
 const SIDE_GRASP_REACH: f64 = 0.01;
 /// How far a side grasp rises off the placed egg before it backs away (m).
 const SIDE_LIFT_OFF: f64 = 0.05;
