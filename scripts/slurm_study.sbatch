@@ -1,8 +1,8 @@
 #!/bin/bash
 # The paper-profile gap study as a Slurm job array, then one dependent merge.
 #
-#   bash examples/slurm_study.sbatch                # submits both jobs (run it on a login node)
-#   SHARDS=16 OUT=$SCRATCH/xdiff-paper bash examples/slurm_study.sbatch
+#   bash scripts/slurm_study.sbatch                # submits both jobs (run it on a login node)
+#   SHARDS=16 OUT=$SCRATCH/xdiff-paper bash scripts/slurm_study.sbatch
 #
 # What happens: `sbatch --array=0-(SHARDS-1)` runs this file once per array task; task i runs
 # `xdiff study --shard i/SHARDS --out $OUT/shard-i`. Shards get whole (task, gap, seed)
@@ -15,9 +15,9 @@
 # A failed, cancelled or timed-out task is resubmitted with the same command and settings plus
 # TASKS (array indices); its study resumes, skipping its finished cells, and a new merge waits
 # for it. The old merge never starts (its afterok can no longer hold): scancel it. E.g.
-#   scancel <old merge id>; TASKS=5 SHARDS=16 OUT=$SCRATCH/xdiff-paper bash examples/slurm_study.sbatch
+#   scancel <old merge id>; TASKS=5 SHARDS=16 OUT=$SCRATCH/xdiff-paper bash scripts/slurm_study.sbatch
 # (or rerun the merge by hand once every shard is done:  xdiff merge $OUT/shard-* --out $OUT/merged)
-# `bash examples/slurm_check.sh` runs all of this, resubmission included, on a one-node Slurm.
+# `bash scripts/slurm_check.sh` runs all of this, resubmission included, on a one-node Slurm.
 #
 # Build first (on a node of the same architecture):  cargo build --release
 # Expected output: $OUT/merged/{results.json,results.csv,config.toml,report.md,plots/*.svg}.

@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
-# Runs examples/slurm_study.sbatch under a real Slurm: a one-node cluster on localhost.
+# Runs scripts/slurm_study.sbatch under a real Slurm: a one-node cluster on localhost.
 #
-#   cargo build --release && sudo bash examples/slurm_check.sh   # as root; ~3 min on 2 cores (+ apt once)
+#   cargo build --release && sudo bash scripts/slurm_check.sh   # as root; ~3 min on 2 cores (+ apt once)
 #
 # What it proves, on studies/check.toml (4 cells, about a minute unsharded on 2 cores):
-#   1. plain: `SHARDS=2 bash examples/slurm_study.sbatch` submits a 2-task job array and a merge
+#   1. plain: `SHARDS=2 bash scripts/slurm_study.sbatch` submits a 2-task job array and a merge
 #      held by afterok; the merge starts only after both tasks succeed, and its
 #      merged/results.json equals one unsharded `xdiff study` run of the same config, timing
 #      keys (`*_s`) aside.
@@ -29,7 +29,7 @@ ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 XDIFF=${XDIFF:-$ROOT/target/release/xdiff}
 CONFIG=${CONFIG:-$ROOT/studies/check.toml}
 TIMEOUT=${TIMEOUT:-1200}
-SBATCH_FILE=$ROOT/examples/slurm_study.sbatch
+SBATCH_FILE=$ROOT/scripts/slurm_study.sbatch
 
 say() { echo "slurm_check: $*"; }
 die() {
@@ -117,7 +117,7 @@ mem_mb=$(sed -n 's/.*RealMemory=\([0-9]*\).*/\1/p' <<<"$hw")
 [[ -n $cpus && -n $mem_mb ]] || die "could not read cores and memory from 'slurmd -C': $hw"
 topology=$(sed 's/^NodeName=[^ ]* //; s/ RealMemory=[0-9]*//' <<<"$hw")
 cat >"$TMP/etc/slurm.conf" <<EOF
-# Written by examples/slurm_check.sh: a one-node cluster for checking slurm_study.sbatch.
+# Written by scripts/slurm_check.sh: a one-node cluster for checking slurm_study.sbatch.
 ClusterName=xdiffcheck
 SlurmctldHost=$node(127.0.0.1)
 SlurmctldPort=$ctld_port
@@ -275,7 +275,7 @@ nice -n 19 "$XDIFF" study $STUDY_ARGS --out "$TMP/ref" >"$TMP/log/ref.log" 2>&1 
 tail -n +1 "$TMP/log/ref.log" | grep '^study' | sed 's/^/  /'
 
 # --- case 1: array + dependent merge ------------------------------------------------------
-say "case 1: SHARDS=2 bash examples/slurm_study.sbatch"
+say "case 1: SHARDS=2 bash scripts/slurm_study.sbatch"
 plain=$TMP/runs/plain
 submit "$plain"
 wait_gone "$array_id" "$merge_id"
@@ -329,7 +329,7 @@ done
 scancel "$first_merge"
 say "merge $first_merge: pending (DependencyNeverSatisfied), cancelled"
 
-say "resubmitting: TASKS=0 (same settings) bash examples/slurm_study.sbatch"
+say "resubmitting: TASKS=0 (same settings) bash scripts/slurm_study.sbatch"
 submit "$resub" TASKS=0
 wait_gone "$first_array" "$array_id" "$merge_id"
 [[ $(task_state "${first_array}_1") == COMPLETED ]] ||
