@@ -1,6 +1,6 @@
 //! Shared by the fuzz targets: what each does with one input, the input framings that get
 //! past the integrity checks (chunk CRCs, weight-file hashes) so that mutations reach the
-//! decoders behind them, and the seeds. `tests/bad_input.rs` includes this file to replay
+//! decoders behind them, and the seeds. `tests/cli/bad_input.rs` includes this file to replay
 //! `fuzz/regressions/` through the same code.
 //!
 //! Seeds are written by either target when `XDIFF_FUZZ_SEEDS` names the `fuzz/seeds` dir

@@ -74,8 +74,9 @@ pub struct SpeedGap {
     /// TCP limit (`panda::limits::OPERATING_TCP_SPEED`), so on a reach planned at that limit
     /// the human's peak wrist speed is `ratio`× what the Panda follows when it replays the
     /// path: 0.90 m/s against ≤ 0.30 m/s at 3, measured at physics rate in
-    /// `tests/hand_speed_gap.rs`. 1 = the human moves as the robot does; 4 at g = 1 turns the
-    /// robot's 0.25 m/s moves into 1 m/s human reaches, the top of human reaching speeds.
+    /// `tests/physics/hand_speed_gap.rs`. 1 = the human moves as the robot does; 4 at g = 1
+    /// turns the robot's 0.25 m/s moves into 1 m/s human reaches, the top of human reaching
+    /// speeds.
     pub ratio: f32,
 }
 

@@ -207,7 +207,7 @@ impl CellOutcome {
 }
 
 /// Runs one cell: generates (or fetches from the cache) the data, trains and evaluates. The
-/// tests use a small deterministic runner (`tests/study_harness.rs`).
+/// tests use a small deterministic runner (`tests/study/study_harness.rs`).
 ///
 /// A runner typically caches what several methods share, keyed by everything it depends on:
 ///

@@ -1,8 +1,8 @@
 //! Panda kinematics from the URDF joint origins: FK, the TCP Jacobian, gravity torques and IK.
 //!
 //! This is the controller's model of the arm, in f64. It is read from the same URDF that rapier
-//! loads, so the controller and the physics agree by construction; `tests/panda_fk.rs` checks both
-//! against an independent Craig-DH implementation.
+//! loads, so the controller and the physics agree by construction; `tests/physics/panda_fk.rs`
+//! checks both against an independent Craig-DH implementation.
 
 use super::limits::{JointLimits, N_JOINTS};
 use nalgebra::{Isometry3, Matrix6, SMatrix, SVector, Translation3, UnitQuaternion, Vector3};

@@ -1,8 +1,8 @@
 //! Figures of the close-drawer and serve-egg robot experts beyond the 100-seed gate of
 //! `task_experts.rs`: success over more seeds, and how hard the plans push the controller.
 //! Ignored by default (about a minute per 100 seeds and task on 2 cores); run with
-//! `cargo test --release --test task_expert_stats -- --ignored --nocapture` (`XD_SEEDS`
-//! sets the number of seeds, 300 by default).
+//! `cargo test --release --test tasks -- --ignored --nocapture task_expert_stats::`
+//! (`XD_SEEDS` sets the number of seeds, 300 by default).
 
 use rayon::prelude::*;
 use std::sync::Arc;

@@ -2,11 +2,9 @@
 //! wrist speed at least 3× what the Panda follows when the same retargeted path is replayed
 //! through its controller and limits. Both speeds are measured from the sim at physics rate.
 //!
-//! `cargo test --release --test hand_speed_gap -- --nocapture` prints both per reach.
+//! `cargo test --release --test physics -- --nocapture hand_speed_gap::` prints both per reach.
 
-mod common;
-
-use common::LimitMonitor;
+use crate::common::LimitMonitor;
 use nalgebra::{Isometry3, Vector3};
 use std::sync::Arc;
 use xdiffusion::embodiment::Proprio;

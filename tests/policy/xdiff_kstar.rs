@@ -370,8 +370,8 @@ fn missing_embodiment_is_a_typed_error() {
     assert!(e.to_string().contains("classifier.batch_size"), "{e}");
 }
 
-/// Measurement, not a check (`cargo test --release --test xdiff_kstar -- --ignored
-/// --nocapture measure_`, ≈ 15 min on 2 cores): MLP vs unet_down classifiers on the shifted
+/// Measurement, not a check (`cargo test --release --test policy -- --ignored
+/// --nocapture xdiff_kstar::measure_`, ≈ 15 min on 2 cores): MLP vs unet_down classifiers on the shifted
 /// sets (accuracy by k, train time, median k*), and the k-grid refinement against the full
 /// curves.
 #[test]

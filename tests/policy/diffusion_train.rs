@@ -229,11 +229,17 @@ fn thread_determinism_child() {
 /// Runs [`thread_determinism_child`] in a fresh process with `RAYON_NUM_THREADS=threads`.
 fn child_hash(threads: &str, full: bool) -> String {
     let exe = std::env::current_exe().unwrap();
+    // Its test name in this binary: the module path without the crate's name
+    // (`diffusion_train::thread_determinism_child` in the `policy` test binary).
+    let name = match module_path!().split_once("::") {
+        Some((_, module)) => format!("{module}::thread_determinism_child"),
+        None => "thread_determinism_child".to_string(),
+    };
     let mut cmd = std::process::Command::new(&exe);
     cmd.args([
         "--ignored",
         "--exact",
-        "thread_determinism_child",
+        &name,
         "--nocapture",
         "--test-threads",
         "1",
@@ -692,7 +698,7 @@ fn overfits_one_trajectory() {
 
 /// Wall time of one policy at the `quick` profile on 50 synthetic episodes (prints it).
 #[test]
-#[ignore = "timing run (minutes); cargo test --release --test diffusion_train -- --ignored quick_profile --nocapture"]
+#[ignore = "timing run (minutes); cargo test --release --test policy -- --ignored quick_profile --nocapture"]
 fn quick_profile_train_time() {
     let eps: Vec<EpisodeData> = (0..50)
         .map(|i| loop_episode(60, 0.002 * i as f32, 0))

@@ -1,7 +1,7 @@
 //! Human experts in their own body, and the measured robot feasibility of their demos.
 //!
-//! The default suite checks 20 seeds per cell; `cargo test --release --test task_human --
-//! --ignored` runs the 100-seed table of the issue and prints it.
+//! The default suite checks 20 seeds per cell; `cargo test --release --test tasks --
+//! --ignored task_human::` runs the 100-seed table of the issue and prints it.
 
 use rayon::prelude::*;
 use std::sync::Arc;

@@ -163,7 +163,7 @@ fn building_inside_an_object_is_refused() {
 
 #[test]
 fn bad_specs_are_typed_errors_that_name_the_field() {
-    let text = include_str!("../embodiments/human_hand.toml");
+    let text = include_str!("../../embodiments/human_hand.toml");
     let bad = text.replacen("pre = [75.0, -20.0", "pre = [75.0", 1);
     let e = HandSpec::from_toml_str(&bad, "hand.toml").unwrap_err();
     let m = e.to_string();

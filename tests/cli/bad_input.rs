@@ -942,7 +942,7 @@ fn the_parameter_estimate_bounds_the_built_network_from_above() {
 }
 
 /// The fuzz targets' own code (`fuzz/src/lib.rs`), to replay their inputs here.
-#[path = "../fuzz/src/lib.rs"]
+#[path = "../../fuzz/src/lib.rs"]
 #[allow(dead_code)]
 mod fuzz_support;
 

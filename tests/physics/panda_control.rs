@@ -1,8 +1,6 @@
 //! The Cartesian controller: tracking, limits and reachability, checked on every physics step.
 
-mod common;
-
-use common::LimitMonitor;
+use crate::common::LimitMonitor;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use std::sync::Arc;
 use xdiffusion::embodiment::panda::limits::OPERATING_TCP_SPEED;

@@ -103,8 +103,8 @@ fn cli_fk_prints_the_tcp_pose_as_json() {
         .unwrap();
     assert!(out.status.success());
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    // Reference values from the Craig-DH chain (tests/panda_fk.rs) at this configuration, where
-    // the TCP points straight down: quaternion ±[0, 1, 0, 0].
+    // Reference values from the Craig-DH chain (tests/physics/panda_fk.rs) at this
+    // configuration, where the TCP points straight down: quaternion ±[0, 1, 0, 0].
     let pos = v["pos"].as_array().unwrap();
     assert_eq!(pos.len(), 3);
     assert!((pos[0].as_f64().unwrap() - 0.5545).abs() < 1e-3);

@@ -407,7 +407,8 @@ fn tempdir(tag: &str) -> std::path::PathBuf {
 
 /// Writes a sample dataset for checks with other tools (the official `mcap` Python reader and
 /// protobuf's strict descriptor pool; or open it in Foxglove):
-/// `XDIFF_SAMPLE_MCAP=/tmp/sample.mcap cargo test --release --test data_mcap -- --ignored sample`
+/// `XDIFF_SAMPLE_MCAP=/tmp/sample.mcap cargo test --release --test data -- --ignored
+/// data_mcap::write_sample`
 #[test]
 #[ignore = "writes a file for external tools; needs XDIFF_SAMPLE_MCAP"]
 fn write_sample_file_for_external_tools() {

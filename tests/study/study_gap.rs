@@ -3,7 +3,7 @@
 //! - median k\* rises from g = 0 to g = 1;
 //! - the replay-feasible share of the human demos falls from g = 0 to g = 1;
 //! - (ignored: minutes) x-diffusion is not worse than robot-only beyond its interval:
-//!   `cargo test --release --test study_gap -- --ignored --nocapture`.
+//!   `cargo test --release --test study -- --ignored --nocapture study_gap::`.
 
 use std::sync::Arc;
 
@@ -77,7 +77,7 @@ fn replay_feasible_share_falls_from_g0_to_g1() {
 }
 
 #[test]
-#[ignore = "minutes: cargo test --release --test study_gap -- --ignored --nocapture"]
+#[ignore = "minutes: cargo test --release --test study -- --ignored --nocapture study_gap::"]
 fn x_diffusion_is_not_worse_than_robot_only_beyond_its_interval() {
     let (r, h) = data(&spec(0.5, 5, 100, false));
     let (r, h): (Vec<_>, Vec<_>) = (r.episodes.iter().collect(), h.episodes.iter().collect());
