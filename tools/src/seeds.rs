@@ -124,11 +124,7 @@ fn trace(t: &dyn Task, model: Arc<PandaModel>, r: &Recording) {
     let obj = t.scene().objects[0].name.clone();
     let mut scene = PandaScene::new(t, model, &r.start);
     let actions = recorded_actions(r);
-    for (i, (action, target)) in actions
-        .iter()
-        .zip(replay_targets(&actions, 0))
-        .enumerate()
-    {
+    for (i, (action, target)) in actions.iter().zip(replay_targets(&actions, 0)).enumerate() {
         let f = scene.act(target);
         let tcp = scene.panda.tcp_pose(&scene.sim).translation.vector;
         let e = task::object_pose(&scene.sim, &scene.inst, &obj)

@@ -122,7 +122,9 @@ pub fn run(a: Args) -> Result<()> {
         .into_par_iter()
         .map(|s| pair(s).map(|(r, h)| (s, compare(&r, &h))))
         .collect::<Result<_>>()?;
-    println!("| seed | mean grasp-point distance | p95 | width RMS | rotation RMS | steps robot / human |");
+    println!(
+        "| seed | mean grasp-point distance | p95 | width RMS | rotation RMS | steps robot / human |"
+    );
     println!("|---|---|---|---|---|---|");
     for (s, t) in &reports {
         println!(
