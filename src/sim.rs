@@ -171,7 +171,7 @@ impl Sim {
     /// with physics hooks, and `Sim` steps with the no-op hooks `()`, so the flag costs one
     /// no-op call per manifold. Recycling stays on for the other pairs (objects resting on
     /// the table), which every expert was measured with; turning it off altogether dropped the
-    /// hand's egg pinch (`tests/hand_grasp.rs`).
+    /// hand's egg pinch (`tests/physics/hand_grasp.rs`).
     fn exact_multibody_contacts(&mut self) {
         let w = &mut self.world;
         for mb in w.multibody_joints.multibodies() {
