@@ -94,7 +94,7 @@ use Procedure as P;
 
 /// The method registry, in [`Method`] order: adding a method is a variant and a line here.
 #[rustfmt::skip]
-pub const RECIPES: [Recipe; 7] = [
+pub const RECIPES: &[Recipe] = &[
     Recipe { method: Method::RobotOnly, name: "robot-only", humans: H::Unused, gate: G::Every, procedure: P::Single, space: None, about: "the robot demos alone" },
     Recipe { method: Method::Naive, name: "naive", humans: H::All, gate: G::Every, procedure: P::Single, space: None, about: "robot and human demos alike, at every noise step" },
     Recipe { method: Method::Filtered, name: "filtered", humans: H::ReplayFeasible, gate: G::Every, procedure: P::Single, space: None, about: "as naive, with only the human demos whose replay on the Panda succeeds" },
@@ -106,8 +106,8 @@ pub const RECIPES: [Recipe; 7] = [
 
 impl Method {
     /// Every method, in table order.
-    pub const ALL: [Method; 7] = {
-        let mut all = [Method::RobotOnly; 7];
+    pub const ALL: [Method; RECIPES.len()] = {
+        let mut all = [Method::RobotOnly; RECIPES.len()];
         let mut i = 0;
         while i < RECIPES.len() {
             all[i] = RECIPES[i].method;
@@ -147,8 +147,8 @@ impl Method {
     }
 
     /// The names, in table order.
-    pub fn names_list() -> [&'static str; RECIPES.len()] {
-        RECIPES.map(|r| r.name)
+    pub fn names_list() -> Vec<&'static str> {
+        RECIPES.iter().map(|r| r.name).collect()
     }
 
     /// The names, comma-separated, for messages.

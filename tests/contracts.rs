@@ -15,7 +15,7 @@ use xdiffusion::task::{self, REGISTRY};
 /// Each entry's embedded scene is the shipped file, parses into its task, and names it.
 #[test]
 fn every_registered_task_builds_from_its_shipped_scene() {
-    for e in &REGISTRY {
+    for e in REGISTRY {
         let path = format!("{}/scenes/{}.toml", env!("CARGO_MANIFEST_DIR"), e.name);
         let on_disk = std::fs::read_to_string(&path).unwrap_or_else(|err| panic!("{path}: {err}"));
         assert_eq!(
@@ -95,7 +95,7 @@ fn every_registered_method_trains_saves_loads_and_rolls_out() {
         "no feasible human demo among the three"
     );
     let cfg = tiny();
-    for recipe in &RECIPES {
+    for recipe in RECIPES {
         let m = recipe.method;
         let dir = std::env::temp_dir().join(format!(
             "xdiff_contract_{}_{}",

@@ -351,10 +351,55 @@ pub struct GapSummary {
 }
 
 /// k\* per window of one cell: the humans' and the robot null's.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct KstarWindows {
     pub human: Vec<Option<u16>>,
     pub robot_null: Vec<Option<u16>>,
+}
+
+/// How a cell stores [`KstarWindows`] (`extra.kstar_windows`): histograms over k = 0..K, the
+/// last entry counting the windows that are never robot-like. Windows are exchangeable within
+/// a cell, so a bootstrap over the histogram is the bootstrap over the windows.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct KstarHistograms {
+    pub human: Vec<u32>,
+    pub robot_null: Vec<u32>,
+}
+
+impl KstarHistograms {
+    /// Histograms of `w` over `k_steps` steps (a k\* beyond them counts as never).
+    pub fn of(w: &KstarWindows, k_steps: usize) -> Self {
+        let hist = |v: &[Option<u16>]| {
+            let mut h = vec![0u32; k_steps + 1];
+            for k in v {
+                let i = k.map_or(k_steps, |k| usize::from(k).min(k_steps));
+                h[i] += 1;
+            }
+            h
+        };
+        Self {
+            human: hist(&w.human),
+            robot_null: hist(&w.robot_null),
+        }
+    }
+
+    /// The windows back, in k order.
+    pub fn windows(&self) -> KstarWindows {
+        let expand = |h: &[u32]| {
+            let never = h.len().saturating_sub(1);
+            h.iter()
+                .enumerate()
+                .flat_map(|(k, &n)| {
+                    let v = (k < never).then_some(k as u16);
+                    std::iter::repeat_n(v, n as usize)
+                })
+                .collect()
+        };
+        KstarWindows {
+            human: expand(&self.human),
+            robot_null: expand(&self.robot_null),
+        }
+    }
 }
 
 /// Everything the report and the plots need, indexed `[task][gap][method]` in config order.
@@ -580,7 +625,8 @@ impl Summary {
                     .filter(|(c, _)| c.method.needs_kstar())
                     .filter_map(|(c, o)| {
                         let w = o.extra.get("kstar_windows")?;
-                        Some((c.seed, serde_json::from_value(w.clone()).ok()?))
+                        let h: KstarHistograms = serde_json::from_value(w.clone()).ok()?;
+                        Some((c.seed, h.windows()))
                     })
                     .collect();
                 g_t.push(GapSummary {
@@ -650,5 +696,23 @@ impl Summary {
                     .map(|v| v.len())
             })
             .unwrap_or(100)
+    }
+}
+
+#[cfg(test)]
+mod histogram_tests {
+    use super::*;
+
+    #[test]
+    fn kstar_histograms_give_the_windows_back_in_k_order() {
+        let w = KstarWindows {
+            human: vec![Some(3), None, Some(0), Some(3), Some(200)],
+            robot_null: vec![Some(1)],
+        };
+        let h = KstarHistograms::of(&w, 100);
+        assert_eq!((h.human.len(), h.human[3], h.human[100]), (101, 2, 2));
+        let back = h.windows();
+        assert_eq!(back.human, vec![Some(0), Some(3), Some(3), None, None]);
+        assert_eq!(back.robot_null, vec![Some(1)]);
     }
 }

@@ -268,7 +268,11 @@ impl XdiffRunner {
                 "non_finite_actions": ev.non_finite_actions,
                 // Whole distributions, for the claims' bootstrap (`results::KstarWindows`).
                 "kstar_windows": kstar.as_ref().filter(|k| !k.robot_null_kstar.is_empty()).map(|k| {
-                    serde_json::json!({"human": k.kstar, "robot_null": k.robot_null_kstar})
+                    let w = crate::study::results::KstarWindows {
+                        human: k.kstar.clone(),
+                        robot_null: k.robot_null_kstar.clone(),
+                    };
+                    crate::study::results::KstarHistograms::of(&w, crate::diffusion::K)
                 }),
             }),
         })

@@ -87,7 +87,7 @@ fn boxed<T: Task + 'static>(t: Result<T, SceneError>) -> Result<Box<dyn Task>, S
 
 /// The task registry, in the paper's order: adding a task is its file, its scene and a line.
 #[rustfmt::skip]
-pub const REGISTRY: [Entry; 5] = [
+pub const REGISTRY: &[Entry] = &[
     Entry { name: "close-drawer", scene: include_str!("../../scenes/close-drawer.toml"), build: |s, f| boxed(close_drawer::CloseDrawer::new(s, f)) },
     Entry { name: "serve-egg", scene: include_str!("../../scenes/serve-egg.toml"), build: |s, f| boxed(serve_egg::ServeEgg::new(s, f)) },
     Entry { name: "push-plate", scene: include_str!("../../scenes/push-plate.toml"), build: |s, f| boxed(push_plate::PushPlate::new(s, f)) },

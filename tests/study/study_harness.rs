@@ -152,7 +152,14 @@ fn windows(human: f64, null: f64) -> serde_json::Value {
             .map(|i| (m as i64 + i % (2 * w + 1) - w).max(0) as u16)
             .collect()
     };
-    serde_json::json!({"human": spread(human, 3), "robot_null": spread(null, 2)})
+    let hist = |v: Vec<u16>| {
+        let mut h = vec![0u32; K + 1];
+        for k in v {
+            h[usize::from(k)] += 1;
+        }
+        h
+    };
+    serde_json::json!({"human": hist(spread(human, 3)), "robot_null": hist(spread(null, 2))})
 }
 
 /// A fresh directory under the temp dir, removed when the guard drops (kept on failure, or
