@@ -141,6 +141,30 @@ impl Method {
         self.recipe().gate == HumanGate::Kstar
     }
 
+    /// The human demos the method trains on (and its k\*, if it gates, is computed over).
+    pub fn humans_used<'a>(self, human: &[&'a Episode]) -> Result<Vec<&'a Episode>> {
+        match self.recipe().humans {
+            HumanData::Unused => Ok(Vec::new()),
+            HumanData::All => Ok(human.to_vec()),
+            HumanData::ReplayFeasible => {
+                let mut v = Vec::new();
+                for e in human {
+                    match e.meta.robot_feasible {
+                        None => {
+                            return Err(MethodError::NotReplayed {
+                                method: self,
+                                seed: e.meta.seed,
+                            });
+                        }
+                        Some(true) => v.push(*e),
+                        Some(false) => {}
+                    }
+                }
+                Ok(v)
+            }
+        }
+    }
+
     /// The keypoint space the method trains in, if not the unified one.
     pub fn representation(self) -> Option<Representation> {
         self.recipe().space
@@ -206,9 +230,9 @@ pub enum MethodError {
         embodiment: &'static str,
     },
     #[error(
-        "filtered needs the robot_feasible label of every human episode; episode {seed} was never replayed (generate with replay)"
+        "{method} needs the robot_feasible label of every human episode; episode {seed} was never replayed (generate with replay)"
     )]
-    NotReplayed { seed: u64 },
+    NotReplayed { method: Method, seed: u64 },
     #[error(
         "demo-diffusion switch {0} must be in (0, 1): the share of reverse steps the human policy runs"
     )]
@@ -713,21 +737,7 @@ pub fn prepare(
     let repr = method.representation();
     let tc = repr.map_or_else(|| cfg.train.clone(), |r| r.train_config(&cfg.train));
     let recipe = method.recipe();
-    let used: Vec<&Episode> = match recipe.humans {
-        HumanData::Unused => Vec::new(),
-        HumanData::ReplayFeasible => {
-            let mut v = Vec::new();
-            for e in human {
-                match e.meta.robot_feasible {
-                    None => return Err(MethodError::NotReplayed { seed: e.meta.seed }),
-                    Some(true) => v.push(*e),
-                    Some(false) => {}
-                }
-            }
-            v
-        }
-        HumanData::All => human.to_vec(),
-    };
+    let used = method.humans_used(human)?;
     let (rw, hw) = match repr {
         Some(r) => {
             let codec = Codec::new(r);

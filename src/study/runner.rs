@@ -173,7 +173,8 @@ impl XdiffRunner {
                 &key,
                 "kstar",
                 || {
-                    let (rep, _) = method::kstar_for(&r, &h, &mc).map_err(StudyError::runner)?;
+                    let used = m.humans_used(&h).map_err(StudyError::runner)?;
+                    let (rep, _) = method::kstar_for(&r, &used, &mc).map_err(StudyError::runner)?;
                     serde_json::to_vec(&rep).map_err(StudyError::runner)
                 },
                 |b: &[u8]| serde_json::from_slice::<KstarReport>(b),

@@ -168,7 +168,7 @@ fn filtered_keeps_only_replay_feasible_human_demos() {
     h[1].meta.robot_feasible = None;
     let err = train(Method::Filtered, &r, &h, None).err().unwrap();
     assert!(
-        matches!(err, MethodError::NotReplayed { seed: 101 }),
+        matches!(err, MethodError::NotReplayed { seed: 101, .. }),
         "{err}"
     );
 }
