@@ -512,6 +512,24 @@ fn profiles_match_the_issue() {
     assert_eq!((p.seeds, p.eval.rollouts), (3, 50));
     assert_eq!((p.data.robot_demos, p.data.human_demos), (5, 100));
     assert_eq!(p.kstar.taus, vec![0.5, 0.45, 0.4]);
+    // The claims profile of issue 17: 5 tasks × {0, 0.5, 1} × 5 methods, ≥ 5 seeds, ≥ 100
+    // rollouts, 5 robot + 100 human demos.
+    let c = StudyConfig::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("studies/claims.toml"))
+        .expect("studies/claims.toml is valid");
+    assert_eq!(c.tasks.len(), 5);
+    assert_eq!(c.gaps, vec![0.0, 0.5, 1.0]);
+    assert_eq!(
+        c.methods,
+        [
+            Method::RobotOnly,
+            Method::Naive,
+            Method::Filtered,
+            Method::DemoDiffusion,
+            Method::XDiffusion
+        ]
+    );
+    assert!(c.seeds >= 5 && c.eval.rollouts >= 100, "{c:?}");
+    assert_eq!((c.data.robot_demos, c.data.human_demos), (5, 100));
 }
 
 #[test]
