@@ -115,23 +115,9 @@ fn ddim16_chunk(bencher: Bencher, arg: &str) {
     bencher.bench_local(|| infer(d.as_ref(), &sched, &cond, b));
 }
 
-/// Process CPU time in ms. On a shared machine wall time also counts the time other jobs hold
-/// the core; CPU time does not (cache and memory contention still show), so it is the steadier
-/// of the two when the load is high. All threads count, so it is only comparable at 1 thread.
+/// Process CPU time in ms ([`cpu::cpu_s`]).
 fn cpu_ms() -> f64 {
-    #[cfg(unix)]
-    {
-        let mut ts = libc::timespec {
-            tv_sec: 0,
-            tv_nsec: 0,
-        };
-        // SAFETY: clock_gettime writes into the timespec we own.
-        let rc = unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
-        if rc == 0 {
-            return ts.tv_sec as f64 * 1e3 + ts.tv_nsec as f64 * 1e-6;
-        }
-    }
-    f64::NAN
+    cpu::cpu_s() * 1e3
 }
 
 /// Medians of (wall, CPU) ms per call of `f` after `warm` untimed calls.
@@ -190,6 +176,9 @@ fn write_json(path: &str) {
     std::fs::write(path, &json).expect("write json");
     println!("{json}");
 }
+
+#[path = "common/cpu.rs"]
+mod cpu;
 
 fn main() {
     if let Ok(path) = std::env::var("XDIFF_BENCH_JSON") {

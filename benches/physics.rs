@@ -14,6 +14,10 @@ use xdiffusion::embodiment::panda::{CartesianController, ControllerConfig, Panda
 use xdiffusion::expert::pick::{PickConfig, run_pick};
 use xdiffusion::sim::{Sim, SimConfig, friction, groups};
 
+#[path = "common/cpu.rs"]
+mod cpu;
+use cpu::cpu_s;
+
 fn main() {
     if let Ok(path) = std::env::var("XDIFF_BENCH_JSON") {
         write_json(&path);
@@ -166,23 +170,6 @@ fn traj_run() -> TrajRun {
         max_err,
         box_drift,
     }
-}
-
-/// Process CPU time (s): on a loaded machine it excludes the time other jobs held the core.
-fn cpu_s() -> f64 {
-    #[cfg(unix)]
-    {
-        let mut ts = libc::timespec {
-            tv_sec: 0,
-            tv_nsec: 0,
-        };
-        // SAFETY: clock_gettime writes into the timespec we own.
-        let rc = unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
-        if rc == 0 {
-            return ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9;
-        }
-    }
-    f64::NAN
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
