@@ -1143,12 +1143,15 @@ fn study_cmd(a: StudyArgs, seed: u64) -> Result<i32> {
         // `xdiff train --set` takes it (kept in the config's `train.set`).
         cfg = match xdiffusion::overrides::apply(&cfg, std::slice::from_ref(set)) {
             Ok(c) => c,
-            Err(xdiffusion::overrides::OverrideError::UnknownKey { .. }) => {
+            Err(study_err @ xdiffusion::overrides::OverrideError::UnknownKey { .. }) => {
                 let mut c = cfg.clone();
                 c.train.set.push(set.clone());
-                study::runner::method_config(&c, c.base_seed).with_context(|| {
-                    format!("--set {set}: neither a study setting nor a method setting")
-                })?;
+                if let Err(method_err) = study::runner::method_config(&c, c.base_seed) {
+                    bail!(
+                        "--set {set}: neither a study setting ({study_err}) nor a method \
+                         setting ({method_err})"
+                    );
+                }
                 c
             }
             Err(e) => return Err(e.into()),

@@ -1000,3 +1000,50 @@ fn a_length_prefix_past_the_end_of_its_record_is_an_error_not_an_allocation() {
     assert!(matches!(e.kind(), DataError::Corrupt(_)), "{e}");
     assert!(e.to_string().contains("length prefix"), "{e}");
 }
+
+#[test]
+fn set_overrides_name_the_key_they_could_not_find() {
+    // train: trainer keys may drop `train.`; a typo lists the keys that exist there.
+    let out = xdiff([
+        "train",
+        "--task",
+        "push-plate",
+        "--quick",
+        "--set",
+        "horizon.t_a=3",
+        "--out",
+        "/nonexistent/never-written",
+    ]);
+    assert_error(&out, 1, &["horizon.t_a", "horizons"]);
+    // study: a key of neither the study nor the method configuration names both.
+    let out = xdiff([
+        "study",
+        "--quick",
+        "--set",
+        "eval.rolouts=5",
+        "--print-config",
+    ]);
+    assert_error(
+        &out,
+        1,
+        &["eval.rolouts", "rollouts", "neither a study setting"],
+    );
+    // A study key and a method key, resolved into the printed configuration.
+    let out = xdiff([
+        "study",
+        "--quick",
+        "--set",
+        "eval.rollouts=5",
+        "--set",
+        "horizons.t_a=8",
+        "--print-config",
+    ]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("rollouts = 5"), "{text}");
+    assert!(text.contains(r#"set = ["horizons.t_a=8"]"#), "{text}");
+}
