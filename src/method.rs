@@ -2,15 +2,8 @@
 //! over the one trainer and sampler (docs/design.md §10 table). No method has a training loop of
 //! its own: they differ in which windows go into the [`TrainSet`] and in each window's `k_min`.
 //!
-//! | method         | robot windows | human windows                         |
-//! |----------------|---------------|---------------------------------------|
-//! | robot-only     | every k       | —                                     |
-//! | naive          | every k       | every k                               |
-//! | filtered       | every k       | every k, only replay-feasible demos   |
-//! | x-diffusion    | every k       | k ≥ k\* (classifier), never if none   |
-//! | demo-diffusion | robot policy  | a human policy runs the high-noise steps |
-//! | point-policy   | every k       | every k, in 3D keypoint space ([`crate::keyspace`]) |
-//! | motion-tracks  | every k       | every k, in 2-camera pixel-track space             |
+//! [`RECIPES`] lists them, one line each: which human demos, which gate on their noise steps,
+//! which procedure and which space.
 
 use std::path::Path;
 use std::str::FromStr;

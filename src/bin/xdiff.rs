@@ -1234,8 +1234,7 @@ fn merge_cmd(a: MergeArgs) -> Result<i32> {
 }
 
 fn print_study(res: &study::StudyResults, wall_s: f64, json: bool) -> Result<()> {
-    let summary = study::results::Summary::new(&res.config, &res.cells);
-    let claims = study::report::claims(&summary);
+    let claims = &res.claims;
     if json {
         let v = serde_json::json!({
             "out": res.out,
@@ -1244,7 +1243,7 @@ fn print_study(res: &study::StudyResults, wall_s: f64, json: bool) -> Result<()>
             "ran": res.ran,
             "resumed": res.resumed,
             "wall_s": wall_s,
-            "claims": study::claims::claims_json(&claims),
+            "claims": study::claims::claims_json(claims),
         });
         println!("{v}");
     } else {
@@ -1256,7 +1255,7 @@ fn print_study(res: &study::StudyResults, wall_s: f64, json: bool) -> Result<()>
             res.resumed,
             res.missing.len()
         );
-        for c in &claims {
+        for c in claims {
             let effect = c.effect.as_ref().map_or(String::new(), |e| {
                 format!(
                     " ({:+.3} [{:+.3}, {:+.3}], p = {:.3}, mde80 {:.3})",

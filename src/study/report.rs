@@ -191,7 +191,7 @@ pub fn write_plots(dir: &Path, s: &Summary) -> Result<Vec<PlotFile>, StudyError>
 }
 
 /// `report.md`.
-pub fn report_md(s: &Summary, missing: &[super::Cell], plots: &[PlotFile]) -> String {
+pub fn report_md(s: &Summary, cs: &[Claim], missing: &[super::Cell], plots: &[PlotFile]) -> String {
     let cfg = &s.config;
     let mut r = String::new();
     let _ = writeln!(r, "# Gap study `{}`\n", cfg.name);
@@ -271,8 +271,7 @@ pub fn report_md(s: &Summary, missing: &[super::Cell], plots: &[PlotFile]) -> St
         r,
         "| # | claim | verdict | effect | 95 % interval | p | mde80 |\n|---|---|---|---|---|---|---|"
     );
-    let cs = claims(s);
-    for c in &cs {
+    for c in cs {
         let (effect, ci, p, mde) = match &c.effect {
             Some(e) => (
                 format!("{:+.3}", e.effect),
@@ -289,7 +288,7 @@ pub fn report_md(s: &Summary, missing: &[super::Cell], plots: &[PlotFile]) -> St
         );
     }
     r.push('\n');
-    for c in &cs {
+    for c in cs {
         let _ = writeln!(
             r,
             "### Claim {}: {} — **{}**\n",

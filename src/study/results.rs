@@ -161,6 +161,8 @@ pub struct StudyResults {
     pub ran: usize,
     pub resumed: usize,
     pub cache: CacheStats,
+    /// The five claims decided on `cells` ([`super::claims::claims`]).
+    pub claims: Vec<super::claims::Claim>,
 }
 
 /// Reads every grid cell present in `OUT/cells` and writes `results.json`, `results.csv`,
@@ -175,6 +177,11 @@ pub fn rebuild_outputs(out: &Path, cfg: &StudyConfig) -> Result<StudyResults, St
             None => missing.push(cell),
         }
     }
+    // One summary and one set of claims (their bootstraps are the costly part) for
+    // results.json, report.md and the caller.
+    let mut summary = Summary::new(cfg, &cells);
+    summary.run = RunTiming::load(out);
+    let claims = super::claims::claims(&summary);
     let res = StudyResults {
         out: out.to_path_buf(),
         config: cfg.clone(),
@@ -183,6 +190,7 @@ pub fn rebuild_outputs(out: &Path, cfg: &StudyConfig) -> Result<StudyResults, St
         ran: 0,
         resumed: 0,
         cache: CacheStats::default(),
+        claims,
     };
     let json = ResultsJson {
         format: 1,
@@ -203,7 +211,7 @@ pub fn rebuild_outputs(out: &Path, cfg: &StudyConfig) -> Result<StudyResults, St
             }
             v
         },
-        claims: super::claims::claims_json(&super::claims::claims(&Summary::new(cfg, &res.cells))),
+        claims: super::claims::claims_json(&res.claims),
         cells: res
             .cells
             .iter()
@@ -217,8 +225,6 @@ pub fn rebuild_outputs(out: &Path, cfg: &StudyConfig) -> Result<StudyResults, St
     let text = serde_json::to_string_pretty(&json).expect("results always serialize") + "\n";
     write_atomic(out.join("results.json"), text.as_bytes())?;
     write_atomic(out.join("results.csv"), results_csv(&res.cells).as_bytes())?;
-    let mut summary = Summary::new(cfg, &res.cells);
-    summary.run = RunTiming::load(out);
     let plots_dir = out.join("plots");
     std::fs::create_dir_all(&plots_dir).map_err(|e| StudyError::Io {
         path: plots_dir.clone(),
@@ -226,7 +232,7 @@ pub fn rebuild_outputs(out: &Path, cfg: &StudyConfig) -> Result<StudyResults, St
         message: e.to_string(),
     })?;
     let plots = super::report::write_plots(&plots_dir, &summary)?;
-    let report = super::report::report_md(&summary, &res.missing, &plots);
+    let report = super::report::report_md(&summary, &res.claims, &res.missing, &plots);
     write_atomic(out.join("report.md"), report.as_bytes())?;
     Ok(res)
 }
