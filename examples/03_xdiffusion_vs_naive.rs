@@ -32,7 +32,7 @@ fn main() -> anyhow::Result<()> {
     let (robot, _) = demos(
         task.as_ref(),
         model.clone(),
-        &spec(study.data.robot_demos, 0, 0.0),
+        &spec(study.data.robot_demos.primary(), 0, 0.0),
         true,
     )?;
     let (_, human) = demos(

@@ -1,6 +1,7 @@
-//! The study configuration: the grid (tasks × gaps × methods × seeds) and every knob a cell
-//! uses. Profiles are TOML files embedded in the binary (`studies/quick.toml`,
-//! `studies/paper.toml`); a user copies one, edits it and passes it with `--config FILE`.
+//! The study configuration: the grid (tasks × gaps × methods × seeds, × robot-demo counts when
+//! `data.robot_demos` is a list) and every knob a cell uses. Profiles are TOML files embedded
+//! in the binary (`studies/quick.toml`, `studies/paper.toml`); a user copies one, edits it and
+//! passes it with `--config FILE`.
 //!
 //! Validation names the file and the dotted field (`train.lr`), so a typo in a 40-line file
 //! is found at once.
@@ -50,10 +51,102 @@ pub struct StudyConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DataConfig {
-    /// Robot demos (≥ 1; the paper uses 5).
-    pub robot_demos: usize,
+    /// Robot demos (each ≥ 1; the paper uses 5): one count, or a list of counts that makes
+    /// the count a study axis.
+    pub robot_demos: RobotDemos,
     /// Human demos (≥ 0; the paper uses 100).
     pub human_demos: usize,
+}
+
+impl DataConfig {
+    /// The data of one cell given its robot-demo count: a single count, so a study with one
+    /// count gets back its own `data` table.
+    pub fn with_robot_demos(&self, n: usize) -> DataConfig {
+        DataConfig {
+            robot_demos: RobotDemos::One(n),
+            human_demos: self.human_demos,
+        }
+    }
+}
+
+/// `data.robot_demos`: `5` (one count) or `[5, 10, 20, 40]` (a study axis). Serializes as it
+/// was written, so `config.toml` reads back equal.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
+#[serde(untagged)]
+pub enum RobotDemos {
+    /// One count. Cells carry no count of their own: cells, ids and outputs are those of a
+    /// study without the axis.
+    One(usize),
+    /// The counts of the axis, in table order; the first is the primary count. Every cell
+    /// carries its count ([`super::Cell::robot_demos`]).
+    Axis(Vec<usize>),
+}
+
+impl RobotDemos {
+    /// The counts, in config order.
+    pub fn counts(&self) -> &[usize] {
+        match self {
+            RobotDemos::One(n) => std::slice::from_ref(n),
+            RobotDemos::Axis(v) => v,
+        }
+    }
+
+    /// The count the claims, the gap tables and the gap plots use: the first listed (0 only
+    /// for an empty list, which validation refuses).
+    pub fn primary(&self) -> usize {
+        self.counts().first().copied().unwrap_or(0)
+    }
+
+    /// What a cell's `robot_demos` is, per grid point: `[None]` for one count, `Some(n)` for
+    /// each count of an axis.
+    pub fn cell_values(&self) -> Vec<Option<usize>> {
+        match self {
+            RobotDemos::One(_) => vec![None],
+            RobotDemos::Axis(v) => v.iter().map(|&n| Some(n)).collect(),
+        }
+    }
+}
+
+impl std::fmt::Display for RobotDemos {
+    /// As in the TOML: `5`, or `[5, 10, 20]`.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            RobotDemos::One(n) => write!(f, "{n}"),
+            RobotDemos::Axis(v) => write!(f, "{v:?}"),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for RobotDemos {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Counts;
+        impl<'de> serde::de::Visitor<'de> for Counts {
+            type Value = RobotDemos;
+            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str("a robot-demo count or a list of counts (`5` or `[5, 10, 20, 40]`)")
+            }
+            fn visit_u64<E: serde::de::Error>(self, n: u64) -> Result<RobotDemos, E> {
+                // Beyond usize is beyond every limit: validation names it.
+                Ok(RobotDemos::One(usize::try_from(n).unwrap_or(usize::MAX)))
+            }
+            fn visit_i64<E: serde::de::Error>(self, n: i64) -> Result<RobotDemos, E> {
+                u64::try_from(n)
+                    .map_err(|_| E::invalid_value(serde::de::Unexpected::Signed(n), &self))
+                    .and_then(|n| self.visit_u64(n))
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(
+                self,
+                mut seq: A,
+            ) -> Result<RobotDemos, A::Error> {
+                let mut v = Vec::new();
+                while let Some(n) = seq.next_element::<usize>()? {
+                    v.push(n);
+                }
+                Ok(RobotDemos::Axis(v))
+            }
+        }
+        d.deserialize_any(Counts)
+    }
 }
 
 /// The denoiser network of the policy.
@@ -322,17 +415,13 @@ impl StudyConfig {
             &methods,
             &crate::method::Method::names_list(),
         )?;
-        if self.gaps.is_empty() {
-            return bad("gaps", "must list at least one gap level".into());
-        }
-        for (i, g) in self.gaps.iter().enumerate() {
-            if !(0.0..=1.0).contains(g) {
-                return bad(&format!("gaps[{i}]"), format!("must be in [0, 1], got {g}"));
+        check_axis(file, "gaps", "gap level", &self.gaps, |field, g| {
+            if (0.0..=1.0).contains(g) {
+                Ok(())
+            } else {
+                Err(invalid(file, field, format!("must be in [0, 1], got {g}")))
             }
-            if self.gaps[..i].contains(g) {
-                return bad(&format!("gaps[{i}]"), format!("{g} is listed twice"));
-            }
-        }
+        })?;
         if self.seeds == 0 {
             return bad("seeds", "must be ≥ 1".into());
         }
@@ -350,10 +439,16 @@ impl StudyConfig {
                 ),
             );
         }
-        if self.data.robot_demos == 0 {
-            return bad("data.robot_demos", "must be ≥ 1".into());
+        let robot_count = |field: &str, &n: &usize| {
+            if n == 0 {
+                return Err(invalid(file, field, "must be ≥ 1"));
+            }
+            within(file, field, MAX_DEMOS, n)
+        };
+        match &self.data.robot_demos {
+            RobotDemos::One(n) => robot_count("data.robot_demos", n)?,
+            RobotDemos::Axis(v) => check_axis(file, "data.robot_demos", "count", v, robot_count)?,
         }
-        within(file, "data.robot_demos", MAX_DEMOS, self.data.robot_demos)?;
         within(file, "data.human_demos", MAX_DEMOS, self.data.human_demos)?;
         within(file, "train.steps", MAX_STEPS, self.train.steps)?;
         within(file, "train.hidden", MAX_WIDTH, self.train.hidden)?;
@@ -463,6 +558,17 @@ impl StudyConfig {
         Ok(())
     }
 
+    /// The robot-demo count of `cell`: its own on an axis, else the config's one count.
+    pub fn robot_demos_of(&self, cell: &super::Cell) -> usize {
+        cell.robot_demos
+            .unwrap_or_else(|| self.data.robot_demos.primary())
+    }
+
+    /// The data table `cell` was generated with ([`DataConfig::with_robot_demos`]).
+    pub fn data_of(&self, cell: &super::Cell) -> DataConfig {
+        self.data.with_robot_demos(self.robot_demos_of(cell))
+    }
+
     /// The gap the paper-style table uses: `report.table_gap`, or the nearest grid gap.
     pub fn table_gap(&self) -> f32 {
         let want = self.report.table_gap;
@@ -474,9 +580,15 @@ impl StudyConfig {
     }
 
     /// The part of the configuration a cell's result depends on: everything except the grid
-    /// lists, the run knobs and the report. Two runs whose cell configs agree share cell files.
+    /// lists (a list of robot-demo counts among them: each cell holds its own), the run knobs
+    /// and the report. Two runs whose cell configs agree share cell files.
     pub fn cell_config(&self) -> serde_json::Value {
         let mut v = serde_json::to_value(self).expect("a study config always serializes");
+        if let RobotDemos::Axis(_) = self.data.robot_demos
+            && let Some(d) = v.get_mut("data").and_then(|d| d.as_object_mut())
+        {
+            d.remove("robot_demos");
+        }
         if let Some(m) = v.as_object_mut() {
             for k in [
                 "name",
@@ -493,6 +605,32 @@ impl StudyConfig {
         }
         v
     }
+}
+
+/// The values of a grid axis (`gaps`, a list of `data.robot_demos`): at least one, each
+/// passing `check` (given the field `name[i]`), none listed twice.
+fn check_axis<T: PartialEq + std::fmt::Display>(
+    file: &str,
+    name: &str,
+    what: &str,
+    values: &[T],
+    check: impl Fn(&str, &T) -> Result<(), StudyError>,
+) -> Result<(), StudyError> {
+    if values.is_empty() {
+        return Err(invalid(
+            file,
+            name,
+            format!("must list at least one {what}"),
+        ));
+    }
+    for (i, v) in values.iter().enumerate() {
+        let field = format!("{name}[{i}]");
+        check(&field, v)?;
+        if values[..i].contains(v) {
+            return Err(invalid(file, &field, format!("{v} is listed twice")));
+        }
+    }
+    Ok(())
 }
 
 /// A count field against its [`crate::limits`] bound, as a field error of `file`.

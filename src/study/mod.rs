@@ -1,6 +1,7 @@
-//! `study`: the gap study harness (docs/design.md §12). It sweeps tasks × gaps × methods × seeds,
-//! runs each cell through a [`CellRunner`], and turns the cell files into `results.json`,
-//! `results.csv`, `config.toml`, `report.md` and SVG plots.
+//! `study`: the gap study harness (docs/design.md §12). It sweeps tasks × gaps × methods × seeds
+//! (× robot-demo counts, when `data.robot_demos` lists several), runs each cell through a
+//! [`CellRunner`], and turns the cell files into `results.json`, `results.csv`, `config.toml`,
+//! `report.md` and SVG plots.
 //!
 //! ```text
 //! OUT/config.toml          resolved config (+ crate version, git revision as comments)
@@ -89,7 +90,8 @@ impl StudyError {
     }
 }
 
-/// One cell of the grid: task × gap × method × seed.
+/// One cell of the grid: task × gap × method × seed, and × robot-demo count when
+/// `data.robot_demos` is a list.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Cell {
     pub task: String,
@@ -97,12 +99,22 @@ pub struct Cell {
     pub method: crate::method::Method,
     /// Training seed (data, weights, batches); test rollouts use their own seeds ≥ 100000.
     pub seed: u64,
+    /// The robot-demo count, when `data.robot_demos` is a list (an axis); `None` with one
+    /// count, which the config holds ([`StudyConfig::robot_demos_of`]), so such a cell
+    /// serializes and is named as before the axis existed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub robot_demos: Option<usize>,
 }
 
 impl Cell {
-    /// A file-name-safe id, unique within a grid: `push-plate_g0.5_naive_s0`.
+    /// A file-name-safe id, unique within a grid: `push-plate_g0.5_naive_s0`, with `_r10` at
+    /// the end on a robot-demo axis.
     pub fn id(&self) -> String {
-        format!("{}_g{}_{}_s{}", self.task, self.gap, self.method, self.seed)
+        let id = format!("{}_g{}_{}_s{}", self.task, self.gap, self.method, self.seed);
+        match self.robot_demos {
+            Some(n) => format!("{id}_r{n}"),
+            None => id,
+        }
     }
 }
 
@@ -214,8 +226,9 @@ impl CellOutcome {
 /// A runner typically caches what several methods share, keyed by everything it depends on:
 ///
 /// ```text
-/// let demos = ctx.cached(&(&cell.task, cell.gap, cell.seed, &cfg.data), "demos", || ...)?;
-/// let kstar = ctx.cached(&(&cell.task, cell.gap, cell.seed, &cfg.data, &cfg.classifier,
+/// let data = cfg.data_of(cell); // the cell's own robot-demo count
+/// let demos = ctx.cached(&(&cell.task, cell.gap, cell.seed, &data), "demos", || ...)?;
+/// let kstar = ctx.cached(&(&cell.task, cell.gap, cell.seed, &data, &cfg.classifier,
 ///                          &cfg.kstar), "kstar", || ...)?;
 /// ctx.stage("training x-diffusion");
 /// ```
@@ -240,7 +253,8 @@ pub trait CellRunner: Sync {
 }
 
 /// A deterministic subset of the grid, for job arrays. The grid's (task, gap, seed) groups
-/// (the cells that share one dataset and one classifier in the cache) are dealt round-robin:
+/// (the cells that share one human dataset, and per robot-demo count one classifier, in the
+/// cache) are dealt round-robin:
 /// group `j` goes to shard `j mod n`, so no two shards generate the same data and every shard
 /// gets a mix of tasks and gaps. With more shards than groups, single cells are dealt instead
 /// (cell `j` to shard `j mod n`).
@@ -295,20 +309,24 @@ impl RunOptions {
     }
 }
 
-/// The grid in its fixed order: task, then gap, then seed, then method (so the methods that
-/// share one dataset run next to each other and find it cached).
+/// The grid in its fixed order: task, then gap, then seed, then robot-demo count, then method
+/// (so the cells that share one dataset run next to each other and find it cached).
 pub fn grid(cfg: &StudyConfig) -> Vec<Cell> {
     let mut cells = Vec::new();
+    let counts = cfg.data.robot_demos.cell_values();
     for task in &cfg.tasks {
         for &gap in &cfg.gaps {
             for seed in cfg.base_seed..cfg.base_seed + cfg.seeds {
-                for method in &cfg.methods {
-                    cells.push(Cell {
-                        task: task.clone(),
-                        gap,
-                        method: *method,
-                        seed,
-                    });
+                for &robot_demos in &counts {
+                    for method in &cfg.methods {
+                        cells.push(Cell {
+                            task: task.clone(),
+                            gap,
+                            method: *method,
+                            seed,
+                            robot_demos,
+                        });
+                    }
                 }
             }
         }
@@ -320,13 +338,13 @@ pub fn grid(cfg: &StudyConfig) -> Vec<Cell> {
 pub fn shard_cells(cfg: &StudyConfig, shard: Option<Shard>) -> Vec<Cell> {
     let cells = grid(cfg);
     let Some(s) = shard else { return cells };
-    let per_group = cfg.methods.len();
+    let per_group = cfg.methods.len() * cfg.data.robot_demos.counts().len();
     let groups = cells.len() / per_group.max(1);
     cells
         .into_iter()
         .enumerate()
         .filter(|(j, _)| {
-            // grid() lists the methods of one group next to each other.
+            // grid() lists the counts and methods of one group next to each other.
             let unit = if s.count <= groups { j / per_group } else { *j };
             unit % s.count == s.index
         })

@@ -3,7 +3,8 @@
 //! k*, and the figures.
 
 use super::StudyError;
-use super::results::{KstarSummary, Pooled, Summary};
+use super::config::RobotDemos;
+use super::results::{KstarSummary, Pooled, RobotDemosPoint, Summary};
 use crate::fsutil::write_atomic;
 use crate::method::Method;
 use crate::plot::{Figure, Palette, Panel, Series};
@@ -32,6 +33,11 @@ fn fmt_kstar(k: &KstarSummary) -> String {
 
 fn gap_label(g: f32) -> String {
     format!("g = {g}")
+}
+
+/// A k\* quantile as a plot value: a quantile that never crosses is a missing point (NaN).
+fn plotted(v: f64) -> f64 {
+    if v.is_finite() { v } else { f64::NAN }
 }
 
 /// A written plot: file name (under `plots/`) and caption.
@@ -110,9 +116,8 @@ pub fn write_plots(dir: &Path, s: &Summary) -> Result<Vec<PlotFile>, StudyError>
         let mut band = Vec::new();
         for (g, &gap) in cfg.gaps.iter().enumerate() {
             if let Some(ks) = &s.per_gap[t][g].kstar {
-                let cap = |v: f64| if v.is_finite() { v } else { f64::NAN };
-                pts.push((gap as f64, cap(ks.p50)));
-                band.push((gap as f64, cap(ks.p25), ks.p75.min(k)));
+                pts.push((gap as f64, plotted(ks.p50)));
+                band.push((gap as f64, plotted(ks.p25), ks.p75.min(k)));
             }
         }
         pts.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -187,7 +192,144 @@ pub fn write_plots(dir: &Path, s: &Summary) -> Result<Vec<PlotFile>, StudyError>
             out.push((file.into(), caption.into()));
         }
     }
+
+    // The robot-demo axis.
+    if !s.by_robot_demos.is_empty() {
+        let mut fig = Figure::new("Success rate vs robot demos", "robot demos", "success rate");
+        fig.y_range = Some((0.0, 1.0));
+        let labels: Vec<String> = cfg.methods.iter().map(|m| m.name().to_string()).collect();
+        let fig = robot_demo_figure(s, fig, &labels, |p, t, g, m| {
+            let p = p.success[t][g][m].as_ref()?;
+            let c = p.ci();
+            Some((p.rate(), c[0], c[1]))
+        });
+        if !fig.panels.is_empty() {
+            write_svg(dir, "vs_robot_demos.svg", &fig)?;
+            out.push((
+                "vs_robot_demos.svg".into(),
+                "Success rate against the robot-demo count, per method, one panel per task and gap; bands: 95% Wilson intervals.".into(),
+            ));
+        }
+        let mut fig = Figure::new("k* vs robot demos (median, IQR band)", "robot demos", "k*");
+        fig.y_range = Some((0.0, k));
+        let labels = ["humans".to_string(), "robot null".to_string()];
+        let mut fig = robot_demo_figure(s, fig, &labels, |p, t, g, which| {
+            let gs = &p.per_gap[t][g];
+            let ks = if which == 0 {
+                &gs.kstar
+            } else {
+                &gs.robot_null
+            };
+            let ks = ks.as_ref()?;
+            Some((plotted(ks.p50), plotted(ks.p25), ks.p75.min(k)))
+        });
+        for panel in &mut fig.panels {
+            panel.hlines.push((k, "never".into()));
+        }
+        if !fig.panels.is_empty() {
+            write_svg(dir, "kstar_vs_robot_demos.svg", &fig)?;
+            out.push((
+                "kstar_vs_robot_demos.svg".into(),
+                "Median k* of the human windows and of the robot null against the robot-demo count, one panel per task and gap; bands: interquartile range (capped at K); a missing point: the median never crosses.".into(),
+            ));
+        }
+    }
     Ok(out)
+}
+
+/// A figure of the robot-demo axis: one panel per (task, gap), x the robot-demo count, one
+/// series per label. `value(point, task, gap, label)` is a point's (y, band low, band high);
+/// `None` leaves the point out, and a panel without points is left out.
+fn robot_demo_figure(
+    s: &Summary,
+    mut fig: Figure,
+    labels: &[String],
+    value: impl Fn(&RobotDemosPoint, usize, usize, usize) -> Option<(f64, f64, f64)>,
+) -> Figure {
+    let cfg = &s.config;
+    // One row per task when there are at most three gaps.
+    fig.columns = cfg.gaps.len().clamp(1, 3);
+    for (t, task) in cfg.tasks.iter().enumerate() {
+        for (g, &gap) in cfg.gaps.iter().enumerate() {
+            let mut panel = Panel {
+                title: format!("{task}, {}", gap_label(gap)),
+                ..Default::default()
+            };
+            for (l, label) in labels.iter().enumerate() {
+                let mut pts = Vec::new();
+                let mut band = Vec::new();
+                for p in &s.by_robot_demos {
+                    if let Some((y, lo, hi)) = value(p, t, g, l) {
+                        let x = p.robot_demos as f64;
+                        pts.push((x, y));
+                        band.push((x, lo, hi));
+                    }
+                }
+                pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+                band.sort_by(|a, b| a.0.total_cmp(&b.0));
+                if !pts.is_empty() {
+                    panel
+                        .series
+                        .push(Series::new(label.clone(), pts).with_band(band));
+                }
+            }
+            if !panel.series.is_empty() {
+                fig.panels.push(panel);
+            }
+        }
+    }
+    fig
+}
+
+/// §6 of `report.md` on a robot-demo axis of two or more counts (empty otherwise): per task,
+/// gap and count, each method's success and x-diffusion's k\* beside the robot null.
+fn robot_demos_section(s: &Summary) -> String {
+    let cfg = &s.config;
+    if s.by_robot_demos.is_empty() {
+        return String::new();
+    }
+    let mut r = String::new();
+    let _ = writeln!(
+        r,
+        "## 6. Against the robot-demo count
+"
+    );
+    let _ = writeln!(
+        r,
+        "Per robot-demo count of `data.robot_demos` (§1–§5 and the claims use the primary count, {}): success rate [95% Wilson interval] of Panda rollouts per method, pooled over training seeds (bold: the highest rate in the row), and median k* [IQR] of the human windows and of the robot null (from the x-diffusion cells). Plots: `vs_robot_demos.svg` and `kstar_vs_robot_demos.svg` (§5).\n",
+        cfg.data.robot_demos.primary()
+    );
+    let _ = writeln!(
+        r,
+        "| task | g | robot demos | {} | humans k* | null k* |",
+        join_names(&cfg.methods)
+    );
+    let _ = writeln!(
+        r,
+        "|---|---|---|{}---|---|",
+        "---|".repeat(cfg.methods.len())
+    );
+    for (t, task) in cfg.tasks.iter().enumerate() {
+        for (g, &gap) in cfg.gaps.iter().enumerate() {
+            for p in &s.by_robot_demos {
+                let row: Vec<Option<&Pooled>> = (0..cfg.methods.len())
+                    .map(|m| p.success[t][g][m].as_ref())
+                    .collect();
+                let gs = &p.per_gap[t][g];
+                let f = |k: &Option<KstarSummary>| k.as_ref().map_or("–".into(), fmt_kstar);
+                let _ = writeln!(
+                    r,
+                    "| {task} | {gap} | {} | {} | {} | {} |",
+                    p.robot_demos,
+                    table_row(&row),
+                    f(&gs.kstar),
+                    f(&gs.robot_null)
+                );
+            }
+        }
+    }
+    r.push('\n');
+    r
 }
 
 /// `report.md`.
@@ -224,6 +366,19 @@ pub fn report_md(s: &Summary, cs: &[Claim], missing: &[super::Cell], plots: &[Pl
         cfg.train.steps,
         cfg.kstar.tau()
     );
+    if let RobotDemos::Axis(counts) = &cfg.data.robot_demos {
+        let _ = writeln!(
+            r,
+            "The robot-demo count is an axis of this study (`data.robot_demos` = {}): the claims (§2) and the tables and plots of §1–§5 use the primary count, {} robot demos (the first listed){}.\n",
+            cfg.data.robot_demos,
+            cfg.data.robot_demos.primary(),
+            if counts.len() > 1 {
+                "; §6 sets success and k* against every count"
+            } else {
+                ""
+            }
+        );
+    }
 
     // (a) Paper-style table.
     let tg = cfg.table_gap();
@@ -481,6 +636,8 @@ pub fn report_md(s: &Summary, cs: &[Claim], missing: &[super::Cell], plots: &[Pl
             let _ = writeln!(r, "(No `{file}`: no cell reported {what}.)\n");
         }
     }
+
+    r.push_str(&robot_demos_section(s));
 
     let _ = writeln!(
         r,

@@ -1,5 +1,6 @@
 //! Study outputs rebuilt from the cell files: `results.json`, `results.csv`, `config.toml`,
-//! and the per-(task, gap, method) aggregates the report and the plots read.
+//! and the per-(task, gap, method) aggregates the report and the plots read (of the primary
+//! robot-demo count, and on a robot-demo axis of every count).
 //!
 //! Seeds are pooled: a (task, gap, method) point counts all its rollouts over all seeds, and
 //! its Wilson interval is that of the pooled count. It covers rollout noise, not the spread
@@ -224,7 +225,10 @@ pub fn rebuild_outputs(out: &Path, cfg: &StudyConfig) -> Result<StudyResults, St
     };
     let text = serde_json::to_string_pretty(&json).expect("results always serialize") + "\n";
     write_atomic(out.join("results.json"), text.as_bytes())?;
-    write_atomic(out.join("results.csv"), results_csv(&res.cells).as_bytes())?;
+    write_atomic(
+        out.join("results.csv"),
+        results_csv(cfg, &res.cells).as_bytes(),
+    )?;
     let plots_dir = out.join("plots");
     std::fs::create_dir_all(&plots_dir).map_err(|e| StudyError::Io {
         path: plots_dir.clone(),
@@ -256,21 +260,23 @@ fn csv_list(v: &Option<Vec<f64>>) -> String {
         .unwrap_or_default()
 }
 
-/// `results.csv`: one row per cell; lists (per k) are `;`-joined in one field.
-fn results_csv(cells: &[(Cell, CellOutcome)]) -> String {
+/// `results.csv`: one row per cell (with its robot-demo count, also when the config has one);
+/// lists (per k) are `;`-joined in one field.
+fn results_csv(cfg: &StudyConfig, cells: &[(Cell, CellOutcome)]) -> String {
     let mut s = String::from(
-        "task,method,gap,seed,success_rate,ci95_lo,ci95_hi,rollouts,seed_first,seed_last,\
-         kstar_p10,kstar_p25,kstar_p50,kstar_p75,kstar_p90,kstar_never_share,\
+        "task,method,gap,seed,robot_demos,success_rate,ci95_lo,ci95_hi,rollouts,seed_first,\
+         seed_last,kstar_p10,kstar_p25,kstar_p50,kstar_p75,kstar_p90,kstar_never_share,\
          replay_feasible_share,admitted_by_k,accuracy_by_k,train_s,eval_s\n",
     );
     for (c, o) in cells {
         let k = |f| csv_num(kstar_field(&o.kstar, f));
         s.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
             c.task,
             c.method,
             c.gap,
             c.seed,
+            cfg.robot_demos_of(c),
             o.success_rate,
             o.ci95[0],
             o.ci95[1],
@@ -408,12 +414,19 @@ impl KstarHistograms {
     }
 }
 
+/// Pooled success indexed `[task][gap][method]`, and per-(task, gap) curves `[task][gap]`.
+type GridSummaries = (Vec<Vec<Vec<Option<Pooled>>>>, Vec<Vec<GapSummary>>);
+
 /// Everything the report and the plots need, indexed `[task][gap][method]` in config order.
+/// `success` and `per_gap` (and so the claims) are of the primary robot-demo count's cells.
 #[derive(Clone, Debug)]
 pub struct Summary {
     pub config: StudyConfig,
     pub success: Vec<Vec<Vec<Option<Pooled>>>>,
     pub per_gap: Vec<Vec<GapSummary>>,
+    /// On a robot-demo axis of two or more counts, each count's `success` and `per_gap`, in
+    /// config order; empty otherwise.
+    pub by_robot_demos: Vec<RobotDemosPoint>,
     /// Sum of per-cell train and eval seconds (a shared outcome counted once).
     pub compute_s: f64,
     /// Seconds per stage summed over cells, in pipeline order (`data`, `classifier + k*`,
@@ -424,6 +437,15 @@ pub struct Summary {
     /// The last run's own timing (`timing.json`), if the directory has one.
     pub run: Option<RunTiming>,
     pub cells: usize,
+}
+
+/// One count of the robot-demo axis: `success` and `per_gap` as in [`Summary`], from the
+/// cells of that count.
+#[derive(Clone, Debug)]
+pub struct RobotDemosPoint {
+    pub robot_demos: usize,
+    pub success: Vec<Vec<Vec<Option<Pooled>>>>,
+    pub per_gap: Vec<Vec<GapSummary>>,
 }
 
 /// What one `run_study` call took: written to `timing.json` beside the results, never into
@@ -518,140 +540,170 @@ fn by_tau<'a>(
         .collect()
 }
 
-impl Summary {
-    pub fn new(cfg: &StudyConfig, cells: &[(Cell, CellOutcome)]) -> Self {
-        let mut success = Vec::new();
-        let mut per_gap = Vec::new();
-        for task in &cfg.tasks {
-            let mut s_t = Vec::new();
-            let mut g_t = Vec::new();
-            for &gap in &cfg.gaps {
-                let here: Vec<&(Cell, CellOutcome)> = cells
-                    .iter()
-                    .filter(|(c, _)| &c.task == task && c.gap == gap)
-                    .collect();
-                let s_g = cfg
-                    .methods
-                    .iter()
-                    .map(|m| {
-                        let mine: Vec<&CellOutcome> = here
-                            .iter()
-                            .filter(|(c, _)| &c.method == m)
-                            .map(|(_, o)| o)
-                            .collect();
-                        if mine.is_empty() {
-                            return None;
-                        }
-                        let mut p = Pooled::default();
-                        for (c, o) in here.iter().filter(|(c, _)| &c.method == m) {
-                            let (k, n) = o.counts();
-                            p.successes += k;
-                            p.rollouts += n;
-                            p.per_seed.push(o.success_rate);
-                            if !o.successes.is_empty() {
-                                p.by_seed.push((c.seed, o.successes.clone()));
-                            }
-                        }
-                        if let Ok(t) = crate::task::by_name(task) {
-                            p.failures = crate::task::phase::pooled(
-                                t.phases(),
-                                mine.iter().map(|o| o.failures.as_slice()),
-                            );
-                        }
-                        Some(p)
-                    })
-                    .collect();
-                s_t.push(s_g);
-                // Prefer x-diffusion's cells for k* and the classifier curves; fall back to any.
-                let preferred: Vec<&CellOutcome> = here
-                    .iter()
-                    .filter(|(c, o)| c.method.needs_kstar() && o.kstar.is_some())
-                    .map(|(_, o)| o)
-                    .collect();
-                let src: Vec<&CellOutcome> = if preferred.is_empty() {
-                    here.iter().map(|(_, o)| o).collect()
-                } else {
-                    preferred
-                };
-                let kobjs: Vec<&serde_json::Value> =
-                    src.iter().filter_map(|o| o.kstar.as_ref()).collect();
-                let adm: Vec<&Vec<f64>> = src
-                    .iter()
-                    .filter_map(|o| o.admitted_by_k.as_ref())
-                    .collect();
-                let acc: Vec<&Vec<f64>> = src
-                    .iter()
-                    .filter_map(|o| o.accuracy_by_k.as_ref())
-                    .collect();
-                let rep: Vec<f64> = here
-                    .iter()
-                    .filter_map(|(_, o)| o.replay_feasible_share)
-                    .collect();
-                let kstar_by_tau = by_tau(
-                    &cfg.kstar.taus,
-                    src.iter().filter_map(|o| o.kstar_by_tau.as_ref()),
-                )
-                .into_iter()
-                .filter_map(|(t, v)| Some((t, kstar_summary(&v)?)))
+/// Per-(task, gap, method) success and per-(task, gap) curves of `cells`, in config order.
+fn grid_summaries(cfg: &StudyConfig, cells: &[&(Cell, CellOutcome)]) -> GridSummaries {
+    let mut success = Vec::new();
+    let mut per_gap = Vec::new();
+    for task in &cfg.tasks {
+        let mut s_t = Vec::new();
+        let mut g_t = Vec::new();
+        for &gap in &cfg.gaps {
+            let here: Vec<&(Cell, CellOutcome)> = cells
+                .iter()
+                .copied()
+                .filter(|(c, _)| &c.task == task && c.gap == gap)
                 .collect();
-                let xd: Vec<&CellOutcome> = here
-                    .iter()
-                    .filter(|(c, _)| c.method.needs_kstar())
-                    .map(|(_, o)| o)
-                    .collect();
-                let success_by_tau = by_tau(
-                    &cfg.kstar.taus,
-                    xd.iter().filter_map(|o| o.extra.get("success_by_tau")),
-                )
-                .into_iter()
-                .filter(|(_, v)| !v.is_empty())
-                .map(|(t, v)| {
+            let s_g = cfg
+                .methods
+                .iter()
+                .map(|m| {
+                    let mine: Vec<&CellOutcome> = here
+                        .iter()
+                        .filter(|(c, _)| &c.method == m)
+                        .map(|(_, o)| o)
+                        .collect();
+                    if mine.is_empty() {
+                        return None;
+                    }
                     let mut p = Pooled::default();
-                    for e in v {
-                        let rate = e.get("success_rate").and_then(|x| x.as_f64());
-                        let n = e.get("rollouts").and_then(|x| x.as_u64());
-                        if let (Some(r), Some(n)) = (rate, n) {
-                            p.successes += (r * n as f64).round() as usize;
-                            p.rollouts += n as usize;
-                            p.per_seed.push(r);
+                    for (c, o) in here.iter().filter(|(c, _)| &c.method == m) {
+                        let (k, n) = o.counts();
+                        p.successes += k;
+                        p.rollouts += n;
+                        p.per_seed.push(o.success_rate);
+                        if !o.successes.is_empty() {
+                            p.by_seed.push((c.seed, o.successes.clone()));
                         }
                     }
-                    (t, p)
+                    if let Ok(t) = crate::task::by_name(task) {
+                        p.failures = crate::task::phase::pooled(
+                            t.phases(),
+                            mine.iter().map(|o| o.failures.as_slice()),
+                        );
+                    }
+                    Some(p)
                 })
-                .filter(|(_, p)| p.rollouts > 0)
                 .collect();
-                let nulls: Vec<&serde_json::Value> =
-                    src.iter().filter_map(|o| o.robot_null.as_ref()).collect();
-                let failed: Vec<bool> = src
-                    .iter()
-                    .filter_map(|o| o.classifier.as_ref()?.get("failed")?.as_bool())
-                    .collect();
-                let kstar_windows = here
-                    .iter()
-                    .filter(|(c, _)| c.method.needs_kstar())
-                    .filter_map(|(c, o)| {
-                        let w = o.extra.get("kstar_windows")?;
-                        let h: KstarHistograms = serde_json::from_value(w.clone()).ok()?;
-                        Some((c.seed, h.windows()))
-                    })
-                    .collect();
-                g_t.push(GapSummary {
-                    kstar_windows,
-                    kstar: kstar_summary(&kobjs),
-                    robot_null: kstar_summary(&nulls),
-                    classifier_failed: (!failed.is_empty())
-                        .then(|| (failed.iter().filter(|&&f| f).count(), failed.len())),
-                    kstar_by_tau,
-                    admitted_by_k: mean_curves(&adm),
-                    accuracy_by_k: mean_curves(&acc),
-                    replay_feasible_share: (!rep.is_empty())
-                        .then(|| rep.iter().sum::<f64>() / rep.len() as f64),
-                    success_by_tau,
-                });
-            }
-            success.push(s_t);
-            per_gap.push(g_t);
+            s_t.push(s_g);
+            // Prefer x-diffusion's cells for k* and the classifier curves; fall back to any.
+            let preferred: Vec<&CellOutcome> = here
+                .iter()
+                .filter(|(c, o)| c.method.needs_kstar() && o.kstar.is_some())
+                .map(|(_, o)| o)
+                .collect();
+            let src: Vec<&CellOutcome> = if preferred.is_empty() {
+                here.iter().map(|(_, o)| o).collect()
+            } else {
+                preferred
+            };
+            let kobjs: Vec<&serde_json::Value> =
+                src.iter().filter_map(|o| o.kstar.as_ref()).collect();
+            let adm: Vec<&Vec<f64>> = src
+                .iter()
+                .filter_map(|o| o.admitted_by_k.as_ref())
+                .collect();
+            let acc: Vec<&Vec<f64>> = src
+                .iter()
+                .filter_map(|o| o.accuracy_by_k.as_ref())
+                .collect();
+            let rep: Vec<f64> = here
+                .iter()
+                .filter_map(|(_, o)| o.replay_feasible_share)
+                .collect();
+            let kstar_by_tau = by_tau(
+                &cfg.kstar.taus,
+                src.iter().filter_map(|o| o.kstar_by_tau.as_ref()),
+            )
+            .into_iter()
+            .filter_map(|(t, v)| Some((t, kstar_summary(&v)?)))
+            .collect();
+            let xd: Vec<&CellOutcome> = here
+                .iter()
+                .filter(|(c, _)| c.method.needs_kstar())
+                .map(|(_, o)| o)
+                .collect();
+            let success_by_tau = by_tau(
+                &cfg.kstar.taus,
+                xd.iter().filter_map(|o| o.extra.get("success_by_tau")),
+            )
+            .into_iter()
+            .filter(|(_, v)| !v.is_empty())
+            .map(|(t, v)| {
+                let mut p = Pooled::default();
+                for e in v {
+                    let rate = e.get("success_rate").and_then(|x| x.as_f64());
+                    let n = e.get("rollouts").and_then(|x| x.as_u64());
+                    if let (Some(r), Some(n)) = (rate, n) {
+                        p.successes += (r * n as f64).round() as usize;
+                        p.rollouts += n as usize;
+                        p.per_seed.push(r);
+                    }
+                }
+                (t, p)
+            })
+            .filter(|(_, p)| p.rollouts > 0)
+            .collect();
+            let nulls: Vec<&serde_json::Value> =
+                src.iter().filter_map(|o| o.robot_null.as_ref()).collect();
+            let failed: Vec<bool> = src
+                .iter()
+                .filter_map(|o| o.classifier.as_ref()?.get("failed")?.as_bool())
+                .collect();
+            let kstar_windows = here
+                .iter()
+                .filter(|(c, _)| c.method.needs_kstar())
+                .filter_map(|(c, o)| {
+                    let w = o.extra.get("kstar_windows")?;
+                    let h: KstarHistograms = serde_json::from_value(w.clone()).ok()?;
+                    Some((c.seed, h.windows()))
+                })
+                .collect();
+            g_t.push(GapSummary {
+                kstar_windows,
+                kstar: kstar_summary(&kobjs),
+                robot_null: kstar_summary(&nulls),
+                classifier_failed: (!failed.is_empty())
+                    .then(|| (failed.iter().filter(|&&f| f).count(), failed.len())),
+                kstar_by_tau,
+                admitted_by_k: mean_curves(&adm),
+                accuracy_by_k: mean_curves(&acc),
+                replay_feasible_share: (!rep.is_empty())
+                    .then(|| rep.iter().sum::<f64>() / rep.len() as f64),
+                success_by_tau,
+            });
         }
+        success.push(s_t);
+        per_gap.push(g_t);
+    }
+    (success, per_gap)
+}
+
+impl Summary {
+    pub fn new(cfg: &StudyConfig, cells: &[(Cell, CellOutcome)]) -> Self {
+        let primary = cfg.data.robot_demos.primary();
+        let at = |n: usize| -> Vec<&(Cell, CellOutcome)> {
+            cells
+                .iter()
+                .filter(|(c, _)| cfg.robot_demos_of(c) == n)
+                .collect()
+        };
+        let (success, per_gap) = grid_summaries(cfg, &at(primary));
+        let counts = cfg.data.robot_demos.counts();
+        let by_robot_demos = if counts.len() > 1 {
+            counts
+                .iter()
+                .map(|&n| {
+                    let (success, per_gap) = grid_summaries(cfg, &at(n));
+                    RobotDemosPoint {
+                        robot_demos: n,
+                        success,
+                        per_gap,
+                    }
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
         // Every time is the cell's own: a cell that found its policy trained by another cell
         // (same trainer inputs) has no training or rollout time (fit_s = eval_s = 0).
         let field = |o: &CellOutcome, key: &str| o.extra.get(key).and_then(|v| v.as_f64());
@@ -668,6 +720,7 @@ impl Summary {
             config: cfg.clone(),
             success,
             per_gap,
+            by_robot_demos,
             compute_s: cells.iter().map(|(_, o)| o.train_s + o.eval_s).sum(),
             stage_s: vec![
                 ("data (demos + replays)", extra_sum("data_s")),

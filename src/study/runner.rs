@@ -3,11 +3,11 @@
 //!
 //! Everything a cell computes is a pure function of the cell and the config, so the harness can
 //! resume, shard and run cells in any order. What several cells share goes through the
-//! content-hash cache: the robot demos (per task and seed, shared across gaps), the human demos
-//! with their replay labels (per task, gap and seed, shared across methods; robot-only loads
-//! them too, for the replay-feasible share of its cell), x-diffusion's k*, and each trained
-//! policy's report and rollouts, keyed by the fingerprint of the trainer's inputs
-//! ([`method::Prepared::fingerprint`]).
+//! content-hash cache: the robot demos (per task, seed and robot-demo count, shared across
+//! gaps), the human demos with their replay labels (per task, gap and seed, shared across
+//! methods and robot-demo counts; robot-only loads them too, for the replay-feasible share of
+//! its cell), x-diffusion's k*, and each trained policy's report and rollouts, keyed by the
+//! fingerprint of the trainer's inputs ([`method::Prepared::fingerprint`]).
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -133,7 +133,7 @@ impl XdiffRunner {
             seed: cell.seed,
             replay: true,
         };
-        let robot_spec = spec(cfg.data.robot_demos, 0, 0.0);
+        let robot_spec = spec(cfg.robot_demos_of(cell), 0, 0.0);
         ctx.stage("robot demos");
         let robot = self.dataset(ctx, &robot_spec, "robot-demos", || {
             Ok(demos(t.as_ref(), self.model.clone(), &robot_spec, false)
@@ -168,7 +168,7 @@ impl XdiffRunner {
         // x-diffusion's k* through the cache: the classifier is the expensive part of a rerun.
         let kstar = if m.needs_kstar() {
             ctx.stage("classifier + k*");
-            let key = (cell, &cfg.data, &mc);
+            let key = (cell, &cfg.data_of(cell), &mc);
             Some(ctx.cached_decoded(
                 &key,
                 "kstar",

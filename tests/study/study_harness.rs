@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use xdiffusion::method::Method;
 use xdiffusion::study::cache::{Cache, fnv1a128};
+use xdiffusion::study::config::RobotDemos;
 use xdiffusion::study::report::{Verdict, claims};
 use xdiffusion::study::results::Summary;
 use xdiffusion::study::{
@@ -21,16 +22,16 @@ const K: usize = 100;
 /// Deterministic stand-in for the real runner. The success probability per method and gap is
 /// chosen so the claims have something to decide; each rollout's outcome is a hash of the
 /// cell, the cached "dataset" and the rollout index.
-struct HashRunner {
+pub(crate) struct HashRunner {
     /// How often the "dataset" was generated (through the cache).
-    data_made: AtomicUsize,
+    pub(crate) data_made: AtomicUsize,
     /// Fail (return an error) on the cell with this index of the calls, counting from 0.
     fail_at_call: Option<usize>,
-    calls: AtomicUsize,
+    pub(crate) calls: AtomicUsize,
 }
 
 impl HashRunner {
-    fn new() -> Self {
+    pub(crate) fn new() -> Self {
         Self {
             data_made: AtomicUsize::new(0),
             fail_at_call: None,
@@ -92,7 +93,8 @@ impl CellRunner for HashRunner {
         let k = successes.iter().filter(|&&s| s).count();
         let xd = cell.method.needs_kstar();
         let task_off = cfg.tasks.iter().position(|t| t == &cell.task).unwrap_or(0) as f64 * 15.0;
-        let med = 2.0 + 60.0 * g + task_off;
+        // On a robot-demo axis k* moves with the count, so the report's split by count shows.
+        let med = 2.0 + 60.0 * g + task_off + cell.robot_demos.map_or(0.0, |r| r as f64);
         let kstar = |m: f64| {
             serde_json::json!({
                 "p10": m - 6.0, "p25": m - 3.0, "p50": m, "p75": m + 3.0, "p90": m + 6.0,
@@ -164,7 +166,7 @@ fn windows(human: f64, null: f64) -> serde_json::Value {
 
 /// A fresh directory under the temp dir, removed when the guard drops (kept on failure, or
 /// with `XDIFF_TEST_KEEP=1`, to look at).
-struct Tmp(PathBuf);
+pub(crate) struct Tmp(PathBuf);
 
 impl std::ops::Deref for Tmp {
     type Target = PathBuf;
@@ -181,14 +183,14 @@ impl Drop for Tmp {
     }
 }
 
-fn tmp(name: &str) -> Tmp {
+pub(crate) fn tmp(name: &str) -> Tmp {
     let d = std::env::temp_dir().join(format!("xdiff-study-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     Tmp(d)
 }
 
 /// Two tasks × three gaps × four methods × two seeds = 48 cells.
-fn small_config() -> StudyConfig {
+pub(crate) fn small_config() -> StudyConfig {
     StudyConfig::quick()
         .with_overrides(&GridOverrides {
             tasks: Some(vec!["push-plate".into(), "serve-egg".into()]),
@@ -198,7 +200,7 @@ fn small_config() -> StudyConfig {
         .expect("valid overrides")
 }
 
-fn opts(out: &Path) -> RunOptions {
+pub(crate) fn opts(out: &Path) -> RunOptions {
     RunOptions {
         progress: false,
         ..RunOptions::new(out)
@@ -206,7 +208,7 @@ fn opts(out: &Path) -> RunOptions {
 }
 
 /// results.json with the timing fields removed.
-fn results_without_timing(dir: &Path) -> serde_json::Value {
+pub(crate) fn results_without_timing(dir: &Path) -> serde_json::Value {
     let text = std::fs::read_to_string(dir.join("results.json")).expect("results.json exists");
     let mut v: serde_json::Value = serde_json::from_str(&text).expect("valid JSON");
     strip_timing(&mut v);
@@ -510,7 +512,10 @@ fn profiles_match_the_issue() {
     assert_eq!(p.gaps, vec![0.0, 0.25, 0.5, 0.75, 1.0]);
     assert_eq!(p.methods.len(), 7);
     assert_eq!((p.seeds, p.eval.rollouts), (3, 50));
-    assert_eq!((p.data.robot_demos, p.data.human_demos), (5, 100));
+    assert_eq!(
+        (&p.data.robot_demos, p.data.human_demos),
+        (&RobotDemos::One(5), 100)
+    );
     assert_eq!(p.kstar.taus, vec![0.5, 0.45, 0.4]);
     // The claims profile of issue 17: 5 tasks × {0, 0.5, 1} × 5 methods, ≥ 5 seeds, ≥ 100
     // rollouts, 5 robot + 100 human demos.
@@ -529,7 +534,10 @@ fn profiles_match_the_issue() {
         ]
     );
     assert!(c.seeds >= 5 && c.eval.rollouts >= 100, "{c:?}");
-    assert_eq!((c.data.robot_demos, c.data.human_demos), (5, 100));
+    assert_eq!(
+        (&c.data.robot_demos, c.data.human_demos),
+        (&RobotDemos::One(5), 100)
+    );
 }
 
 #[test]
@@ -636,6 +644,7 @@ fn made(
         gap,
         method: method.parse().expect("a registered method"),
         seed: 0,
+        robot_demos: None,
     };
     let outcome = CellOutcome {
         success_rate: k as f64 / n as f64,
