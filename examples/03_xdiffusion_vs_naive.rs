@@ -46,7 +46,8 @@ fn main() -> anyhow::Result<()> {
         human.episodes.iter().collect(),
     );
     // 2. One trainer for every method; they differ only in data and per-sample gate.
-    let cfg = method_config(&study, 0)?;
+    let view = xdiffusion::task::by_name("push-plate")?.policy_view();
+    let cfg = method_config(&study, view, 0)?;
     for m in [Method::Naive, Method::XDiffusion] {
         let (actor, report) = method::train(m, &r, &h, &cfg, None, "push-plate", 0.5, None, true)?;
         if let Some(k) = &report.kstar {

@@ -13,12 +13,14 @@ use serde::{Deserialize, Serialize};
 
 use crate::data::{Embodiment, Episode};
 use crate::diffusion::{
-    self, DiffusionError, GripAction, Horizons, NetShape, ObsActNormalizer, Policy, TrainConfig,
-    TrainSet, Trainer, Window,
+    self, DiffusionError, GripAction, Horizons, NetShape, ObsActNormalizer, ObsFrame, Policy,
+    TrainConfig, TrainSet, Trainer, Window,
 };
+use crate::embodiment::proprio::PROPRIO_DIM;
 use crate::eval::ChunkActor;
 use crate::keyspace::{Codec, KeyspaceActor, KeyspaceError, Representation};
 use crate::policy_data::{from_episode, with_grip_commands};
+use crate::task::{KeypointView, PolicyView};
 use crate::xdiff::classifier::{ClassifierConfig, XdiffError};
 use crate::xdiff::crossfit::{self, ClassifierSummary};
 use crate::xdiff::kstar::{self, KstarConfig, KstarRule, KstarSummary};
@@ -279,6 +281,24 @@ pub enum NormSource {
     Robot,
 }
 
+/// `train` with a task's [`PolicyView`]: seen from the grasp point, every keypoint after the
+/// proprio is taken relative to the grasp point; the view's execution horizon replaces the
+/// profile's.
+pub fn for_view(train: TrainConfig, view: PolicyView) -> TrainConfig {
+    let obs_frame = match view.keypoints {
+        KeypointView::World => ObsFrame::Absolute,
+        KeypointView::FromGrasp => ObsFrame::PointsFromGrasp { skip: PROPRIO_DIM },
+    };
+    TrainConfig {
+        obs_frame,
+        horizons: Horizons {
+            t_a: view.execute.unwrap_or(train.horizons.t_a),
+            ..train.horizons
+        },
+        ..train
+    }
+}
+
 impl NormSource {
     /// The normalizer of `robot` and `human` windows under this choice.
     fn fit(self, tc: &TrainConfig, robot: &[Window], human: &[Window]) -> Result<ObsActNormalizer> {
@@ -293,19 +313,21 @@ impl NormSource {
 }
 
 impl MethodConfig {
-    /// What `train` and `kstar` run with: `profile`'s defaults seeded with `seed`, then the
-    /// keys of a config `file` (TOML or JSON, any subset of the form `method.json` saves), then
-    /// the `--set KEY=VALUE` overrides in order. Keys of the policy trainer may leave out the
-    /// `train.` prefix (`horizons.t_a=8` is `train.horizons.t_a=8`).
+    /// What `train` and `kstar` run with: `profile`'s defaults for a task seen in `view`
+    /// ([`for_view`]), seeded with `seed`, then the keys of a config `file` (TOML or JSON, any
+    /// subset of the form `method.json` saves), then the `--set KEY=VALUE` overrides in order.
+    /// Keys of the policy trainer may leave out the `train.` prefix (`horizons.t_a=8` is
+    /// `train.horizons.t_a=8`).
     pub fn resolve(
         profile: diffusion::Profile,
+        view: PolicyView,
         seed: u64,
         file: Option<&Path>,
         sets: &[String],
     ) -> Result<Self> {
         let mut cfg = Self::new(TrainConfig {
             seed,
-            ..TrainConfig::profile(profile)
+            ..for_view(TrainConfig::profile(profile), view)
         });
         if let Some(f) = file {
             cfg = crate::overrides::apply_file(&cfg, f)?;

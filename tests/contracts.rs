@@ -3,14 +3,16 @@
 
 use std::sync::Arc;
 
-use xdiffusion::diffusion::{DenoiserConfig, MlpConfig, Profile};
+use xdiffusion::diffusion::ObsFrame;
+use xdiffusion::diffusion::{DenoiserConfig, MlpConfig, Profile, TrainConfig};
 use xdiffusion::embodiment::gap::Gap;
 use xdiffusion::embodiment::panda::PandaModel;
+use xdiffusion::embodiment::proprio::PROPRIO_DIM;
 use xdiffusion::eval::{FIRST_TEST_SEED, evaluate};
 use xdiffusion::generate::{DemoSpec, demos};
 use xdiffusion::method::{self, Method, MethodConfig, RECIPES, TrainedActor};
 use xdiffusion::rollout::{run_human_expert, run_robot_expert};
-use xdiffusion::task::{self, REGISTRY};
+use xdiffusion::task::{self, KeypointView, PolicyView, REGISTRY};
 
 /// Each entry's embedded scene is the shipped file, parses into its task, and names it.
 #[test]
@@ -57,7 +59,13 @@ fn every_registered_task_has_experts_that_succeed() {
 
 /// A tiny, fast configuration: a few optimizer steps of a small MLP, a short classifier.
 fn tiny() -> MethodConfig {
-    let mut c = MethodConfig::resolve(Profile::Quick, 7, None, &[]).expect("profile resolves");
+    tiny_for(PolicyView::default())
+}
+
+/// [`tiny`] for a task seen in `view`.
+fn tiny_for(view: PolicyView) -> MethodConfig {
+    let mut c =
+        MethodConfig::resolve(Profile::Quick, view, 7, None, &[]).expect("profile resolves");
     c.train.net = DenoiserConfig::Mlp(MlpConfig {
         hidden: 32,
         blocks: 1,
@@ -131,4 +139,48 @@ fn every_registered_method_trains_saves_loads_and_rolls_out() {
         std::fs::remove_dir_all(&dir).unwrap();
     }
     assert_eq!(Method::ALL.len(), RECIPES.len());
+}
+
+/// Each task's policy view gives the profile its observation frame and execution horizon, and
+/// a policy in that frame trains on the task's robot demos and rolls out.
+#[test]
+fn every_registered_task_trains_in_its_policy_view() {
+    let model = Arc::new(PandaModel::embedded());
+    for t in task::all() {
+        let view = t.policy_view();
+        let cfg = tiny_for(view);
+        let frame = match view.keypoints {
+            KeypointView::World => ObsFrame::Absolute,
+            KeypointView::FromGrasp => ObsFrame::PointsFromGrasp { skip: PROPRIO_DIM },
+        };
+        let t_a = view.execute.unwrap_or(TrainConfig::quick().horizons.t_a);
+        assert_eq!(cfg.train.obs_frame, frame, "{}", t.name());
+        assert_eq!(cfg.train.horizons.t_a, t_a, "{}", t.name());
+        let spec = DemoSpec {
+            task: t.name().to_string(),
+            gap_level: 0.0,
+            robot: 2,
+            human: 0,
+            seed: 0,
+            replay: false,
+        };
+        let (robot, _) = demos(t.as_ref(), model.clone(), &spec, false).unwrap();
+        let (r, _) = method::split(&robot.episodes);
+        let (actor, _) = method::train(
+            Method::RobotOnly,
+            &r,
+            &[],
+            &cfg,
+            None,
+            t.name(),
+            0.0,
+            None,
+            false,
+        )
+        .unwrap_or_else(|e| panic!("{}: {e}", t.name()));
+        let ev = evaluate(t.as_ref(), model.clone(), &actor, 1, FIRST_TEST_SEED, None)
+            .unwrap_or_else(|e| panic!("{}: {e}", t.name()));
+        assert_eq!(ev.rollouts, 1, "{}", t.name());
+        assert_eq!(ev.non_finite_actions, 0, "{}", t.name());
+    }
 }

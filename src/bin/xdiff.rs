@@ -125,12 +125,14 @@ impl ConfigArgs {
     fn resolve(
         &self,
         profile: xdiffusion::diffusion::Profile,
+        task: &dyn task::Task,
         seed: u64,
         flags: Vec<String>,
     ) -> Result<xdiffusion::method::MethodConfig> {
         let sets: Vec<String> = flags.into_iter().chain(self.sets.iter().cloned()).collect();
         Ok(xdiffusion::method::MethodConfig::resolve(
             profile,
+            task.policy_view(),
             seed,
             self.config.as_deref(),
             &sets,
@@ -556,9 +558,12 @@ fn train_cmd(a: TrainArgs, seed: u64) -> Result<i32> {
         flag("train.net", net),
     ];
     // Resolved (and checked) before any demo is generated or read.
-    let cfg = a
-        .config
-        .resolve(profile, seed, flags.into_iter().flatten().collect())?;
+    let cfg = a.config.resolve(
+        profile,
+        t.as_ref(),
+        seed,
+        flags.into_iter().flatten().collect(),
+    )?;
     // Read (and checked against the flags) before anything is trained.
     let given = |f: &Option<PathBuf>| -> Result<Option<xdiffusion::data::Dataset>> {
         f.as_ref()
@@ -696,9 +701,12 @@ fn kstar_cmd(a: KstarArgs, seed: u64) -> Result<i32> {
     ];
     // The classifier reads the quick policy's windows, as x-diffusion trains them in the
     // quick study.
-    let cfg = a
-        .config
-        .resolve(Profile::Quick, seed, flags.into_iter().flatten().collect())?;
+    let cfg = a.config.resolve(
+        Profile::Quick,
+        t.as_ref(),
+        seed,
+        flags.into_iter().flatten().collect(),
+    )?;
     MAX_DRAWS.check_usize("--draws (kstar.draws)", cfg.kstar.draws)?;
     if out.is_some_and(|o| o.is_dir()) {
         bail!("--out: is a directory; give a file path");
@@ -1146,7 +1154,9 @@ fn study_cmd(a: StudyArgs, seed: u64) -> Result<i32> {
             Err(study_err @ xdiffusion::overrides::OverrideError::UnknownKey { .. }) => {
                 let mut c = cfg.clone();
                 c.train.set.push(set.clone());
-                if let Err(method_err) = study::runner::method_config(&c, c.base_seed) {
+                if let Err(method_err) =
+                    study::runner::method_config(&c, Default::default(), c.base_seed)
+                {
                     bail!(
                         "--set {set}: neither a study setting ({study_err}) nor a method \
                          setting ({method_err})"

@@ -58,8 +58,8 @@ pub enum GateSampling {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Profile {
-    /// Minutes on 2 cores: residual MLP 256 × 3, 3000 steps at batch 64, T_a 6, absolute
-    /// actions.
+    /// Minutes on 2 cores: residual MLP 256 × 3, 10 000 steps at batch 64, T_a 6, absolute
+    /// actions, observation noise 0.02 (a task's keypoint view then sets its frame and T_a).
     Quick,
     /// The full profile: the same MLP, 20 000 steps at batch 128 (not yet measured end to end).
     Paper,
@@ -169,7 +169,9 @@ impl TrainConfig {
             // x̂₀ fits the quick MLP where ε-prediction did not (docs/experiments/diffusion.md,
             // "What makes the policy learn").
             prediction: Prediction::Sample,
-            steps: 3000,
+            // With the observation noise below, 10 000 steps beat 3000 and 5000 on every task
+            // measured (docs/experiments/policy.md); without it, longer runs did not help.
+            steps: 10_000,
             // 64 learns as much per step as 128 here (78 % both) at half the cost.
             batch_size: 64,
             // 1e-4 (Chi et al., for a U-Net trained 100× longer) leaves the quick MLP far
@@ -188,7 +190,10 @@ impl TrainConfig {
             seed: 0,
             checkpoint_every: 1000,
             sampler: SamplerConfig::default(),
-            obs_noise: 0.0,
+            // Noise on the normalized observations (σ in [−1, 1] units): a policy that has seen
+            // states a little off its demos recovers from its own small errors. 0.02 beat 0 and
+            // 0.05 on validation seeds (docs/experiments/policy.md).
+            obs_noise: 0.02,
         };
         match p {
             Profile::Quick => base,

@@ -525,7 +525,7 @@ impl StudyConfig {
             MAX_PARALLEL_CELLS,
             self.run.parallel_cells,
         )?;
-        if let Err(e) = super::runner::method_config(self, self.base_seed) {
+        if let Err(e) = super::runner::method_config(self, Default::default(), self.base_seed) {
             return bad("train.set", e.to_string());
         }
         if !(self.report.kstar_margin > 0.0

@@ -24,7 +24,7 @@ use crate::embodiment::panda::PandaModel;
 use crate::eval::{FIRST_TEST_SEED, evaluate};
 use crate::generate::{DemoSpec, demos};
 use crate::method::{self, KstarReport, MethodConfig, TrainedActor};
-use crate::task;
+use crate::task::{self, PolicyView};
 
 /// The runner behind `xdiff study`.
 pub struct XdiffRunner {
@@ -39,10 +39,14 @@ impl Default for XdiffRunner {
     }
 }
 
-/// The method settings a study config resolves to.
-pub fn method_config(cfg: &StudyConfig, seed: u64) -> Result<MethodConfig, StudyError> {
+/// The method settings a study config resolves to, for a task seen in `view`.
+pub fn method_config(
+    cfg: &StudyConfig,
+    view: PolicyView,
+    seed: u64,
+) -> Result<MethodConfig, StudyError> {
     let t = &cfg.train;
-    let mut tc = TrainConfig::profile(t.profile);
+    let mut tc = method::for_view(TrainConfig::profile(t.profile), view);
     tc.steps = t.steps;
     tc.lr = t.lr;
     tc.batch_size = t.batch_size;
@@ -162,7 +166,7 @@ impl XdiffRunner {
         let (robot, human) = self.demos(cell, cfg, ctx)?;
         let data_s = started.elapsed().as_secs_f64();
         let feasible_share = feasible_share(&human);
-        let mc = method_config(cfg, cell.seed)?;
+        let mc = method_config(cfg, t.policy_view(), cell.seed)?;
         let r: Vec<_> = robot.episodes.iter().collect();
         let h: Vec<_> = human.episodes.iter().collect();
         // x-diffusion's k* through the cache: the classifier is the expensive part of a rerun.

@@ -120,6 +120,10 @@ impl Task for BottleUpright {
             && !support::touches_embodiment(sim, inst, "bottle")
     }
 
+    fn policy_view(&self) -> super::PolicyView {
+        super::PolicyView::pick(super::KeypointView::FromGrasp)
+    }
+
     fn phases(&self) -> &'static phase::Phases {
         &phase::PICK
     }

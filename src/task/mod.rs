@@ -44,6 +44,46 @@ pub trait Task: Send + Sync {
     fn human_variant(&self, h: HumanPlan<'_>) -> Vec<HumanWaypoint> {
         h.plan
     }
+    /// How a policy sees and acts on this task ([`PolicyView`]); the training profile takes
+    /// its observation frame and execution horizon from it.
+    fn policy_view(&self) -> PolicyView {
+        PolicyView::default()
+    }
+}
+
+/// How a policy sees a task and how long it commits to a chunk: per task family, chosen on
+/// validation seeds (docs/experiments/policy.md).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct PolicyView {
+    /// The frame of the task's keypoints.
+    pub keypoints: KeypointView,
+    /// Actions executed per predicted chunk (T_a); `None` keeps the profile's.
+    pub execute: Option<usize>,
+}
+
+impl PolicyView {
+    /// A pick-and-place task: chunks of 8 steps carry a grasp or a release through its dwell
+    /// instead of re-planning halfway, where two frames cannot tell a dwell from a stall.
+    pub const fn pick(keypoints: KeypointView) -> Self {
+        Self {
+            keypoints,
+            execute: Some(8),
+        }
+    }
+}
+
+/// The frame in which a policy sees a task's keypoints, chosen per task family on validation
+/// seeds (docs/experiments/policy.md).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum KeypointView {
+    /// As recorded, in the world frame: what must be precise is fixed in the world (a push's
+    /// target zone, a drawer's stop, the rack's peg), so the end of every demo is one constant
+    /// absolute action.
+    #[default]
+    World,
+    /// Seen from the grasp point: what must be precise is where the gripper closes on an object
+    /// it picks up, which is a small offset in this frame wherever the object lies.
+    FromGrasp,
 }
 
 /// What [`Task::human_variant`] works from: the start, the gap, the episode's random stream

@@ -136,6 +136,10 @@ impl Task for MugOnRack {
             && !support::touches_embodiment(sim, inst, "mug")
     }
 
+    fn policy_view(&self) -> super::PolicyView {
+        super::PolicyView::pick(super::KeypointView::World)
+    }
+
     fn phases(&self) -> &'static phase::Phases {
         &phase::PICK
     }

@@ -125,6 +125,10 @@ impl Task for ServeEgg {
             && contact::resting_only_on(sim, egg, plate)
     }
 
+    fn policy_view(&self) -> super::PolicyView {
+        super::PolicyView::pick(super::KeypointView::FromGrasp)
+    }
+
     fn phases(&self) -> &'static phase::Phases {
         &phase::PICK
     }
