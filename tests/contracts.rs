@@ -57,6 +57,25 @@ fn every_registered_task_has_experts_that_succeed() {
     }
 }
 
+/// `robot` and `human` demos of `t` at gap `gap` from seed 0, the human ones replayed.
+fn demo_sets(
+    t: &dyn task::Task,
+    model: &Arc<PandaModel>,
+    gap: f32,
+    robot: usize,
+    human: usize,
+) -> (xdiffusion::data::Dataset, xdiffusion::data::Dataset) {
+    let spec = DemoSpec {
+        task: t.name().to_string(),
+        gap_level: gap,
+        robot,
+        human,
+        seed: 0,
+        replay: human > 0,
+    };
+    demos(t, model.clone(), &spec, false).unwrap()
+}
+
 /// A tiny, fast configuration: a few optimizer steps of a small MLP, a short classifier.
 fn tiny() -> MethodConfig {
     tiny_for(PolicyView::default())
@@ -86,15 +105,7 @@ fn tiny_for(view: PolicyView) -> MethodConfig {
 fn every_registered_method_trains_saves_loads_and_rolls_out() {
     let t = task::by_name("push-plate").unwrap();
     let model = Arc::new(PandaModel::embedded());
-    let spec = DemoSpec {
-        task: t.name().to_string(),
-        gap_level: 0.5,
-        robot: 3,
-        human: 3,
-        seed: 0,
-        replay: true,
-    };
-    let (robot, human) = demos(t.as_ref(), model.clone(), &spec, false).unwrap();
+    let (robot, human) = demo_sets(t.as_ref(), &model, 0.5, 3, 3);
     let (r, _) = method::split(&robot.episodes);
     let (_, h) = method::split(&human.episodes);
     // Filtered needs a feasible human demo to train on; at g = 0.5 some replays fail.
@@ -156,15 +167,7 @@ fn every_registered_task_trains_in_its_policy_view() {
         let t_a = view.execute.unwrap_or(TrainConfig::quick().horizons.t_a);
         assert_eq!(cfg.train.obs_frame, frame, "{}", t.name());
         assert_eq!(cfg.train.horizons.t_a, t_a, "{}", t.name());
-        let spec = DemoSpec {
-            task: t.name().to_string(),
-            gap_level: 0.0,
-            robot: 2,
-            human: 0,
-            seed: 0,
-            replay: false,
-        };
-        let (robot, _) = demos(t.as_ref(), model.clone(), &spec, false).unwrap();
+        let (robot, _) = demo_sets(t.as_ref(), &model, 0.0, 2, 0);
         let (r, _) = method::split(&robot.episodes);
         let (actor, _) = method::train(
             Method::RobotOnly,
