@@ -59,7 +59,7 @@ pub enum GateSampling {
 #[serde(rename_all = "snake_case")]
 pub enum Profile {
     /// Minutes on 2 cores: residual MLP 256 × 3, 10 000 steps at batch 64, T_a 6, absolute
-    /// actions, observation noise 0.02 (a task's keypoint view then sets its frame and T_a).
+    /// actions, observation noise 0.02 (a task's `PolicyView` then sets its keypoint frame and T_a).
     Quick,
     /// The full profile: the same MLP, 20 000 steps at batch 128 (not yet measured end to end).
     Paper,
@@ -169,8 +169,9 @@ impl TrainConfig {
             // x̂₀ fits the quick MLP where ε-prediction did not (docs/experiments/diffusion.md,
             // "What makes the policy learn").
             prediction: Prediction::Sample,
-            // With the observation noise below, 10 000 steps beat 3000 and 5000 on every task
-            // measured (docs/experiments/policy.md); without it, longer runs did not help.
+            // With the observation noise below, 10 000 steps beat 5000 on the pick tasks and
+            // tie on the push tasks (docs/experiments/policy.md); without the noise, longer
+            // runs had not helped.
             steps: 10_000,
             // 64 learns as much per step as 128 here (78 % both) at half the cost.
             batch_size: 64,
