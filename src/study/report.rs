@@ -19,6 +19,20 @@ pub fn fmt_rate(p: &Pooled) -> String {
     format!("{:.2} [{:.2}, {:.2}]", p.rate(), c[0], c[1])
 }
 
+/// Adds a series with its band to `panel`, both ordered by x; nothing if it has no point.
+fn push_banded(
+    panel: &mut Panel,
+    label: impl Into<String>,
+    mut pts: Vec<(f64, f64)>,
+    mut band: Vec<(f64, f64, f64)>,
+) {
+    if pts.is_empty() {
+        return;
+    }
+    pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+    band.sort_by(|a, b| a.0.total_cmp(&b.0));
+    panel.series.push(Series::new(label, pts).with_band(band));
+}
 fn fmt_k(k: f64) -> String {
     if k.is_finite() {
         format!("{k:.1}")
@@ -79,14 +93,7 @@ pub fn write_plots(dir: &Path, s: &Summary) -> Result<Vec<PlotFile>, StudyError>
                     band.push((gap as f64, c[0], c[1]));
                 }
             }
-            let order = |v: &mut Vec<(f64, f64)>| v.sort_by(|a, b| a.0.total_cmp(&b.0));
-            order(&mut pts);
-            band.sort_by(|a, b| a.0.total_cmp(&b.0));
-            if !pts.is_empty() {
-                panel
-                    .series
-                    .push(Series::new(method.name(), pts).with_band(band));
-            }
+            push_banded(&mut panel, method.name(), pts, band);
         }
         fig.panels.push(panel);
     }
@@ -120,13 +127,7 @@ pub fn write_plots(dir: &Path, s: &Summary) -> Result<Vec<PlotFile>, StudyError>
                 band.push((gap as f64, plotted(ks.p25), ks.p75.min(k)));
             }
         }
-        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-        band.sort_by(|a, b| a.0.total_cmp(&b.0));
-        if !pts.is_empty() {
-            panel
-                .series
-                .push(Series::new(task.clone(), pts).with_band(band));
-        }
+        push_banded(&mut panel, task.clone(), pts, band);
     }
     if !panel.series.is_empty() {
         fig.panels.push(panel);
@@ -265,13 +266,7 @@ fn robot_demo_figure(
                         band.push((x, lo, hi));
                     }
                 }
-                pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-                band.sort_by(|a, b| a.0.total_cmp(&b.0));
-                if !pts.is_empty() {
-                    panel
-                        .series
-                        .push(Series::new(label.clone(), pts).with_band(band));
-                }
+                push_banded(&mut panel, label.clone(), pts, band);
             }
             if !panel.series.is_empty() {
                 fig.panels.push(panel);
