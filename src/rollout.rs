@@ -198,18 +198,21 @@ pub fn run_human_expert(
     seed: u64,
 ) -> Result<Recording, crate::embodiment::hand::HandError> {
     use crate::expert::human::{
-        HumanDriver, apply_gap, hand_control_config, mimic, wrist_for_grasp,
+        HumanDriver, apply_gap, closure_for_gap, hand_control_config, mimic, wrist_for_grasp,
     };
     let start = task.scene().draw_start(&mut episode_rng(seed, 0));
     let mut sim = Sim::new(SimConfig::default());
     let inst = task::scene::build(task.scene(), &start, &mut sim);
     let spec = HandSpec::default();
-    // The hand starts where the Panda's TCP starts: the same grasp pose, an open pinch.
+    // The hand starts where the Panda's TCP starts: the same grasp pose, a pinch open as wide
+    // as the Panda's jaw.
     let home = PandaModel::embedded().chain.fk(&PandaModel::home());
+    let width0 = crate::embodiment::proprio::MAX_WIDTH as f64;
+    let c0 = closure_for_gap(&spec, Synergy::Pinch, width0);
     let q0 = spec
-        .synergy_targets(Synergy::Pinch.name(), 0.0)
+        .synergy_targets(Synergy::Pinch.name(), c0 as f32)
         .unwrap_or_default();
-    let wrist0 = wrist_for_grasp(&spec, &home, Synergy::Pinch, 0.0);
+    let wrist0 = wrist_for_grasp(&spec, &home, Synergy::Pinch, c0);
     let hand = Hand::build(&mut sim, &spec, &wrist0, Some(&q0))?;
     let ctrl = HandController::new(&hand, &sim, hand_control_config());
     let robot_plan = task.robot_plan(&inst, &mut episode_rng(seed, 1));
@@ -224,7 +227,7 @@ pub fn run_human_expert(
         hand,
         ctrl,
         spec,
-        (home, Synergy::Pinch, 0.0),
+        (home, width0),
         &plan,
         gap,
         &mut episode_rng(seed, 4),
@@ -276,7 +279,11 @@ pub fn run_human_expert(
         frames.push(record::frames(&sim, &named));
     }
     let scene_prims = record::primitives(&sim, &named, |n| color_of(task, n));
-    smooth_proprio(&mut observations, HUMAN_SMOOTHING_HALF_WINDOW);
+    // Smoothing undoes detection noise; without noise there is none to undo, and the robot's
+    // proprio is never smoothed either.
+    if sigma > 0.0 {
+        smooth_proprio(&mut observations, HUMAN_SMOOTHING_HALF_WINDOW);
+    }
     let success = task.success(&sim, &inst);
     Ok(Recording {
         task: task.name().to_string(),

@@ -116,6 +116,13 @@ pub struct StyleGap {
     /// `hand::Tremor`). Physiological tremor is ≲ 1 mm; 3 mm at g = 1 stands for a fatigued or
     /// hurried demonstrator.
     pub tremor_mm: f32,
+    /// How narrowly the hand lets go of what it holds (share, range [0, 1]): 0 opens to the
+    /// jaw's full opening, as the robot does; 1 opens only
+    /// [`crate::expert::human::RELEASE_CLEARANCE`] past the held object, as people let go of
+    /// something standing or hanging, and keeps that opening while it withdraws. Missing in
+    /// files written before it existed: 0.
+    #[serde(default)]
+    pub narrow_release: f32,
 }
 
 /// What the observer (a hand-pose estimator) adds.
@@ -181,6 +188,7 @@ impl Gap {
             hesitation_s: 0.0,
             overshoot_m: 0.0,
             tremor_mm: 0.0,
+            narrow_release: 0.0,
         },
         observation: ObservationGap {
             keypoint_noise_mm: 0.0,
@@ -199,13 +207,14 @@ impl Gap {
             hesitation_s: 0.6,
             overshoot_m: 0.03,
             tremor_mm: 3.0,
+            narrow_release: 1.0,
         },
         observation: ObservationGap {
             keypoint_noise_mm: 10.0,
         },
     };
 
-    fn knobs(&self) -> [KnobValue; 8] {
+    fn knobs(&self) -> [KnobValue; 9] {
         let k = |name, value, min, max, unit| KnobValue {
             name,
             value,
@@ -227,6 +236,13 @@ impl Gap {
             k("style.hesitation_s", self.style.hesitation_s, 0.0, 3.0, "s"),
             k("style.overshoot_m", self.style.overshoot_m, 0.0, 0.1, "m"),
             k("style.tremor_mm", self.style.tremor_mm, 0.0, 10.0, "mm"),
+            k(
+                "style.narrow_release",
+                self.style.narrow_release,
+                0.0,
+                1.0,
+                "share",
+            ),
             k(
                 "observation.keypoint_noise_mm",
                 self.observation.keypoint_noise_mm,
@@ -282,6 +298,7 @@ impl Gap {
                 hesitation_s: l(a.style.hesitation_s, b.style.hesitation_s),
                 overshoot_m: l(a.style.overshoot_m, b.style.overshoot_m),
                 tremor_mm: l(a.style.tremor_mm, b.style.tremor_mm),
+                narrow_release: l(a.style.narrow_release, b.style.narrow_release),
             },
             observation: ObservationGap {
                 keypoint_noise_mm: l(

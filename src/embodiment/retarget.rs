@@ -45,13 +45,19 @@ pub fn hand_to_grasp() -> UnitQuaternion<f32> {
     UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(m))
 }
 
+/// How much the Panda's width reading (the sum of its two finger joints) falls short of the
+/// free gap between its pads: each pad box's inner face stands 1.5 mm off its finger's frame
+/// (`embodiments/panda.urdf`, `panda_leftfinger`), so a jaw closed on a 44 mm egg reads ≈ 41 mm.
+pub const JAW_PAD_INSET: f32 = 0.003;
+
 /// Maps keypoints of one hand spec to [`Proprio`].
 #[derive(Clone, Debug)]
 pub struct Retargeter {
     /// Palm keypoints in the hand frame (independent of the finger angles).
     canonical: Vec<Vector3<f32>>,
-    /// Capsule radii (m): the thumb's distal phalanx, the index's middle and distal phalanges.
-    radii: [f32; 3],
+    /// Capsule radii (m): the thumb's distal phalanx, then the middle and distal phalanges of
+    /// the index and of the middle finger.
+    radii: [f32; 5],
 }
 
 /// Radius of the last link of finger `name` that has a body, `back` links before the tip.
@@ -86,27 +92,39 @@ impl Retargeter {
                 phalanx_radius(spec, "thumb", 0),
                 phalanx_radius(spec, "index", 1),
                 phalanx_radius(spec, "index", 0),
+                phalanx_radius(spec, "middle", 1),
+                phalanx_radius(spec, "middle", 0),
             ],
         }
     }
 
-    /// The free gap (m) between the thumb's distal phalanx and the index's middle and distal
-    /// phalanges: 0 when they touch or overlap, the object's width when they hold one.
+    /// The free gap (m) between the thumb's distal phalanx and the nearest of the middle and
+    /// distal phalanges of the index and middle fingers: 0 when they touch or overlap, the
+    /// object's width when they hold one. A pinch opposes the thumb to both fingers, and
+    /// either may be the one that touches.
     pub fn pinch_gap(&self, kp: &HandKeypoints) -> f32 {
         let k = &kp.0;
-        let [rt, rm, rd] = self.radii;
+        let [rt, ri1, ri0, rm1, rm0] = self.radii;
         let thumb = phalanx(k[3], k[4], rt, true);
-        let index = [
-            phalanx(k[6], k[7], rm, false),
-            phalanx(k[7], k[8], rd, true),
+        let fingers = [
+            phalanx(k[6], k[7], ri1, false),
+            phalanx(k[7], k[8], ri0, true),
+            phalanx(k[10], k[11], rm1, false),
+            phalanx(k[11], k[12], rm0, true),
         ];
         let id = parry3d::math::Pose::IDENTITY;
-        index
+        fingers
             .iter()
             .map(|c| {
                 parry3d::query::distance(&id, &thumb, &id, c).map_or(f32::INFINITY, |d| d.distance)
             })
             .fold(f32::INFINITY, f32::min)
+    }
+
+    /// The width the Panda's jaw would read between the same surfaces: the free gap less
+    /// [`JAW_PAD_INSET`], so that one object reads the same in both bodies.
+    pub fn width(&self, kp: &HandKeypoints) -> f32 {
+        (self.pinch_gap(kp) - JAW_PAD_INSET).max(0.0)
     }
 
     /// The hand frame (wrist pose) that best explains the observed palm keypoints.
@@ -131,7 +149,7 @@ impl Retargeter {
         Ok(Proprio::new(
             g.translation.vector,
             &g.rotation,
-            self.pinch_gap(kp),
+            self.width(kp),
         ))
     }
 }

@@ -12,7 +12,8 @@ use crate::embodiment::hand::{
 };
 use crate::embodiment::keypoints::HandKeypoints;
 use crate::embodiment::retarget::{Retargeter, hand_to_grasp};
-use crate::expert::Waypoint;
+use crate::expert::{Script, Waypoint};
+use crate::rollout::CONTROL_HZ;
 use crate::trajectory::duration_for_peak_speed;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::Rng;
@@ -24,6 +25,9 @@ pub struct HumanWaypoint {
     pub synergy: Synergy,
     /// Finger closure at the end of the move, 0 = the synergy's open shape, 1 = closed.
     pub closure: f64,
+    /// The gripper width (m) the fingers open to at the end of the move, as the robot plan
+    /// gives it; `None` drives the fingers by `closure` instead (a task's own hand shapes).
+    pub width: Option<f64>,
     pub peak_speed: f64,
     pub min_duration: f64,
     pub dwell: f64,
@@ -49,6 +53,7 @@ pub fn mimic(plan: &[Waypoint]) -> Vec<HumanWaypoint> {
             grasp: w.tcp,
             synergy: Synergy::Pinch,
             closure: closure_for_width(w.width),
+            width: Some(w.width),
             peak_speed: w.peak_speed,
             min_duration: w.min_duration,
             dwell: w.dwell,
@@ -130,38 +135,165 @@ pub fn apply_gap(
     out
 }
 
-/// A hand in a task scene, driven by a human plan at 10 Hz.
+/// A hand in a task scene, driven by a human plan at 10 Hz, the way the Panda is driven by
+/// the robot's plan.
+///
+/// Timing and interpolation are the robot's: the plan becomes a [`Script`] (the same
+/// minimum-jerk segments, durations and 10 Hz sampling as the robot expert's), and each 10 Hz
+/// target is approached linearly over its control period, as the Panda's Cartesian controller
+/// does. Two things make the hand act as a gripper would:
+/// - **a grasp-point servo**: every physics step the wrist is placed so that the grasp point
+///   (the thumb–index midpoint, where retargeting reads the pose) sits on the target, given the
+///   fingers' *measured* angles. Fingers that close, stall on an object or open therefore never
+///   drag the grasp point, as a parallel jaw's closing never moves its TCP;
+/// - **width tracking**: a waypoint that gives a gripper width (every move taken from the robot
+///   plan) drives the fingers to the closure whose free thumb–index gap is that width, rate
+///   limited as the Panda's jaw is ([`GRIPPER_SPEED`], times the gap's speed ratio); a width of 0
+///   squeezes with the synergy's closed shape, past contact, as the jaw squeezes. Waypoints of a
+///   task's own human variants may give a closure instead.
 pub struct HumanDriver {
     pub hand: Hand,
     pub ctrl: HandController,
     pub retarget: Retargeter,
     spec: HandSpec,
-    /// Per-move wrist poses, durations (rounded to 10 Hz ticks), synergies and closures.
-    moves: Vec<Move>,
+    plan: Vec<HumanWaypoint>,
+    script: Script,
+    /// Where the hand begins (the script's start).
+    at0: Isometry3<f64>,
     tick: usize,
+    /// Sim time of the first tick (the script's t = 0) and of the current one. Between two
+    /// 10 Hz targets the grasp point follows the script itself, where the Panda's controller
+    /// interpolates linearly: the same poses at every tick, without the corners.
+    start: Option<f64>,
+    tick_start: f64,
+    /// Width mode: the commanded width of this tick and the rate-limited reference (m).
+    width_target: f64,
+    width_ref: f64,
+    /// Closure mode: the closure at the start and at the end of this tick.
+    closure_from: f64,
+    closure_to: f64,
+    synergy: Synergy,
+    width_mode: bool,
+    contact: bool,
+    /// Fastest width change (m/s).
+    width_rate: f64,
+    /// Closure added to the kinematic model's so that the measured gap tracks the width.
+    width_trim: f64,
+    /// The jaw's full opening opens the hand all the way ([`GapTable::closure_for`]): only once
+    /// the hand moves on from where it let go, since opening wide in place pushes what it
+    /// just released.
+    open_wide: bool,
+    /// The width the fingers last held an object at (while squeezing), and the cap a release
+    /// from it opens to ([`crate::embodiment::gap::StyleGap::narrow_release`]).
+    held_width: Option<f64>,
+    release_cap: Option<f64>,
+    narrow_release: f64,
+    gaps: GapTable,
     tremor_mm: f64,
     tremor_phase: [f64; 3],
 }
 
-#[derive(Clone, Copy, Debug)]
-struct Move {
-    wrist: Isometry3<f32>,
-    ticks: usize,
-    synergy: Synergy,
-    closure_from: f64,
-    closure_to: f64,
-    /// The waypoint works in contact with the scene: the hand is steadied (see
-    /// [`TREMOR_IN_CONTACT`]).
-    contact: bool,
-}
-
 /// Share of the gap's tremor amplitude left while the hand works in contact with the scene
 /// (placing, pushing, grasping near the table). At the full 3 mm a 9 Hz tremor shakes the hand
-/// at ≈ 1 g; kept at that in contact it knocked the just-released egg off the plate's centre in
-/// 11 of 20 serve-egg demos (tremor alone; 1 of 20 with this steadying, which also covers the
-/// move that leaves a contact). No person placing an egg shakes like that: people steady a hand
-/// that works close to things, as the speed knob already assumes (√ratio in contact).
+/// at ≈ 1 g; kept at that in contact it knocked the just-released egg off the plate's centre.
+/// No person placing an egg shakes like that: people steady a hand that works close to things,
+/// as the speed knob already assumes (√ratio in contact).
 pub const TREMOR_IN_CONTACT: f64 = 0.3;
+
+/// The Panda's jaw opening speed (m/s), which the hand's width tracking matches at g = 0.
+pub const GRIPPER_SPEED: f64 = crate::embodiment::panda::limits::GRIPPER_SPEED;
+
+/// Peak wrist angular speed of a person (rad/s): a brisk wrist turn. Moves that rotate faster
+/// than this take longer. The robot's own plans stay below it (the Panda's Cartesian angular
+/// limit is 2.5 rad/s), so at g = 0 it never changes the robot's timing.
+pub const HUMAN_PEAK_ANG_SPEED: f64 = 3.0;
+
+/// Width tracking's integral gain (closure per metre of gap error per second): closes a
+/// 1 mm error in ≈ 50 ms at the pinch's ≈ 0.13 m of gap per unit of closure.
+const WIDTH_TRIM_GAIN: f64 = 150.0;
+/// Largest closure trim: the model and the simulated fingers differ by millimetres, not more.
+const WIDTH_TRIM: f64 = 0.1;
+
+/// Free thumb–index gap (m) against closure for each synergy, sampled once: the inverse gives
+/// the closure that opens the pinch to a width.
+#[derive(Clone, Debug)]
+struct GapTable {
+    by_synergy: Vec<(Synergy, Vec<f64>)>,
+}
+
+const GAP_SAMPLES: usize = 64;
+
+/// Width range below the jaw's full opening over which the hand blends into its open shape (m).
+const OPEN_BLEND: f64 = 0.005;
+
+impl GapTable {
+    fn new(spec: &HandSpec, retarget: &Retargeter) -> Self {
+        let by_synergy = Synergy::ALL
+            .iter()
+            .map(|&syn| {
+                let g = (0..=GAP_SAMPLES)
+                    .map(|i| pinch_gap_at(spec, retarget, syn, i as f64 / GAP_SAMPLES as f64))
+                    .collect();
+                (syn, g)
+            })
+            .collect();
+        Self { by_synergy }
+    }
+
+    /// The smallest closure at which the width reads `width`; 1 (the closed shape, which
+    /// squeezes past contact) for a width of 0, and 0 (the synergy's open shape) for the jaw's
+    /// full opening: an open hand is opened all the way, and reads the jaw's maximum as the
+    /// jaw does (widths are clamped there), blended in over the last [`OPEN_BLEND`].
+    fn closure_for(&self, synergy: Synergy, width: f64) -> f64 {
+        if width <= 0.0 {
+            return 1.0;
+        }
+        let full = crate::embodiment::proprio::MAX_WIDTH as f64;
+        if width >= full {
+            return 0.0;
+        }
+        let c = self.closure_at_width(synergy, width);
+        c * ((full - width) / OPEN_BLEND).min(1.0)
+    }
+
+    fn closure_at_width(&self, synergy: Synergy, width: f64) -> f64 {
+        let Some((_, g)) = self.by_synergy.iter().find(|(s, _)| *s == synergy) else {
+            return 0.0;
+        };
+        if width >= g[0] {
+            return 0.0;
+        }
+        for i in 1..g.len() {
+            if g[i] <= width {
+                let t = (g[i - 1] - width) / (g[i - 1] - g[i]).max(1e-12);
+                return (i as f64 - 1.0 + t) / GAP_SAMPLES as f64;
+            }
+        }
+        1.0
+    }
+}
+
+/// The width (m) retargeting reads for `synergy` at `closure`, free of any object.
+fn pinch_gap_at(spec: &HandSpec, retarget: &Retargeter, synergy: Synergy, closure: f64) -> f64 {
+    let q = spec
+        .synergy_targets(synergy.name(), closure as f32)
+        .unwrap_or_else(|| vec![0.0; spec.num_dofs()]);
+    let kp = HandKeypoints::from_model(spec, &Isometry3::identity(), &q);
+    retarget.width(&kp) as f64
+}
+
+/// The closure of `synergy` whose free thumb–index gap is `width` (m): how the hand opens to a
+/// gripper width. 0 when the open shape is narrower, 1 for a width of 0 (squeeze).
+pub fn closure_for_gap(spec: &HandSpec, synergy: Synergy, width: f64) -> f64 {
+    GapTable::new(spec, &Retargeter::new(spec)).closure_for(synergy, width)
+}
+
+/// The grasp point in the wrist frame for finger angles `q` (the retargeting's grasp frame).
+fn grasp_in_wrist(spec: &HandSpec, q: &[f32]) -> Isometry3<f32> {
+    let kp = HandKeypoints::from_model(spec, &Isometry3::identity(), q);
+    let mid = (kp.thumb_tip() + kp.index_tip()) / 2.0;
+    Isometry3::from_parts(Translation3::from(mid), hand_to_grasp())
+}
 
 /// The wrist pose that puts the grasp frame at `grasp` with the fingers at `closure` of
 /// `synergy`: the grasp point moves in the hand as the fingers close.
@@ -174,10 +306,7 @@ pub fn wrist_for_grasp(
     let q = spec
         .synergy_targets(synergy.name(), closure as f32)
         .unwrap_or_else(|| vec![0.0; spec.num_dofs()]);
-    let kp = HandKeypoints::from_model(spec, &Isometry3::identity(), &q);
-    let mid = (kp.thumb_tip() + kp.index_tip()) / 2.0;
-    let grasp_in_wrist = Isometry3::from_parts(Translation3::from(mid), hand_to_grasp());
-    grasp.cast::<f32>() * grasp_in_wrist.inverse()
+    grasp.cast::<f32>() * grasp_in_wrist(spec, &q).inverse()
 }
 
 /// The grasp frame the retargeting will report for a wrist pose with fingers at `closure` of
@@ -193,66 +322,70 @@ pub fn grasp_for_wrist(
 }
 
 impl HumanDriver {
-    /// Plan the moves from `start` (the grasp pose where the hand begins).
+    /// Plan the moves from `start`: the grasp pose where the hand begins and its width.
     pub fn new(
         hand: Hand,
         ctrl: HandController,
         spec: HandSpec,
-        start: (Isometry3<f64>, Synergy, f64),
+        start: (Isometry3<f64>, f64),
         plan: &[HumanWaypoint],
         gap: &Gap,
         rng: &mut dyn rand::RngCore,
     ) -> Self {
-        let mut moves = Vec::new();
-        let (mut at, mut syn, mut closure) = start;
-        let mut prev_contact = false;
-        for w in plan {
-            let d = (w.grasp.translation.vector - at.translation.vector).norm();
-            let ang = (at.rotation.inverse() * w.grasp.rotation).angle();
-            let duration = duration_for_peak_speed(d, w.peak_speed)
-                .max(w.min_duration)
-                .max(duration_for_peak_speed(ang, 3.0));
-            let ticks = ((duration * 10.0).ceil() as usize).max(1);
-            // A synergy change happens at the start of the move, from an open hand.
-            let closure_from = if w.synergy != syn { 0.0 } else { closure };
-            moves.push(Move {
-                wrist: wrist_for_grasp(&spec, &w.grasp, w.synergy, w.closure),
-                ticks,
-                synergy: w.synergy,
-                closure_from,
-                closure_to: w.closure,
-                // Leaving a contact (the lift-off after a release) is as close work as entering.
-                contact: w.contact || prev_contact,
-            });
-            let dwell = (w.dwell * 10.0).round() as usize;
-            if dwell > 0 {
-                moves.push(Move {
-                    wrist: wrist_for_grasp(&spec, &w.grasp, w.synergy, w.closure),
-                    ticks: dwell,
-                    synergy: w.synergy,
-                    closure_from: w.closure,
-                    closure_to: w.closure,
-                    contact: w.contact,
-                });
-            }
-            at = w.grasp;
-            prev_contact = w.contact;
-            syn = w.synergy;
-            closure = w.closure;
-        }
+        let (at0, width0) = start;
+        // The robot's timing rule, with a person's wrist-speed floor on rotations.
+        let mut at = at0;
+        let waypoints: Vec<Waypoint> = plan
+            .iter()
+            .map(|w| {
+                let ang = (at.rotation.inverse() * w.grasp.rotation).angle();
+                at = w.grasp;
+                Waypoint {
+                    tcp: w.grasp,
+                    width: w.width.unwrap_or(0.0),
+                    peak_speed: w.peak_speed,
+                    min_duration: w
+                        .min_duration
+                        .max(duration_for_peak_speed(ang, HUMAN_PEAK_ANG_SPEED)),
+                    dwell: w.dwell,
+                    close_work: w.contact,
+                }
+            })
+            .collect();
+        let script = Script::new(at0, width0, &waypoints);
         let retarget = Retargeter::new(&spec);
+        let gaps = GapTable::new(&spec, &retarget);
         let tremor_phase = [
             rng.random_range(0.0..6.3),
             rng.random_range(0.0..6.3),
             rng.random_range(0.0..6.3),
         ];
+        let closure0 = gaps.closure_for(Synergy::Pinch, width0);
         Self {
             hand,
             ctrl,
             retarget,
             spec,
-            moves,
+            plan: plan.to_vec(),
+            script,
+            at0,
             tick: 0,
+            start: None,
+            tick_start: 0.0,
+            width_target: width0,
+            width_ref: width0,
+            closure_from: closure0,
+            closure_to: closure0,
+            synergy: Synergy::Pinch,
+            width_mode: true,
+            contact: false,
+            width_rate: GRIPPER_SPEED * gap.speed.ratio as f64,
+            width_trim: 0.0,
+            open_wide: true,
+            held_width: None,
+            release_cap: None,
+            narrow_release: gap.style.narrow_release as f64,
+            gaps,
             tremor_mm: gap.style.tremor_mm as f64,
             tremor_phase,
         }
@@ -260,20 +393,81 @@ impl HumanDriver {
 
     /// Number of 10 Hz control steps in the plan.
     pub fn total_ticks(&self) -> usize {
-        self.moves.iter().map(|m| m.ticks).sum()
+        self.script.steps(CONTROL_HZ)
     }
 
     pub fn spec(&self) -> &HandSpec {
         &self.spec
     }
 
-    /// Advance the hand by one physics step: tremor, then the controller's motor targets.
+    /// Advance the hand by one physics step: the grasp-point servo, the fingers, tremor, then
+    /// the controller's motor targets.
     pub fn physics_step(&mut self, sim: &mut crate::sim::Sim) {
+        let dt = sim.dt() as f64;
+        let now = sim.time();
+        // What retargeting will read now: the grasp point in the wrist frame and the free gap,
+        // from the simulated bodies (the fingers' links sag and flex a little away from the
+        // kinematic model of their joint angles).
+        let kp = HandKeypoints::from_sim(&self.hand, sim);
+        let wrist = self.hand.wrist_pose(sim);
+        let mid = (kp.thumb_tip() + kp.index_tip()) / 2.0;
+        let mid_in_wrist = wrist.inverse_transform_point(&mid.into()).coords;
+        let inv =
+            Isometry3::from_parts(Translation3::from(mid_in_wrist), hand_to_grasp()).inverse();
+        // The fingers: width mode rate-limits the width as the Panda's jaw does, and trims the
+        // closure until the measured gap is the commanded one; 0 squeezes.
+        let closure = if self.width_mode {
+            let max = self.width_rate * dt;
+            self.width_ref += (self.width_target - self.width_ref).clamp(-max, max);
+            if self.width_target <= 0.0 && self.width_ref <= 0.0 {
+                self.held_width = Some(self.retarget.width(&kp) as f64);
+                1.0
+            } else {
+                let e = self.retarget.width(&kp) as f64 - self.width_ref;
+                let tracking =
+                    self.width_ref < crate::embodiment::proprio::MAX_WIDTH as f64 - OPEN_BLEND;
+                if tracking && e.abs() < 0.02 {
+                    self.width_trim =
+                        (self.width_trim + WIDTH_TRIM_GAIN * e * dt).clamp(-WIDTH_TRIM, WIDTH_TRIM);
+                }
+                let c = if self.open_wide {
+                    self.gaps.closure_for(self.synergy, self.width_ref)
+                } else {
+                    self.gaps.closure_at_width(self.synergy, self.width_ref)
+                };
+                if c > 0.0 {
+                    (c + self.width_trim).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                }
+            }
+        } else {
+            let s = ((now + dt - self.tick_start) * CONTROL_HZ).clamp(0.0, 1.0);
+            self.closure_from + (self.closure_to - self.closure_from) * s
+        };
+        // The servo: the wrist that puts the grasp point on the target, now and one step ahead
+        // (the controller's velocity feed-forward).
+        let t0 = self.start.unwrap_or(now);
+        let at = |t: f64| {
+            let g = self.script.sample(t - t0).map_or(self.at0, |(g, _)| g);
+            g.cast::<f32>() * inv
+        };
+        let (w0, w1) = (at(now + dt), at(now + 2.0 * dt));
+        self.ctrl.command(
+            now,
+            WristCommand::Track {
+                at: now + dt,
+                pose: w0,
+                next: w1,
+                dt,
+            },
+            self.synergy,
+            closure as f32,
+        );
         if self.tremor_mm > 0.0 {
             // Physiological tremor: a few mm at 8–12 Hz, on each axis with its own phase.
-            let steady = self.current().is_some_and(|m| m.contact);
-            let a = self.tremor_mm * 1e-3 * if steady { TREMOR_IN_CONTACT } else { 1.0 };
-            let t = sim.time() * 2.0 * std::f64::consts::PI * 9.0;
+            let a = self.tremor_mm * 1e-3 * if self.contact { TREMOR_IN_CONTACT } else { 1.0 };
+            let t = now * 2.0 * std::f64::consts::PI * 9.0;
             let ph = self.tremor_phase;
             let o = Vector3::new(
                 (t + ph[0]).sin(),
@@ -286,45 +480,60 @@ impl HumanDriver {
         sim.step();
     }
 
-    /// The move of the last issued tick.
-    fn current(&self) -> Option<&Move> {
-        let mut k = self.tick.checked_sub(1)?;
-        self.moves.iter().find(|m| {
-            if k < m.ticks {
-                true
-            } else {
-                k -= m.ticks;
-                false
-            }
-        })
-    }
-
     /// Issue the command of the current 10 Hz tick. Returns false when the plan is over.
     pub fn command(&mut self, sim: &crate::sim::Sim) -> bool {
-        let (mut k, mut i) = (self.tick, 0);
-        while i < self.moves.len() && k >= self.moves[i].ticks {
-            k -= self.moves[i].ticks;
-            i += 1;
+        if self.tick >= self.total_ticks() {
+            return false;
         }
-        let Some(m) = self.moves.get(i).copied() else {
+        let now = sim.time();
+        self.start.get_or_insert(now);
+        self.tick_start = now;
+        let t = (self.tick + 1) as f64 / CONTROL_HZ;
+        let Some(((_, width), (i, s))) = self.script.sample(t).zip(self.script.progress(t)) else {
             return false;
         };
-        let now = sim.time();
-        let wrist = if k == 0 {
-            let from = self.ctrl.target_at(now);
-            WristCommand::Segment(crate::embodiment::hand::MinJerkSegment::new(
-                from,
-                m.wrist,
-                now,
-                m.ticks as f64 / 10.0,
-            ))
+        let w = self.plan[i];
+        let prev = i.checked_sub(1).map(|p| self.plan[p]);
+        self.contact = w.contact || prev.is_some_and(|p| p.contact);
+        let (old_closure, old_synergy) = (self.closure_to, self.synergy);
+        let full = crate::embodiment::proprio::MAX_WIDTH as f64;
+        self.synergy = w.synergy;
+        self.width_mode = w.width.is_some();
+        if self.width_mode {
+            // The jaw's full opening opens the hand all the way only once the hand moves on
+            // from where it let go: opening wide in place pushes what it just released.
+            self.open_wide = prev.is_some_and(|p| p.width.is_some_and(|v| v >= full));
+            if width < self.width_target || width <= 0.0 {
+                // Closing again: a new grasp ends the last release.
+                self.release_cap = None;
+            } else if self.width_target <= 0.0 && width > 0.0 {
+                // A release from a hold: the style's narrowing of the opening.
+                self.release_cap = self.held_width.take().map(|h| {
+                    let narrow = (h + RELEASE_CLEARANCE).min(full);
+                    full - self.narrow_release * (full - narrow)
+                });
+            }
+            self.width_target = self.release_cap.map_or(width, |c| width.min(c));
+            if self.release_cap.is_some_and(|c| c < full) {
+                self.open_wide = false;
+            }
         } else {
-            WristCommand::Keep
-        };
-        let s = (k + 1) as f64 / m.ticks as f64;
-        let closure =
-            m.closure_from + (m.closure_to - m.closure_from) * crate::trajectory::min_jerk(s).0;
-        self.ctrl.command(now, wrist, m.synergy, closure as f32);
+            // A synergy change happens from an open hand.
+            let from = match prev {
+                Some(p) if p.synergy == w.synergy => p.closure,
+                _ => 0.0,
+            };
+            self.closure_from = if old_synergy == w.synergy {
+                old_closure
+            } else {
+                from
+            };
+            self.closure_to = from + (w.closure - from) * s;
+            // Keep the width reference where the fingers are, for a later width-mode move.
+            self.width_ref = pinch_gap_at(&self.spec, &self.retarget, w.synergy, self.closure_to)
+                .min(crate::embodiment::proprio::MAX_WIDTH as f64);
+            self.width_target = self.width_ref;
+        }
         self.tick += 1;
         true
     }
@@ -367,109 +576,39 @@ pub fn contact_closure(spec: &HandSpec, synergy: Synergy, width: f64) -> f64 {
     0.5 * (lo + hi)
 }
 
-/// Re-aim a plan's grasp of an object whose thumb–index tip distance is `width` (m) when the
-/// fingers stall on it.
-///
-/// [`wrist_for_grasp`] places the wrist for the free-space closure a waypoint asks for; a grasp
-/// asks for 1 (closed past contact, so the force-limited fingers squeeze), but the fingers stop
-/// on the object much earlier, and the grasp point between them sits where the contact closure
-/// puts it. Without this the wrist keeps moving after contact and drags the object (4 cm for
-/// the egg), and every held move carries it centimetres off the robot's path. So:
-/// - each closing move becomes a move to contact, then a squeeze with the wrist still;
-/// - every move that holds keeps the wrist where the contact grasp puts the grasp point on its
-///   target;
-/// - a release opens the fingers only until they clear the object (`RELEASE_CLEARANCE`),
-///   without moving the wrist, and the hand withdraws that way: a pinch opening fully sweeps
-///   its thumb through a small object and rolls it off its support.
-pub fn grip(spec: &HandSpec, plan: &[HumanWaypoint], width: f64) -> Vec<HumanWaypoint> {
-    grip_squeezed(spec, plan, width, f64::INFINITY)
-}
+/// How much wider than the held object (m) a narrow release opens the thumb and index tips.
+pub const RELEASE_CLEARANCE: f64 = 0.02;
 
-/// [`grip`] with the squeeze stopping `squeeze` past the contact closure (capped at 1) instead
-/// of at the fully closed shape. Fingers that keep curling on a light, tall object roll it in
-/// the hand: a full squeeze on the mug's walls dragged the pinch point 2 cm along the wall and
-/// tipped the mug 15° in the hand at g = 0 (the step trace of `examples/dev_mug_human.rs --
-/// mug-on-rack 0 0 1` at commit cd2963b, docs/experiments/tools.md).
-pub fn grip_squeezed(
+/// A closure-driven plan whose releases open only until the fingers clear an object `width`
+/// (m) wide ([`RELEASE_CLEARANCE`] past it), and stay there until the next grasp: a pinch
+/// opening fully sweeps its thumb through a small object and rolls it off its support. For a
+/// task's own hand shapes (side pinches); width-driven moves open as the plan says.
+pub fn narrow_releases(
     spec: &HandSpec,
-    plan: &[HumanWaypoint],
+    plan: Vec<HumanWaypoint>,
     width: f64,
-    squeeze: f64,
 ) -> Vec<HumanWaypoint> {
-    let mut out = Vec::with_capacity(plan.len() + 2);
     let mut held = false;
-    let mut released: Option<f64> = None;
-    let mut last_hold = Isometry3::identity();
-    for w in plan {
-        let c = contact_closure(spec, w.synergy, width);
-        let full = (c + squeeze).min(1.0);
-        let hold = |g: &Isometry3<f64>| {
-            let wrist = wrist_for_grasp(spec, g, w.synergy, c).cast::<f64>();
-            grasp_for_wrist(spec, &wrist, w.synergy, full)
-        };
-        let closes = w.closure > c;
-        match (held, closes) {
-            (false, true) => {
-                // Close to contact with the grasp point on target, then squeeze.
-                out.push(HumanWaypoint {
-                    closure: c,
-                    dwell: 0.0,
-                    min_duration: 0.6 * w.min_duration,
-                    ..*w
-                });
-                last_hold = hold(&w.grasp);
-                out.push(HumanWaypoint {
-                    grasp: last_hold,
-                    closure: full,
-                    min_duration: 0.4 * w.min_duration,
-                    ..*w
-                });
-                released = None;
+    let mut open_at: Option<f64> = None;
+    plan.into_iter()
+        .map(|mut w| {
+            let c = contact_closure(spec, w.synergy, width);
+            let closes = w.closure > c;
+            if w.width.is_none() && !closes {
+                if held {
+                    open_at = Some(contact_closure(spec, w.synergy, width + RELEASE_CLEARANCE));
+                }
+                if let Some(o) = open_at {
+                    w.closure = w.closure.max(o);
+                }
             }
-            (true, true) => {
-                last_hold = hold(&w.grasp);
-                out.push(HumanWaypoint {
-                    grasp: last_hold,
-                    closure: full,
-                    ..*w
-                });
+            if closes {
+                open_at = None;
             }
-            (true, false) => {
-                let (grasp, open) =
-                    release_in_place(spec, &last_hold, w.synergy, full, width, w.closure);
-                out.push(HumanWaypoint {
-                    grasp,
-                    closure: open,
-                    ..*w
-                });
-                released = Some(open);
-            }
-            (false, false) => out.push(HumanWaypoint {
-                closure: released.map_or(w.closure, |o| o.max(w.closure)),
-                ..*w
-            }),
-        }
-        held = closes;
-    }
-    out
-}
-
-/// A release that opens the fingers in place, just enough to let go of an object `width` (m)
-/// wide (`RELEASE_CLEARANCE` past it, and at least `min_closure` closed), from a hold whose
-/// grasp point is `hold` at `hold_closure`: the wrist stays where the hold put it. Returns the
-/// grasp point the open fingers then report, and their closure. A pinch opening fully sweeps
-/// its thumb through the object and knocks it off its support.
-pub fn release_in_place(
-    spec: &HandSpec,
-    hold: &Isometry3<f64>,
-    synergy: Synergy,
-    hold_closure: f64,
-    width: f64,
-    min_closure: f64,
-) -> (Isometry3<f64>, f64) {
-    let open = contact_closure(spec, synergy, width + RELEASE_CLEARANCE).max(min_closure);
-    let wrist = wrist_for_grasp(spec, hold, synergy, hold_closure).cast::<f64>();
-    (grasp_for_wrist(spec, &wrist, synergy, open), open)
+            held = closes;
+            w
+        })
+        .collect()
 }
 
 /// Does this demo use the task's own human variant (side grasp, flat hand, …) instead of the
@@ -517,9 +656,6 @@ pub fn unrolled(plan: Vec<HumanWaypoint>) -> Vec<HumanWaypoint> {
         .collect()
 }
 
-/// How much wider than the held object (m) a release opens the thumb and index tips.
-pub const RELEASE_CLEARANCE: f64 = 0.02;
-
 /// The wrist pose of a flat-hand push: palm vertical and facing the horizontal `dir`, fingers
 /// straight across it, ulnar edge down and `lift` (m) above `contact.z`; the palm's surface at
 /// mid-length on `contact` horizontally. Humans push plates and drawers like this; the
@@ -544,6 +680,7 @@ pub fn flat_hand_move(
         peak_speed,
         min_duration: 0.5,
         dwell,
+        width: None,
         rollable: false,
         contact: in_contact,
     }

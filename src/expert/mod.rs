@@ -6,5 +6,6 @@ pub mod moves;
 pub mod pick;
 pub mod script;
 pub mod tabletop;
+pub mod twin;
 
 pub use script::{Script, Waypoint};

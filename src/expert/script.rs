@@ -57,21 +57,24 @@ pub struct Script {
     segments: Vec<Segment>,
     /// Start time of each segment (s).
     starts: Vec<f64>,
+    /// The waypoint each segment belongs to (its move or its dwell).
+    waypoint: Vec<usize>,
     total: f64,
 }
 
 impl Script {
     /// Build from a start pose and width.
     pub fn new(start: Isometry3<f64>, start_width: f64, waypoints: &[Waypoint]) -> Self {
-        let (mut segments, mut starts) = (Vec::new(), Vec::new());
+        let (mut segments, mut starts, mut waypoint) = (Vec::new(), Vec::new(), Vec::new());
         let (mut at, mut width, mut t) = (start, start_width, 0.0);
-        for w in waypoints {
+        for (i, w) in waypoints.iter().enumerate() {
             let d = (w.tcp.translation.vector - at.translation.vector).norm();
             let duration = duration_for_peak_speed(d, w.peak_speed).max(w.min_duration);
             for (to, to_width, duration) in [(w.tcp, w.width, duration), (w.tcp, w.width, w.dwell)]
             {
                 if duration > 0.0 {
                     starts.push(t);
+                    waypoint.push(i);
                     segments.push(Segment {
                         from: at,
                         to,
@@ -88,6 +91,7 @@ impl Script {
         Self {
             segments,
             starts,
+            waypoint,
             total: t,
         }
     }
@@ -112,10 +116,34 @@ impl Script {
         self.starts.partition_point(|s| *s <= t).saturating_sub(1)
     }
 
+    /// Where the script is at time `t`: the waypoint being moved to (or dwelt at) and the
+    /// minimum-jerk progress s ∈ [0, 1] along its move (1 during its dwell). `None` for an
+    /// empty script; past the end, the last waypoint at s = 1.
+    pub fn progress(&self, t: f64) -> Option<(usize, f64)> {
+        let last = *self.waypoint.last()?;
+        if t >= self.total {
+            return Some((last, 1.0));
+        }
+        let i = self.segment_at(t);
+        let w = self.waypoint[i];
+        let dwell = i > 0 && self.waypoint[i - 1] == w;
+        let seg = &self.segments[i];
+        let s = if dwell || seg.duration <= 0.0 {
+            1.0
+        } else {
+            crate::trajectory::min_jerk((t - self.starts[i]) / seg.duration).0
+        };
+        Some((w, s))
+    }
+
+    /// Number of control steps at `rate` Hz that [`Self::targets`] returns.
+    pub fn steps(&self, rate: f64) -> usize {
+        (self.total * rate).ceil() as usize
+    }
+
     /// Targets at `rate` Hz: the first at t = 1/rate, the last at or after the end.
     pub fn targets(&self, rate: f64) -> Vec<(Isometry3<f64>, f64)> {
-        let n = (self.total * rate).ceil() as usize;
-        (1..=n)
+        (1..=self.steps(rate))
             .filter_map(|k| self.sample(k as f64 / rate))
             .collect()
     }

@@ -5,15 +5,11 @@
 //! the TCP 90° about the finger axis so the bottle hangs vertical; `lower` it onto its base;
 //! release and back off along the now horizontal approach axis.
 
-use super::scene::{Geometry, Scene, SceneError, iso};
+use super::scene::{Scene, SceneError, iso};
 use super::{HumanPlan, SceneInstance, Task, object_pose, phase, support};
-use crate::embodiment::hand::HandSpec;
 use crate::embodiment::panda::PandaModel;
 use crate::expert::Waypoint;
-use crate::expert::human::{
-    HumanWaypoint, PINCH_TIP_MARGIN, contact_closure, grasp_for_wrist, half_turned, mimic,
-    release_in_place, takes_variant, wrist_for_grasp,
-};
+use crate::expert::human::{HumanWaypoint, half_turned, mimic, takes_variant};
 use crate::expert::moves::{GraspMoves, backed_off, jitter, path_margin, shifted, top_down_at_yaw};
 use crate::sim::Sim;
 use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
@@ -41,7 +37,6 @@ pub struct BottleUpright {
     scene: Scene,
     p: Params,
     /// Across the flats of the bottle's body (m): where a pinch stalls on it.
-    body_width: f64,
     /// The arm whose joint limits decide between the two equivalent grasps.
     model: PandaModel,
 }
@@ -57,17 +52,6 @@ impl BottleUpright {
                 problem: "the bottle must be dynamic".into(),
             });
         }
-        // The body is the first prism; the pinch closes across two of its faces.
-        let Some(body_width) = bottle.shapes.iter().find_map(|s| match s.geometry {
-            Geometry::Prism { apothem, .. } => Some(2.0 * apothem),
-            _ => None,
-        }) else {
-            return Err(SceneError::Invalid {
-                file: file.into(),
-                field: "objects.bottle.shapes".into(),
-                problem: "the bottle's body must be a prism (the pinch grips its faces)".into(),
-            });
-        };
         if !(p.tilt_tolerance_deg > 0.0 && p.tilt_tolerance_deg < 90.0) {
             return Err(SceneError::Invalid {
                 file: file.into(),
@@ -85,7 +69,6 @@ impl BottleUpright {
         Ok(Self {
             scene,
             p,
-            body_width,
             model: PandaModel::embedded(),
         })
     }
@@ -179,7 +162,7 @@ impl Task for BottleUpright {
         // `human_pinch_yaw_deg`): a square pinch yaws the bottle in the hand on the lift.
         let yaw = UnitQuaternion::from_axis_angle(
             &Vector3::z_axis(),
-            self.p.human_pinch_yaw_deg.to_radians(),
+            self.p.human_pinch_yaw_deg.to_radians() * (gap.grasp.wrist_offset_deg as f64 / 90.0),
         );
         let plan = plan
             .into_iter()
@@ -188,59 +171,11 @@ impl Task for BottleUpright {
                 w
             })
             .collect();
-        self.human_hold(half_turned(plan, gap, rng))
+        half_turned(plan, gap, rng)
     }
 }
 
 impl BottleUpright {
-    /// Where the hand holds the bottle, and how it lets go.
-    ///
-    /// Not re-aimed with [`crate::expert::human::grip`] (placed for a still object, those holds
-    /// failed 6 of 10 demos at g = 0): the wrist closes the pinch where the robot's plan puts
-    /// it, and the bottle settles between the stalled fingers. That puts it higher in the hand
-    /// than the fully closed pinch the wrist is aimed for, so:
-    /// - the lowering move is lowered by that offset (the pinch's grasp point where it stalls
-    ///   on the body, against the closed one, ≈ 1 cm): the base then meets the table instead
-    ///   of being dropped from 1–2 cm;
-    /// - the release opens the fingers in place, only until they clear the body, as a person
-    ///   lets go of something standing: with the wrist re-aimed for the open pinch, the hand
-    ///   slid while it opened and tipped over the just-placed bottle, the more so the faster
-    ///   the hand.
-    ///
-    /// With the pinch turned −20°, seeds 0-19, own body at g = 0 / 0.5 / 1: neither 18/10/13, the
-    /// lowering alone 20/14/13, both 20/20/20 (`cargo run --release -p xdiffusion-tools --
-    /// seeds bottle-upright --gap <g> --seeds 0..20`).
-    fn human_hold(&self, mut plan: Vec<HumanWaypoint>) -> Vec<HumanWaypoint> {
-        let spec = HandSpec::default();
-        let width = self.body_width + PINCH_TIP_MARGIN;
-        let Some(d) = plan
-            .iter()
-            .rposition(|w| w.closure > contact_closure(&spec, w.synergy, width))
-        else {
-            return plan;
-        };
-        let down = plan[d];
-        let c = contact_closure(&spec, down.synergy, width);
-        let wrist = wrist_for_grasp(&spec, &down.grasp, down.synergy, down.closure).cast::<f64>();
-        let held = grasp_for_wrist(&spec, &wrist, down.synergy, c);
-        let dz = held.translation.z - down.grasp.translation.z;
-        for w in &mut plan[d..] {
-            w.grasp.translation.z -= dz;
-        }
-        let down = plan[d];
-        if let Some(release) = plan.get_mut(d + 1) {
-            (release.grasp, release.closure) = release_in_place(
-                &spec,
-                &down.grasp,
-                down.synergy,
-                down.closure,
-                width,
-                release.closure,
-            );
-        }
-        plan
-    }
-
     /// The plan from `start` with grasp `noise`, the wrist half-turned if `flip`, and its
     /// smallest joint-limit margin along the way (−∞ if out of reach).
     fn plan_with(

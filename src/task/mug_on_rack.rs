@@ -5,13 +5,10 @@
 //! with the handle hole on the peg axis just before the tip; `insert` by sliding the hole
 //! along the peg; `hang` by lowering the top bar onto the peg; release and rise.
 
-use super::scene::{Geometry, Scene, SceneError, iso};
+use super::scene::{Scene, SceneError, iso};
 use super::{HumanPlan, SceneInstance, Task, object_pose, phase, support};
-use crate::embodiment::hand::HandSpec;
 use crate::expert::Waypoint;
-use crate::expert::human::{
-    HumanWaypoint, PINCH_TIP_MARGIN, grip_squeezed, half_turned, mimic, takes_variant, unrolled,
-};
+use crate::expert::human::{HumanWaypoint, half_turned, mimic, takes_variant, unrolled};
 use crate::expert::moves::{GraspMoves, jitter, nearest_grasp_yaw, top_down_at_yaw};
 use crate::sim::{Sim, groups};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
@@ -37,7 +34,6 @@ struct Params {
     carry_time: f64,
     side_grasp_height: f64,
     side_grasp_tilt: f64,
-    pinch_squeeze: f64,
     grasp: GraspMoves,
 }
 
@@ -47,8 +43,6 @@ const TIPPED_COS: f64 = 0.5;
 pub struct MugOnRack {
     scene: Scene,
     p: Params,
-    /// Distance between the outer faces of the mug's ±x walls (m): what a pinch closes on.
-    wall_width: f64,
 }
 
 impl MugOnRack {
@@ -77,31 +71,7 @@ impl MugOnRack {
                 problem: "the peg needs a length: peg_to must differ from peg_from".into(),
             });
         }
-        let mug = scene.object("mug", file, "mug-on-rack needs a mug")?;
-        // The outer face of the +x wall: the largest x reached by any axis-aligned wall box.
-        let wall_width = 2.0
-            * mug
-                .shapes
-                .iter()
-                .filter_map(|s| match s.geometry {
-                    Geometry::Box { half_extents } if s.pose.rpy == [0.0; 3] => {
-                        Some(s.pose.pos[0] + half_extents[0])
-                    }
-                    _ => None,
-                })
-                .fold(0.0, f64::max);
-        if wall_width <= 0.0 {
-            return Err(SceneError::Invalid {
-                file: file.into(),
-                field: "objects.mug.shapes".into(),
-                problem: "needs an unrotated box wall on +x (the pinch closes on it)".into(),
-            });
-        }
-        Ok(Self {
-            scene,
-            p,
-            wall_width,
-        })
+        Ok(Self { scene, p })
     }
 
     /// Whether the peg passes through the handle hole: the point of the peg axis nearest the
@@ -198,19 +168,7 @@ impl Task for MugOnRack {
         } else {
             half_turned(plan, gap, rng)
         };
-        grip_squeezed(
-            &HandSpec::default(),
-            &plan,
-            self.wall_width + PINCH_TIP_MARGIN,
-            // The side pinch carries the mug's weight along the fingers and needs the full
-            // squeeze (at 0.15 past contact the mug slipped out of it on 12 of 12 demos at
-            // g = 1); the top-down pinch rolls the mug if it curls on.
-            if side {
-                f64::INFINITY
-            } else {
-                self.p.pinch_squeeze
-            },
-        )
+        plan
     }
 }
 

@@ -4,7 +4,9 @@ use super::scene::{Geometry, Scene, SceneError};
 use super::{HumanPlan, SceneInstance, Task, contact, object_pose, phase};
 use crate::embodiment::hand::{HandSpec, Synergy};
 use crate::expert::Waypoint;
-use crate::expert::human::{HumanWaypoint, PINCH_TIP_MARGIN, grip, half_turned, takes_variant};
+use crate::expert::human::{
+    HumanWaypoint, PINCH_TIP_MARGIN, half_turned, narrow_releases, takes_variant,
+};
 use crate::expert::moves::{nearest_grasp_yaw, top_down_at_yaw};
 use crate::expert::tabletop::{PickPlace, PickPlaceSpeeds, pace};
 use crate::sim::Sim;
@@ -163,15 +165,13 @@ impl Task for ServeEgg {
     /// aimed where its fingers stall on the egg ([`grip`]).
     fn human_variant(&self, h: HumanPlan<'_>) -> Vec<HumanWaypoint> {
         let (inst, gap, rng, plan) = h.parts();
-        let spec = HandSpec::default();
-        let width = 2.0 * self.egg_radius + PINCH_TIP_MARGIN;
         if !takes_variant(gap, rng) {
             // A pinch across the egg's waist works either way round, so the gap's wrist
             // rotation shows as a hand turned by a half turn (thumb on the far side) in a
             // share `wrist_offset_deg / 180°` of the serves, not as a roll that would pinch
             // the egg along its length. The Panda then needs joint 7 near or past its limits.
             let plan = half_turned(plan, gap, rng);
-            return settle(grip(&spec, &plan, width), gap);
+            return settle(plan, gap);
         }
         let pp = self.pick_place(inst, rng);
         let s = pp.speeds;
@@ -205,6 +205,7 @@ impl Task for ServeEgg {
             grasp: pose(p),
             synergy: Synergy::Pinch,
             closure,
+            width: None,
             peak_speed,
             min_duration,
             dwell,
@@ -231,7 +232,8 @@ impl Task for ServeEgg {
             ),
             wp(hover(back(place)), 0.0, s.vertical, 0.0, 0.0, false),
         ];
-        settle(grip(&spec, &side, width), gap)
+        let width = 2.0 * self.egg_radius + PINCH_TIP_MARGIN;
+        settle(narrow_releases(&HandSpec::default(), side, width), gap)
     }
 }
 

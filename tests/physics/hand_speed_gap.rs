@@ -15,7 +15,7 @@ use xdiffusion::embodiment::panda::limits::OPERATING_TCP_SPEED;
 use xdiffusion::embodiment::panda::{CartesianController, ControllerConfig, Panda, PandaModel};
 use xdiffusion::expert::Waypoint;
 use xdiffusion::expert::human::{
-    HumanDriver, apply_gap, hand_control_config, mimic, wrist_for_grasp,
+    HumanDriver, apply_gap, closure_for_gap, hand_control_config, mimic, wrist_for_grasp,
 };
 use xdiffusion::replay::action_target;
 use xdiffusion::rollout::episode_rng;
@@ -50,17 +50,18 @@ fn reach(delta: Vector3<f64>, ratio: f32, seed: u64) -> Reach {
     // TCP starts, an open pinch.
     let mut sim = Sim::new(SimConfig::default());
     let spec = HandSpec::default();
+    let c0 = closure_for_gap(&spec, Synergy::Pinch, 0.08);
     let q0 = spec
-        .synergy_targets(Synergy::Pinch.name(), 0.0)
+        .synergy_targets(Synergy::Pinch.name(), c0 as f32)
         .unwrap_or_default();
-    let wrist0 = wrist_for_grasp(&spec, &home, Synergy::Pinch, 0.0);
+    let wrist0 = wrist_for_grasp(&spec, &home, Synergy::Pinch, c0);
     let hand = Hand::build(&mut sim, &spec, &wrist0, Some(&q0)).expect("the default hand builds");
     let ctrl = HandController::new(&hand, &sim, hand_control_config());
     let mut driver = HumanDriver::new(
         hand,
         ctrl,
         spec,
-        (home, Synergy::Pinch, 0.0),
+        (home, 0.08),
         &plan,
         &gap,
         &mut episode_rng(seed, 4),
@@ -137,10 +138,8 @@ fn reach(delta: Vector3<f64>, ratio: f32, seed: u64) -> Reach {
 /// sideways, and outwards and across.
 ///
 /// The lengths make the human's minimum-jerk reach at 3 × 0.3 m/s last a whole number of
-/// 10 Hz ticks (1.0, 0.9 and 0.8 s: T = 1.875 d / v). `HumanDriver` rounds every move up to
-/// whole ticks, which slows a reach of any other length by up to a tick (a 0.44 m reach:
-/// 0.917 s → 1.0 s, 8 % slower, 2.8× instead of 3×); that is the 10 Hz plan's quantisation,
-/// not the physics this test measures.
+/// 10 Hz ticks (1.0, 0.9 and 0.8 s: T = 1.875 d / v), so that the 10 Hz sampling of the plan
+/// (the robot's own, `expert::Script`) falls on its end and the peak is not cut short.
 const REACHES: [([f64; 3], f64); 3] = [
     ([0.05, 0.3, -0.3], 0.48),
     ([0.0, -0.4, -0.1], 0.432),

@@ -32,6 +32,7 @@ fn presets_sit_on_the_level_line() {
                 && close(p.style.hesitation_s, l.style.hesitation_s)
                 && close(p.style.overshoot_m, l.style.overshoot_m)
                 && close(p.style.tremor_mm, l.style.tremor_mm)
+                && close(p.style.narrow_release, l.style.narrow_release)
                 && close(
                     p.observation.keypoint_noise_mm,
                     l.observation.keypoint_noise_mm
@@ -54,6 +55,7 @@ fn level_is_monotone_in_every_knob() {
         assert!(g.style.hesitation_s > prev.style.hesitation_s);
         assert!(g.style.overshoot_m > prev.style.overshoot_m);
         assert!(g.style.tremor_mm > prev.style.tremor_mm);
+        assert!(g.style.narrow_release > prev.style.narrow_release);
         assert!(g.observation.keypoint_noise_mm > prev.observation.keypoint_noise_mm);
         prev = g;
     }
@@ -143,7 +145,7 @@ fn level_outside_unit_interval_is_rejected() {
 #[test]
 fn nan_in_any_knob_is_rejected_by_name() {
     type Setter = (&'static str, fn(&mut Gap));
-    let setters: [Setter; 8] = [
+    let setters: [Setter; 9] = [
         ("speed.ratio", |g| g.speed.ratio = f32::NAN),
         ("grasp.side_share", |g| g.grasp.side_share = f32::NAN),
         ("grasp.wrist_offset_deg", |g| {
@@ -153,6 +155,9 @@ fn nan_in_any_knob_is_rejected_by_name() {
         ("style.hesitation_s", |g| g.style.hesitation_s = f32::NAN),
         ("style.overshoot_m", |g| g.style.overshoot_m = f32::NAN),
         ("style.tremor_mm", |g| g.style.tremor_mm = f32::NAN),
+        ("style.narrow_release", |g| {
+            g.style.narrow_release = f32::NAN
+        }),
         ("observation.keypoint_noise_mm", |g| {
             g.observation.keypoint_noise_mm = f32::NAN
         }),

@@ -12,3 +12,4 @@ mod task_human;
 mod task_mug_on_rack;
 mod task_serve_egg;
 mod task_serve_egg_human;
+mod task_twin;

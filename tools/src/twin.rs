@@ -4,7 +4,7 @@
 //! unified proprio, step by step: the mean and 95th-percentile grasp-point distance, the RMS
 //! width and rotation differences, and both lengths. Past the shorter recording's end its last
 //! observation stands in (a human that runs on is measured against the robot at rest). The
-//! measure is `expert::twin::compare` of tag `twin-wip` (docs/experiments/instrument.md).
+//! measure is [`xdiffusion::expert::twin::compare`].
 //!
 //! `cargo run --release -p xdiffusion-tools -- twin push-plate --seeds 0..4`
 //! `cargo run --release -p xdiffusion-tools -- twin serve-egg --trace 0` (the two proprio
@@ -16,7 +16,8 @@ use rayon::prelude::*;
 use std::ops::Range;
 use std::sync::Arc;
 use xdiffusion::embodiment::panda::PandaModel;
-use xdiffusion::rollout::{Observation, Recording, run_human_expert, run_robot_expert};
+use xdiffusion::expert::twin::{TwinReport, compare};
+use xdiffusion::rollout::{Recording, run_human_expert, run_robot_expert};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -36,52 +37,6 @@ pub struct Args {
     every: usize,
 }
 
-/// Step-by-step differences between a robot and a human recording of the same seed.
-struct TwinReport {
-    /// Mean grasp-point distance over the steps (mm).
-    mean_mm: f64,
-    /// 95th percentile of the grasp-point distance (mm).
-    p95_mm: f64,
-    /// RMS difference of the gripper width (mm).
-    width_rms_mm: f64,
-    /// RMS angle between the two grasp frames (deg).
-    rot_rms_deg: f64,
-    /// Observations in each recording: robot, human.
-    steps: [usize; 2],
-}
-
-fn compare(robot: &Recording, human: &Recording) -> TwinReport {
-    let (r, h) = (&robot.observations, &human.observations);
-    let n = if r.is_empty() || h.is_empty() {
-        0
-    } else {
-        r.len().max(h.len())
-    };
-    let at = |v: &[Observation], t: usize| v[t.min(v.len() - 1)].proprio;
-    let (mut dist, mut dw2, mut da2) = (Vec::with_capacity(n), 0.0, 0.0);
-    for t in 0..n {
-        let (a, b) = (at(r, t), at(h, t));
-        dist.push(1e3 * (a.position() - b.position()).norm() as f64);
-        dw2 += (1e3 * (a.width - b.width) as f64).powi(2);
-        da2 += (a.rotation().angle_to(&b.rotation()) as f64)
-            .to_degrees()
-            .powi(2);
-    }
-    let m = dist.len().max(1) as f64;
-    let mean_mm = dist.iter().sum::<f64>() / m;
-    dist.sort_by(f64::total_cmp);
-    let p95_mm = dist
-        .get(((dist.len() as f64 * 0.95).ceil() as usize).saturating_sub(1))
-        .copied()
-        .unwrap_or(0.0);
-    TwinReport {
-        mean_mm,
-        p95_mm,
-        width_rms_mm: (dw2 / m).sqrt(),
-        rot_rms_deg: (da2 / m).sqrt(),
-        steps: [r.len(), h.len()],
-    }
-}
 
 fn side_by_side(r: &Recording, h: &Recording, every: usize) {
     println!(

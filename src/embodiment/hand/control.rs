@@ -227,6 +227,14 @@ pub enum WristCommand {
     },
     /// Follow this segment as given.
     Segment(MinJerkSegment),
+    /// Be at `pose` at sim time `at` and at `next` one physics step `dt` later: a pose
+    /// computed every physics step by the caller (a servo), with its velocity.
+    Track {
+        at: f64,
+        pose: Isometry3<f32>,
+        next: Isometry3<f32>,
+        dt: f64,
+    },
 }
 
 /// Controller limits and defaults.
@@ -259,6 +267,8 @@ pub struct HandController {
     offset: Vector3<f32>,
     /// Time-varying additive wrist offset: the style gap's tremor.
     tremor: Option<Tremor>,
+    /// A servo's pose pair (see [`WristCommand::Track`]); overrides `plan` while set.
+    track: Option<(f64, Isometry3<f32>, Isometry3<f32>, f64)>,
     last_coords: Option<[f32; 6]>,
 }
 
@@ -272,6 +282,7 @@ impl HandController {
             closure: 0.0,
             offset: Vector3::zeros(),
             tremor: None,
+            track: None,
             last_coords: Some(hand.carrier_state(sim)),
         }
     }
@@ -285,7 +296,11 @@ impl HandController {
     pub fn command(&mut self, now: f64, wrist: WristCommand, synergy: Synergy, closure: f32) {
         match wrist {
             WristCommand::Keep => {}
+            WristCommand::Track { at, pose, next, dt } => {
+                self.track = Some((at, pose, next, dt.max(1e-9)));
+            }
             WristCommand::MoveTo { pose, peak_speed } => {
+                self.track = None;
                 let from = self.active(now).pose_at(now);
                 self.plan = vec![MinJerkSegment::with_peak_speed(
                     from,
@@ -295,7 +310,10 @@ impl HandController {
                     self.config.peak_ang_speed,
                 )];
             }
-            WristCommand::Segment(s) => self.plan = vec![s],
+            WristCommand::Segment(s) => {
+                self.track = None;
+                self.plan = vec![s];
+            }
         }
         self.synergy = synergy;
         self.closure = if closure.is_nan() {
@@ -318,6 +336,7 @@ impl HandController {
         if plan.is_empty() {
             return;
         }
+        self.track = None;
         plan.sort_by(|a, b| a.start.total_cmp(&b.start));
         self.plan = plan;
     }
@@ -352,7 +371,16 @@ impl HandController {
 
     /// The commanded wrist pose at `t`, offset and tremor included.
     pub fn target_at(&self, t: f64) -> Isometry3<f32> {
-        let mut p = self.active(t).pose_at(t);
+        let mut p = match self.track {
+            // Linear in time through the two poses (extrapolated past them).
+            Some((at, pose, next, dt)) => {
+                let s = ((t - at) / dt) as f32;
+                let v = pose.translation.vector.lerp(&next.translation.vector, s);
+                let r = pose.rotation.slerp(&next.rotation, s.clamp(0.0, 1.0));
+                Isometry3::from_parts(Translation3::from(v), r)
+            }
+            None => self.active(t).pose_at(t),
+        };
         p.translation.vector += self.offset;
         if let Some(tr) = &self.tremor {
             p.translation.vector += tr.offset_at(t);
