@@ -133,10 +133,26 @@ impl Retargeter {
         Ok(kabsch(&self.canonical, &observed)?)
     }
 
-    /// The grasp frame: the thumb–index midpoint, oriented as described in the module doc.
+    /// The grasp point: midway between the pads of the thumb and the index, each the centre
+    /// of its fingertip's rounded end (the tip keypoint less the phalanx radius along the
+    /// phalanx). The Panda's TCP lies midway between its pads, and a pad is what touches:
+    /// the tips themselves reach a radius further.
+    pub fn pinch_point(&self, kp: &HandKeypoints) -> Vector3<f32> {
+        let k = &kp.0;
+        let [rt, _, ri0, _, _] = self.radii;
+        let pad = |dip: Vector3<f32>, tip: Vector3<f32>, r: f32| {
+            let d = tip - dip;
+            let len = d.norm();
+            if len > r { tip - d * (r / len) } else { tip }
+        };
+        (pad(k[3], k[4], rt) + pad(k[7], k[8], ri0)) / 2.0
+    }
+
+    /// The grasp frame: the [`Retargeter::pinch_point`], oriented as described in the module
+    /// doc.
     pub fn grasp_frame(&self, kp: &HandKeypoints) -> Result<Isometry3<f32>, RetargetError> {
         let hand = self.hand_frame(kp)?;
-        let mid = (kp.thumb_tip() + kp.index_tip()) / 2.0;
+        let mid = self.pinch_point(kp);
         Ok(Isometry3::from_parts(
             Translation3::from(mid),
             hand.rotation * hand_to_grasp(),

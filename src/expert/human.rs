@@ -291,7 +291,7 @@ pub fn closure_for_gap(spec: &HandSpec, synergy: Synergy, width: f64) -> f64 {
 /// The grasp point in the wrist frame for finger angles `q` (the retargeting's grasp frame).
 fn grasp_in_wrist(spec: &HandSpec, q: &[f32]) -> Isometry3<f32> {
     let kp = HandKeypoints::from_model(spec, &Isometry3::identity(), q);
-    let mid = (kp.thumb_tip() + kp.index_tip()) / 2.0;
+    let mid = Retargeter::new(spec).pinch_point(&kp);
     Isometry3::from_parts(Translation3::from(mid), hand_to_grasp())
 }
 
@@ -410,7 +410,7 @@ impl HumanDriver {
         // kinematic model of their joint angles).
         let kp = HandKeypoints::from_sim(&self.hand, sim);
         let wrist = self.hand.wrist_pose(sim);
-        let mid = (kp.thumb_tip() + kp.index_tip()) / 2.0;
+        let mid = self.retarget.pinch_point(&kp);
         let mid_in_wrist = wrist.inverse_transform_point(&mid.into()).coords;
         let inv =
             Isometry3::from_parts(Translation3::from(mid_in_wrist), hand_to_grasp()).inverse();

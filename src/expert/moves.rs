@@ -107,7 +107,8 @@ impl GraspMoves {
         vec![
             Waypoint::new(*place, w, 0.1)
                 .min_duration(self.close_time)
-                .dwell(0.2),
+                .dwell(0.2)
+                .close_work(),
             Waypoint::new(away, w, self.descend_speed),
             Waypoint::new(shifted(&away, Vector3::z() * rise), w, self.lift_speed).dwell(0.5),
         ]

@@ -232,7 +232,13 @@ impl BottleUpright {
         // Lower: the base, `grasp_at` below the TCP, to just above the table.
         let drop = turn.translation.z - (p.grasp_at + p.release_gap);
         let down = shifted(&turn, -Vector3::z() * drop);
-        plan.push(Waypoint::new(down, 0.0, p.carry_speed * 0.5).dwell(0.2));
+        // Setting the bottle down is close work however high the TCP: a hand that overshot here
+        // would drive the bottle into the table.
+        plan.push(
+            Waypoint::new(down, 0.0, p.carry_speed * 0.5)
+                .dwell(0.2)
+                .close_work(),
+        );
         let back = 0.08;
         plan.extend(g.release_and_retreat(&down, back, 0.1));
         let path = [
