@@ -22,7 +22,7 @@
 //! then has `z_g` = −z world and `y_g` = +x world: the Panda TCP convention of a top-down grasp
 //! (z along the approach, y along the finger opening), with the jaw opening along world x.
 
-use crate::embodiment::hand::HandSpec;
+use crate::embodiment::hand::{HandSpec, Synergy};
 use crate::embodiment::keypoints::{HandKeypoints, PALM_KEYPOINTS};
 use crate::embodiment::proprio::Proprio;
 use crate::geometry::{KabschError, kabsch, vec_to_glam};
@@ -58,7 +58,14 @@ pub struct Retargeter {
     /// Capsule radii (m): the thumb's distal phalanx, then the middle and distal phalanges of
     /// the index and of the middle finger.
     radii: [f32; 5],
+    /// Hand frame → grasp frame: [`hand_to_grasp`], pitched so that the opening axis runs
+    /// along the thumb–index pad line of a reference pinch ([`PINCH_REFERENCE_GAP`]).
+    grasp_rotation: UnitQuaternion<f32>,
 }
+
+/// The free gap (m) of the pinch whose pad line fixes the grasp frame's opening axis: about an
+/// egg's width, the middle of the objects the tasks pinch.
+pub const PINCH_REFERENCE_GAP: f32 = 0.045;
 
 /// Radius of the last link of finger `name` that has a body, `back` links before the tip.
 fn phalanx_radius(spec: &HandSpec, name: &str, back: usize) -> f32 {
@@ -86,7 +93,7 @@ impl Retargeter {
     pub fn new(spec: &HandSpec) -> Self {
         let kp =
             HandKeypoints::from_model(spec, &Isometry3::identity(), &vec![0.0; spec.num_dofs()]);
-        Self {
+        let mut r = Self {
             canonical: PALM_KEYPOINTS.iter().map(|&i| kp.0[i]).collect(),
             radii: [
                 phalanx_radius(spec, "thumb", 0),
@@ -95,7 +102,62 @@ impl Retargeter {
                 phalanx_radius(spec, "middle", 1),
                 phalanx_radius(spec, "middle", 0),
             ],
+            grasp_rotation: hand_to_grasp(),
+        };
+        r.grasp_rotation = hand_to_grasp() * r.pinch_pitch(spec);
+        r
+    }
+
+    /// The rotation about the grasp frame's x axis that turns its opening axis onto the pad
+    /// line of the spec's pinch at [`PINCH_REFERENCE_GAP`]. A pinching thumb closes from
+    /// further along the approach than the index (about 25° on the default hand), so a hand
+    /// holding the fixed frame level would pinch on a slant, its thumb low: a Panda's jaw
+    /// closes level. Identity when the spec has no pinch.
+    fn pinch_pitch(&self, spec: &HandSpec) -> UnitQuaternion<f32> {
+        let model = |c: f32| {
+            let q = spec.synergy_targets(Synergy::Pinch.name(), c)?;
+            Some(HandKeypoints::from_model(spec, &Isometry3::identity(), &q))
+        };
+        let Some(open) = model(0.0) else {
+            return UnitQuaternion::identity();
+        };
+        // The gap shrinks as the pinch closes: bisect for the reference gap.
+        let (mut lo, mut hi, mut kp) = (0.0f32, 1.0f32, open);
+        for _ in 0..40 {
+            let mid = 0.5 * (lo + hi);
+            let Some(k) = model(mid) else { break };
+            if self.pinch_gap(&k) > PINCH_REFERENCE_GAP {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+            kp = k;
         }
+        // The keypoints are in the hand frame (the model at an identity wrist).
+        let (thumb, index) = self.pads(&kp);
+        let d = hand_to_grasp().inverse() * (index - thumb);
+        if d.y.abs() + d.z.abs() < 1e-6 {
+            return UnitQuaternion::identity();
+        }
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), d.z.atan2(d.y))
+    }
+
+    /// Hand frame → grasp frame for this spec (see [`Retargeter::new`]).
+    pub fn grasp_rotation(&self) -> UnitQuaternion<f32> {
+        self.grasp_rotation
+    }
+
+    /// The pads of the thumb and the index: the centre of each fingertip's rounded end (the
+    /// tip keypoint less the phalanx radius along the phalanx).
+    fn pads(&self, kp: &HandKeypoints) -> (Vector3<f32>, Vector3<f32>) {
+        let k = &kp.0;
+        let [rt, _, ri0, _, _] = self.radii;
+        let pad = |dip: Vector3<f32>, tip: Vector3<f32>, r: f32| {
+            let d = tip - dip;
+            let len = d.norm();
+            if len > r { tip - d * (r / len) } else { tip }
+        };
+        (pad(k[3], k[4], rt), pad(k[7], k[8], ri0))
     }
 
     /// The free gap (m) between the thumb's distal phalanx and the nearest of the middle and
@@ -138,14 +200,8 @@ impl Retargeter {
     /// phalanx). The Panda's TCP lies midway between its pads, and a pad is what touches:
     /// the tips themselves reach a radius further.
     pub fn pinch_point(&self, kp: &HandKeypoints) -> Vector3<f32> {
-        let k = &kp.0;
-        let [rt, _, ri0, _, _] = self.radii;
-        let pad = |dip: Vector3<f32>, tip: Vector3<f32>, r: f32| {
-            let d = tip - dip;
-            let len = d.norm();
-            if len > r { tip - d * (r / len) } else { tip }
-        };
-        (pad(k[3], k[4], rt) + pad(k[7], k[8], ri0)) / 2.0
+        let (thumb, index) = self.pads(kp);
+        (thumb + index) / 2.0
     }
 
     /// The grasp frame: the [`Retargeter::pinch_point`], oriented as described in the module
@@ -155,7 +211,7 @@ impl Retargeter {
         let mid = self.pinch_point(kp);
         Ok(Isometry3::from_parts(
             Translation3::from(mid),
-            hand.rotation * hand_to_grasp(),
+            hand.rotation * self.grasp_rotation,
         ))
     }
 

@@ -11,7 +11,7 @@ use crate::embodiment::hand::{
     Hand, HandControlConfig, HandController, HandSpec, Synergy, WristCommand,
 };
 use crate::embodiment::keypoints::HandKeypoints;
-use crate::embodiment::retarget::{Retargeter, hand_to_grasp};
+use crate::embodiment::retarget::Retargeter;
 use crate::expert::{Script, Waypoint};
 use crate::rollout::CONTROL_HZ;
 use crate::trajectory::duration_for_peak_speed;
@@ -291,8 +291,11 @@ pub fn closure_for_gap(spec: &HandSpec, synergy: Synergy, width: f64) -> f64 {
 /// The grasp point in the wrist frame for finger angles `q` (the retargeting's grasp frame).
 fn grasp_in_wrist(spec: &HandSpec, q: &[f32]) -> Isometry3<f32> {
     let kp = HandKeypoints::from_model(spec, &Isometry3::identity(), q);
-    let mid = Retargeter::new(spec).pinch_point(&kp);
-    Isometry3::from_parts(Translation3::from(mid), hand_to_grasp())
+    let retarget = Retargeter::new(spec);
+    Isometry3::from_parts(
+        Translation3::from(retarget.pinch_point(&kp)),
+        retarget.grasp_rotation(),
+    )
 }
 
 /// The wrist pose that puts the grasp frame at `grasp` with the fingers at `closure` of
@@ -412,8 +415,11 @@ impl HumanDriver {
         let wrist = self.hand.wrist_pose(sim);
         let mid = self.retarget.pinch_point(&kp);
         let mid_in_wrist = wrist.inverse_transform_point(&mid.into()).coords;
-        let inv =
-            Isometry3::from_parts(Translation3::from(mid_in_wrist), hand_to_grasp()).inverse();
+        let inv = Isometry3::from_parts(
+            Translation3::from(mid_in_wrist),
+            self.retarget.grasp_rotation(),
+        )
+        .inverse();
         // The fingers: width mode rate-limits the width as the Panda's jaw does, and trims the
         // closure until the measured gap is the commanded one; 0 squeezes.
         let closure = if self.width_mode {

@@ -37,7 +37,6 @@ pub struct Args {
     every: usize,
 }
 
-
 fn side_by_side(r: &Recording, h: &Recording, every: usize) {
     println!(
         "robot {} steps, human {} steps",
