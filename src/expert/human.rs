@@ -48,10 +48,17 @@ pub fn closure_for_width(width: f64) -> f64 {
 /// The robot plan as a human pinch, with no gap applied. A move is in contact where the plan
 /// marks it as close work or it ends within 5 cm of the table.
 pub fn mimic(plan: &[Waypoint]) -> Vec<HumanWaypoint> {
+    // A plan that never opens the jaw (a push) is closed-hand work: the hand pinches its
+    // fingertips with the other fingers tucked, as a person pushing with them does.
+    let synergy = if plan.iter().all(|w| w.width <= 0.0) {
+        Synergy::Tip
+    } else {
+        Synergy::Pinch
+    };
     plan.iter()
         .map(|w| HumanWaypoint {
             grasp: w.tcp,
-            synergy: Synergy::Pinch,
+            synergy,
             closure: closure_for_width(w.width),
             width: Some(w.width),
             peak_speed: w.peak_speed,

@@ -191,15 +191,20 @@ pub enum Synergy {
     Lateral,
     /// Flat hand for pushing: fingers straight, thumb alongside.
     Flat,
+    /// Fingertip pinch with the other fingers curled away: the thumb and index as in
+    /// [`Synergy::Pinch`], the middle, ring and little fingers tucked into the palm, so that
+    /// closed-hand work near the table (a push) touches with the pads only.
+    Tip,
 }
 
 impl Synergy {
-    pub const ALL: [Synergy; 5] = [
+    pub const ALL: [Synergy; 6] = [
         Synergy::Open,
         Synergy::Pinch,
         Synergy::Power,
         Synergy::Lateral,
         Synergy::Flat,
+        Synergy::Tip,
     ];
 
     /// The spec key of this synergy.
@@ -210,6 +215,7 @@ impl Synergy {
             Synergy::Power => "power",
             Synergy::Lateral => "lateral",
             Synergy::Flat => "flat",
+            Synergy::Tip => "tip",
         }
     }
 }

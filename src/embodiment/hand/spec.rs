@@ -17,7 +17,7 @@ const DEFAULT_TOML: &str = include_str!("../../../embodiments/human_hand.toml");
 pub const FINGER_NAMES: [&str; 5] = ["thumb", "index", "middle", "ring", "pinky"];
 
 /// Synergy names a spec must define (see [`super::Synergy`]).
-pub const SYNERGY_NAMES: [&str; 5] = ["open", "pinch", "power", "lateral", "flat"];
+pub const SYNERGY_NAMES: [&str; 6] = ["open", "pinch", "power", "lateral", "flat", "tip"];
 
 /// The palm: a box from the wrist (x = 0) to the MCP line (x = `length`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
