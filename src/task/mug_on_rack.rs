@@ -136,8 +136,14 @@ impl Task for MugOnRack {
             && !support::touches_embodiment(sim, inst, "mug")
     }
 
+    /// World keypoints (the peg is fixed in the world), and chunks of 12 steps: the carry onto
+    /// the peg and the hang are the longest committed moves of the five tasks, and re-planning
+    /// every 8 steps dropped or stalled more mugs (docs/experiments/policy.md, "Session 12").
     fn policy_view(&self) -> super::PolicyView {
-        super::PolicyView::pick(super::KeypointView::World)
+        super::PolicyView {
+            execute: Some(12),
+            ..super::PolicyView::pick(super::KeypointView::World)
+        }
     }
 
     fn phases(&self) -> &'static phase::Phases {

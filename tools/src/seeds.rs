@@ -1,10 +1,11 @@
 //! Human demos of one task at one gap, per seed: success in the hand's own body and, with
 //! `--replay`, robot feasibility and its failure causes; `--trace SEED` follows one seed's
-//! replay step by step.
+//! replay step by step, or with `--own` the demo itself as recorded.
 //!
 //! `cargo run --release -p xdiffusion-tools -- seeds serve-egg --gap 1 --seeds 0..30 --replay`
 //! `cargo run --release -p xdiffusion-tools -- seeds mug-on-rack --gap 0.5 --knob grasp --seeds 0..30`
 //! `cargo run --release -p xdiffusion-tools -- seeds serve-egg --gap 0 --trace 0`
+//! `cargo run --release -p xdiffusion-tools -- seeds bottle-upright --gap 1 --trace 3 --own`
 //!
 //! The gap is `--gap-file`, else the knob group `--knob` at level `--gap`, else every knob at
 //! `--gap`; `--set KEY=VALUE` then changes single fields of it (dotted paths into the gap's
@@ -95,6 +96,9 @@ pub struct Args {
     /// With --trace: the robot expert's demo instead of the human's.
     #[arg(long, requires = "trace")]
     robot: bool,
+    /// With --trace: print the demo as recorded in its own body instead of replaying it.
+    #[arg(long, requires = "trace")]
+    own: bool,
     /// An edited copy of the task's scene file.
     #[arg(long)]
     scene: Option<PathBuf>,
@@ -150,6 +154,31 @@ fn trace(t: &dyn Task, model: Arc<PandaModel>, r: &Recording) {
     println!("success {}", t.success(&scene.sim, &scene.inst));
 }
 
+fn trace_own(r: &Recording) {
+    for (i, o) in r.observations.iter().enumerate() {
+        let p = &o.proprio;
+        let k: Vec<String> = o
+            .keypoints
+            .iter()
+            .map(|k| format!("{:.3} {:.3} {:.3}", k[0], k[1], k[2]))
+            .collect();
+        // The approach axis (grasp z) in the world: how far the hand has turned.
+        let z = p.rotation() * nalgebra::Vector3::z();
+        println!(
+            "{i:3} pos {:.3} {:.3} {:.3} w {:.4} kp {} | approach {:.3} {:.3} {:.3}",
+            p.pos[0],
+            p.pos[1],
+            p.pos[2],
+            p.width,
+            k.join(" | "),
+            z.x,
+            z.y,
+            z.z
+        );
+    }
+    println!("success {}", r.success);
+}
+
 pub fn run(a: Args) -> Result<()> {
     let t = task::by_name_or_file(&a.task, a.scene.as_ref().and_then(|p| p.to_str()))?;
     let gap = a.gap.build()?;
@@ -160,7 +189,11 @@ pub fn run(a: Args) -> Result<()> {
         } else {
             run_human_expert(t.as_ref(), &gap, seed)?
         };
-        trace(t.as_ref(), model, &r);
+        if a.own {
+            trace_own(&r);
+        } else {
+            trace(t.as_ref(), model, &r);
+        }
         return Ok(());
     }
     let runs: Vec<SeedRun> = a
