@@ -141,8 +141,8 @@ impl Task for MugOnRack {
     /// every 8 steps dropped or stalled more mugs (docs/experiments/policy.md, "Session 12").
     fn policy_view(&self) -> super::PolicyView {
         super::PolicyView {
+            keypoints: super::KeypointView::World,
             execute: Some(12),
-            ..super::PolicyView::pick(super::KeypointView::World)
         }
     }
 
