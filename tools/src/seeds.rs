@@ -111,17 +111,27 @@ struct SeedRun {
     replay: Option<ReplayOutcome>,
 }
 
+/// The first object keypoint at the end, the third (the goal's first, on the pick tasks) when
+/// the scene has one, their horizontal distance, and how far the first moved in the last step.
 fn why(r: &Recording) -> String {
-    let o = r.observations.last().expect("one observation");
-    let p = &r.observations[r.observations.len() - 2];
-    let k = &o.keypoints;
-    format!(
-        "kp0 {:?} kp2 {:?} d {:.3} moved-last-step {:.4}",
-        k[0],
-        k[2],
-        ((k[0][0] - k[2][0]).powi(2) + (k[0][1] - k[2][1]).powi(2)).sqrt(),
-        ((k[0][0] - p.keypoints[0][0]).powi(2) + (k[0][2] - p.keypoints[0][2]).powi(2)).sqrt()
-    )
+    let n = r.observations.len();
+    let (Some(o), Some(p)) = (
+        r.observations.last(),
+        r.observations.get(n.saturating_sub(2)),
+    ) else {
+        return "no observation".into();
+    };
+    let (Some(k0), Some(p0)) = (o.keypoints.first(), p.keypoints.first()) else {
+        return "no keypoint".into();
+    };
+    let moved = ((k0[0] - p0[0]).powi(2) + (k0[2] - p0[2]).powi(2)).sqrt();
+    match o.keypoints.get(2) {
+        Some(k2) => format!(
+            "kp0 {k0:?} kp2 {k2:?} d {:.3} moved-last-step {moved:.4}",
+            ((k0[0] - k2[0]).powi(2) + (k0[1] - k2[1]).powi(2)).sqrt()
+        ),
+        None => format!("kp0 {k0:?} moved-last-step {moved:.4}"),
+    }
 }
 
 fn trace(t: &dyn Task, model: Arc<PandaModel>, r: &Recording) {
