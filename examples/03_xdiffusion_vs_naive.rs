@@ -14,7 +14,6 @@ use xdiffusion::eval::{FIRST_TEST_SEED, evaluate};
 use xdiffusion::generate::{DemoSpec, demos};
 use xdiffusion::method::{self, Method};
 use xdiffusion::study::config::StudyConfig;
-use xdiffusion::study::runner::method_config;
 
 fn main() -> anyhow::Result<()> {
     let study = StudyConfig::quick();
@@ -47,7 +46,7 @@ fn main() -> anyhow::Result<()> {
     );
     // 2. One trainer for every method; they differ only in data and per-sample gate.
     let view = xdiffusion::task::by_name("push-plate")?.policy_view();
-    let cfg = method_config(&study, view, 0)?;
+    let cfg = study.method_config(view, 0)?;
     for m in [Method::Naive, Method::XDiffusion] {
         let (actor, report) = method::train(m, &r, &h, &cfg, None, "push-plate", 0.5, None, true)?;
         if let Some(k) = &report.kstar {

@@ -1154,9 +1154,7 @@ fn study_cmd(a: StudyArgs, seed: u64) -> Result<i32> {
             Err(study_err @ xdiffusion::overrides::OverrideError::UnknownKey { .. }) => {
                 let mut c = cfg.clone();
                 c.train.set.push(set.clone());
-                if let Err(method_err) =
-                    study::runner::method_config(&c, Default::default(), c.base_seed)
-                {
+                if let Err(method_err) = c.method_config(Default::default(), c.base_seed) {
                     bail!(
                         "--set {set}: neither a study setting ({study_err}) nor a method \
                          setting ({method_err})"

@@ -7,10 +7,14 @@
 //! is found at once.
 
 use super::StudyError;
+use crate::diffusion::{
+    DenoiserConfig, MlpConfig, SamplerConfig, SamplerKind, TrainConfig, UnetConfig,
+};
 use crate::limits::{
     Limit, MAX_BATCH, MAX_DEMOS, MAX_DRAWS, MAX_PARALLEL_CELLS, MAX_ROLLOUTS, MAX_STEPS, MAX_WIDTH,
 };
-use crate::method::Method;
+use crate::method::{self, Method, MethodConfig};
+use crate::task::PolicyView;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -453,7 +457,7 @@ impl StudyConfig {
         within(file, "train.steps", MAX_STEPS, self.train.steps)?;
         within(file, "train.hidden", MAX_WIDTH, self.train.hidden)?;
         if self.train.denoiser == DenoiserKind::Unet {
-            // The U-Net's levels are hidden, 2·hidden and 4·hidden wide (runner::method_config).
+            // The U-Net's levels are hidden, 2·hidden and 4·hidden wide (`Self::method_config`).
             within(
                 file,
                 "train.hidden",
@@ -525,7 +529,7 @@ impl StudyConfig {
             MAX_PARALLEL_CELLS,
             self.run.parallel_cells,
         )?;
-        if let Err(e) = super::runner::method_config(self, Default::default(), self.base_seed) {
+        if let Err(e) = self.method_config(Default::default(), self.base_seed) {
             return bad("train.set", e.to_string());
         }
         if !(self.report.kstar_margin > 0.0
@@ -674,4 +678,50 @@ fn check_names<S: AsRef<str> + PartialEq + std::fmt::Debug>(
         }
     }
     Ok(())
+}
+
+impl StudyConfig {
+    /// The method settings a study config resolves to, for a task seen in `view`.
+    pub fn method_config(&self, view: PolicyView, seed: u64) -> Result<MethodConfig, StudyError> {
+        let cfg = self;
+        let t = &cfg.train;
+        let mut tc = method::for_view(TrainConfig::profile(t.profile), view);
+        tc.steps = t.steps;
+        tc.lr = t.lr;
+        tc.batch_size = t.batch_size;
+        tc.robot_share = t.batch_mix.robot_share();
+        tc.seed = seed;
+        tc.checkpoint_every = 0;
+        tc.net = match t.denoiser {
+            DenoiserKind::Mlp => DenoiserConfig::Mlp(MlpConfig {
+                hidden: t.hidden,
+                ..MlpConfig::default()
+            }),
+            DenoiserKind::Unet => {
+                let d = UnetConfig::default();
+                DenoiserConfig::Unet(UnetConfig {
+                    down_dims: vec![t.hidden, 2 * t.hidden, 4 * t.hidden],
+                    ..d
+                })
+            }
+        };
+        tc.sampler = SamplerConfig {
+            kind: SamplerKind::Ddim {
+                steps: cfg.eval.ddim_steps,
+                eta: 0.0,
+            },
+            ..tc.sampler
+        };
+        let mut mc = MethodConfig::new(tc);
+        mc.norm_source = t.normalize_on;
+        mc.classifier.steps = cfg.classifier.steps;
+        mc.kstar.draws = cfg.classifier.draws;
+        mc.kstar.tau_eps = cfg.kstar.tau_eps as f32;
+        mc.kstar.rule = cfg.kstar.rule;
+        mc.kstar.null_quantile = cfg.kstar.null_quantile;
+        mc.kstar.folds = cfg.kstar.folds;
+        mc.kstar.k_stride = cfg.kstar.k_stride;
+        mc.report_taus = cfg.kstar.taus.iter().map(|&t| t as f32).collect();
+        mc.with_sets(&t.set).map_err(StudyError::runner)
+    }
 }

@@ -14,17 +14,14 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
-use super::config::{DenoiserKind, StudyConfig};
+use super::config::StudyConfig;
 use super::{Cell, CellContext, CellOutcome, CellRunner, StudyError};
 use crate::data::{Dataset, decode_dataset, encode_dataset};
-use crate::diffusion::{
-    DenoiserConfig, MlpConfig, SamplerConfig, SamplerKind, TrainConfig, UnetConfig,
-};
 use crate::embodiment::panda::PandaModel;
 use crate::eval::{FIRST_TEST_SEED, evaluate};
 use crate::generate::{DemoSpec, demos};
 use crate::method::{self, KstarReport, MethodConfig, TrainedActor};
-use crate::task::{self, PolicyView};
+use crate::task;
 
 /// The runner behind `xdiff study`.
 pub struct XdiffRunner {
@@ -37,53 +34,6 @@ impl Default for XdiffRunner {
             model: Arc::new(PandaModel::embedded()),
         }
     }
-}
-
-/// The method settings a study config resolves to, for a task seen in `view`.
-pub fn method_config(
-    cfg: &StudyConfig,
-    view: PolicyView,
-    seed: u64,
-) -> Result<MethodConfig, StudyError> {
-    let t = &cfg.train;
-    let mut tc = method::for_view(TrainConfig::profile(t.profile), view);
-    tc.steps = t.steps;
-    tc.lr = t.lr;
-    tc.batch_size = t.batch_size;
-    tc.robot_share = t.batch_mix.robot_share();
-    tc.seed = seed;
-    tc.checkpoint_every = 0;
-    tc.net = match t.denoiser {
-        DenoiserKind::Mlp => DenoiserConfig::Mlp(MlpConfig {
-            hidden: t.hidden,
-            ..MlpConfig::default()
-        }),
-        DenoiserKind::Unet => {
-            let d = UnetConfig::default();
-            DenoiserConfig::Unet(UnetConfig {
-                down_dims: vec![t.hidden, 2 * t.hidden, 4 * t.hidden],
-                ..d
-            })
-        }
-    };
-    tc.sampler = SamplerConfig {
-        kind: SamplerKind::Ddim {
-            steps: cfg.eval.ddim_steps,
-            eta: 0.0,
-        },
-        ..tc.sampler
-    };
-    let mut mc = MethodConfig::new(tc);
-    mc.norm_source = t.normalize_on;
-    mc.classifier.steps = cfg.classifier.steps;
-    mc.kstar.draws = cfg.classifier.draws;
-    mc.kstar.tau_eps = cfg.kstar.tau_eps as f32;
-    mc.kstar.rule = cfg.kstar.rule;
-    mc.kstar.null_quantile = cfg.kstar.null_quantile;
-    mc.kstar.folds = cfg.kstar.folds;
-    mc.kstar.k_stride = cfg.kstar.k_stride;
-    mc.report_taus = cfg.kstar.taus.iter().map(|&t| t as f32).collect();
-    mc.with_sets(&t.set).map_err(StudyError::runner)
 }
 
 /// The classifier summary of a k\* report, with its fallback, for `results.json`.
@@ -166,7 +116,7 @@ impl XdiffRunner {
         let (robot, human) = self.demos(cell, cfg, ctx)?;
         let data_s = started.elapsed().as_secs_f64();
         let feasible_share = feasible_share(&human);
-        let mc = method_config(cfg, t.policy_view(), cell.seed)?;
+        let mc = cfg.method_config(t.policy_view(), cell.seed)?;
         let r: Vec<_> = robot.episodes.iter().collect();
         let h: Vec<_> = human.episodes.iter().collect();
         // x-diffusion's k* through the cache: the classifier is the expensive part of a rerun.
