@@ -282,12 +282,13 @@ pub enum NormSource {
 }
 
 /// `train` with a task's [`PolicyView`]: seen from the grasp point, every keypoint after the
-/// proprio is taken relative to the grasp point; the view's execution horizon replaces the
-/// profile's.
+/// proprio is taken relative to the grasp point (`Both`: appended to the recorded ones); the
+/// view's execution horizon replaces the profile's.
 pub fn for_view(train: TrainConfig, view: PolicyView) -> TrainConfig {
     let obs_frame = match view.keypoints {
         KeypointView::World => ObsFrame::Absolute,
         KeypointView::FromGrasp => ObsFrame::PointsFromGrasp { skip: PROPRIO_DIM },
+        KeypointView::Both => ObsFrame::AlsoFromGrasp { skip: PROPRIO_DIM },
     };
     TrainConfig {
         obs_frame,

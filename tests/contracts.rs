@@ -163,6 +163,7 @@ fn every_registered_task_trains_in_its_policy_view() {
         let frame = match view.keypoints {
             KeypointView::World => ObsFrame::Absolute,
             KeypointView::FromGrasp => ObsFrame::PointsFromGrasp { skip: PROPRIO_DIM },
+            KeypointView::Both => ObsFrame::AlsoFromGrasp { skip: PROPRIO_DIM },
         };
         let t_a = view.execute.unwrap_or(TrainConfig::quick().horizons.t_a);
         assert_eq!(cfg.train.obs_frame, frame, "{}", t.name());

@@ -84,6 +84,10 @@ pub enum KeypointView {
     /// Seen from the grasp point: what must be precise is where the gripper closes on an object
     /// it picks up, which is a small offset in this frame wherever the object lies.
     FromGrasp,
+    /// Both: as recorded, then seen from the grasp point. For a task where the gripper must
+    /// meet two things in turn, one it picks up and one fixed in the world that it puts the
+    /// first on (the mug's handle onto the rack's peg).
+    Both,
 }
 
 /// What [`Task::human_variant`] works from: the start, the gap, the episode's random stream

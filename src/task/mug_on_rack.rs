@@ -136,12 +136,13 @@ impl Task for MugOnRack {
             && !support::touches_embodiment(sim, inst, "mug")
     }
 
-    /// World keypoints (the peg is fixed in the world), and chunks of 12 steps: the carry onto
-    /// the peg and the hang are the longest committed moves of the five tasks, and re-planning
-    /// every 8 steps dropped or stalled more mugs (docs/experiments/policy.md, "Session 12").
+    /// Keypoints in the world (the peg is fixed there) and from the grasp point (the handle
+    /// must meet the peg), and chunks of 12 steps: the carry onto the peg and the hang are the
+    /// longest committed moves of the five tasks, and re-planning every 8 steps dropped or
+    /// stalled more mugs (docs/experiments/policy.md, "Session 12" and "Session 13").
     fn policy_view(&self) -> super::PolicyView {
         super::PolicyView {
-            keypoints: super::KeypointView::World,
+            keypoints: super::KeypointView::Both,
             execute: Some(12),
         }
     }
