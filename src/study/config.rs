@@ -683,8 +683,7 @@ fn check_names<S: AsRef<str> + PartialEq + std::fmt::Debug>(
 impl StudyConfig {
     /// The method settings a study config resolves to, for a task seen in `view`.
     pub fn method_config(&self, view: PolicyView, seed: u64) -> Result<MethodConfig, StudyError> {
-        let cfg = self;
-        let t = &cfg.train;
+        let t = &self.train;
         let mut tc = method::for_view(TrainConfig::profile(t.profile), view);
         tc.steps = t.steps;
         tc.lr = t.lr;
@@ -707,21 +706,21 @@ impl StudyConfig {
         };
         tc.sampler = SamplerConfig {
             kind: SamplerKind::Ddim {
-                steps: cfg.eval.ddim_steps,
+                steps: self.eval.ddim_steps,
                 eta: 0.0,
             },
             ..tc.sampler
         };
         let mut mc = MethodConfig::new(tc);
         mc.norm_source = t.normalize_on;
-        mc.classifier.steps = cfg.classifier.steps;
-        mc.kstar.draws = cfg.classifier.draws;
-        mc.kstar.tau_eps = cfg.kstar.tau_eps as f32;
-        mc.kstar.rule = cfg.kstar.rule;
-        mc.kstar.null_quantile = cfg.kstar.null_quantile;
-        mc.kstar.folds = cfg.kstar.folds;
-        mc.kstar.k_stride = cfg.kstar.k_stride;
-        mc.report_taus = cfg.kstar.taus.iter().map(|&t| t as f32).collect();
+        mc.classifier.steps = self.classifier.steps;
+        mc.kstar.draws = self.classifier.draws;
+        mc.kstar.tau_eps = self.kstar.tau_eps as f32;
+        mc.kstar.rule = self.kstar.rule;
+        mc.kstar.null_quantile = self.kstar.null_quantile;
+        mc.kstar.folds = self.kstar.folds;
+        mc.kstar.k_stride = self.kstar.k_stride;
+        mc.report_taus = self.kstar.taus.iter().map(|&t| t as f32).collect();
         mc.with_sets(&t.set).map_err(StudyError::runner)
     }
 }
