@@ -77,8 +77,7 @@ impl PolicyView {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum KeypointView {
     /// As recorded, in the world frame: what must be precise is fixed in the world (a push's
-    /// target zone, a drawer's stop, the rack's peg), so the end of every demo is one constant
-    /// absolute action.
+    /// target zone, a drawer's stop), so the end of every demo is one constant absolute action.
     #[default]
     World,
     /// Seen from the grasp point: what must be precise is where the gripper closes on an object
