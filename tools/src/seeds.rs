@@ -112,7 +112,8 @@ struct SeedRun {
 }
 
 /// The first object keypoint at the end, the third (the goal's first, on the pick tasks) when
-/// the scene has one, their horizontal distance, and how far the first moved in the last step.
+/// the scene has one, their horizontal distance, and how far the first moved in the last step
+/// in x and z (as the tool has always printed it: a roll along y does not count).
 fn why(r: &Recording) -> String {
     let n = r.observations.len();
     let (Some(o), Some(p)) = (
