@@ -1,7 +1,10 @@
 #!/usr/bin/env bash
 # The instrument's k* sweep: `xdiff kstar --json` (default 5 robot + 100 human demos) for every
 # task at every gap, two at a time, one JSON file per cell in OUT (kept: a rerun skips them).
-# Usage: bash scripts/kstar_sweep.sh OUT [GAPS...]   (default gaps: 0 0.25 0.5 0.75 1)
+# Usage: [SEED=S] [Q=q] [TASKS="t1 t2"] bash scripts/kstar_sweep.sh OUT [GAPS...]
+#   (default gaps: 0 0.25 0.5 0.75 1; SEED is the master seed, 0 unless set: choose settings on
+#   a data seed no study trains on, such as 49; Q is the robot null's quantile, the CLI's
+#   default unless set, and then goes into the file names)
 set -euo pipefail
 out=${1:?usage: kstar_sweep.sh OUT [GAPS...]}
 shift
@@ -12,16 +15,17 @@ cargo build --release --quiet
 mkdir -p "$out"
 cells=()
 for g in "${gaps[@]}"; do
-  for t in close-drawer serve-egg push-plate mug-on-rack bottle-upright; do
+  for t in ${TASKS:-close-drawer serve-egg push-plate mug-on-rack bottle-upright}; do
     cells+=("$t $g")
   done
 done
 run() {
-  local t=$1 g=$2 f="$out/kstar_${1}_g${2}.json"
+  local t=$1 g=$2 f="$out/kstar_${1}_g${2}${Q:+_q$Q}.json"
   [ -s "$f" ] && return 0
-  ./target/release/xdiff kstar --task "$t" --gap "$g" --json > "$f.tmp" && mv "$f.tmp" "$f"
+  ./target/release/xdiff --threads 1 --seed "${SEED:-0}" kstar --task "$t" --gap "$g" \
+    ${Q:+--null-quantile "$Q"} --json > "$f.tmp" && mv "$f.tmp" "$f"
 }
-export -f run; export out
+export -f run; export out SEED Q
 printf '%s\n' "${cells[@]}" | xargs -P 2 -L 1 bash -c 'run $0 $1'
 python3 - "$out" <<'PY'
 import json, sys, glob, os
