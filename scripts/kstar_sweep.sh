@@ -33,11 +33,12 @@ rows = []
 for f in sorted(glob.glob(os.path.join(sys.argv[1], "kstar_*.json"))):
     d = json.load(open(f))
     c = d["classifier"]
-    rows.append((d["task"], d["gap"], d["kstar"]["p50"], d["robot_null"]["kstar"]["p50"],
+    q = d["config"]["kstar"]["null_quantile"]
+    rows.append((d["task"], d["gap"], q, d["kstar"]["p50"], d["robot_null"]["kstar"]["p50"],
                  d["never_share"], c["accuracy_by_k"][0], c["failed"]))
-print("| task | g | human median k* | robot-null median k* | human never | held-out acc k=0 | failed |")
-print("|---|---|---|---|---|---|---|")
+print("| task | g | q | human median k* | robot-null median k* | human never | held-out acc k=0 | failed |")
+print("|---|---|---|---|---|---|---|---|")
 for r in sorted(rows):
     f = lambda v: "-" if v is None else f"{v:.0f}"
-    print(f"| {r[0]} | {r[1]} | {f(r[2])} | {f(r[3])} | {100*r[4]:.0f} % | {r[5]:.2f} | {r[6]} |")
+    print(f"| {r[0]} | {r[1]} | {r[2]:g} | {f(r[3])} | {f(r[4])} | {100*r[5]:.0f} % | {r[6]:.2f} | {r[7]} |")
 PY
