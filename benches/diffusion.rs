@@ -12,9 +12,9 @@
 //!     # median-of-N figures as JSON for torch_ref.py (skips divan)
 //! ```
 
+use chacha20::ChaCha8Rng;
 use divan::Bencher;
 use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 use xdiffusion::diffusion::denoiser::{Denoiser, EmaEps, StepHyper, TrainBatch};
 use xdiffusion::diffusion::sampler::Sampler;
 use xdiffusion::diffusion::{

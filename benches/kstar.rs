@@ -10,9 +10,9 @@
 //! RAYON_NUM_THREADS=1 cargo bench --bench kstar     # one thread
 //! ```
 
+use chacha20::ChaCha8Rng;
 use divan::Bencher;
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
+use rand::{RngExt, SeedableRng};
 use xdiffusion::diffusion::{BetaSchedule, K, NoiseSchedule, Normalizer, ObsActNormalizer, Window};
 use xdiffusion::policy_data::{HUMAN_TAG, ROBOT_TAG};
 use xdiffusion::xdiff::classifier::{Classifier, ClassifierConfig};

@@ -92,7 +92,7 @@ impl ChunkActor for Policy {
         let cond = self.normalize_obs(obs)?;
         let k_from = (self.schedule().len() - 1) as u16;
         // Only stochastic samplers draw from this stream; the default DDIM (η = 0) does not.
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+        let mut rng = chacha20::ChaCha8Rng::seed_from_u64(0);
         let mut out = self.denoise_range(&cond, noise, b, k_from, 0, &mut rng)?;
         self.decode(&mut out, obs);
         Ok(out)
@@ -200,7 +200,7 @@ fn run(
                     cond.extend_from_slice(&l.history[idx]);
                 }
                 let mut r =
-                    rand_chacha::ChaCha8Rng::seed_from_u64(l.seed ^ (l.replans << 40) ^ 0x5eed);
+                    chacha20::ChaCha8Rng::seed_from_u64(l.seed ^ (l.replans << 40) ^ 0x5eed);
                 x.extend((0..noise_len).map(|_| {
                     let v: f32 = StandardNormal.sample(&mut r);
                     v

@@ -597,7 +597,7 @@ impl ChunkActor for TrainedActor {
                 // partly denoised chunk means the same to both.
                 let cond = low.normalize_obs(obs)?;
                 let k_top = (low.schedule().len() - 1) as u16;
-                let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
+                let mut rng = <chacha20::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
                 let x = high.denoise_range(&cond, noise, b, k_top, *switch_k, &mut rng)?;
                 let mut out = low.denoise_range(&cond, x, b, switch_k - 1, 0, &mut rng)?;
                 low.decode(&mut out, obs);

@@ -154,8 +154,8 @@ pub struct Recording {
 pub use crate::data::Embodiment;
 
 /// RNG streams of an episode seed: independent for the start state and the expert's noise.
-pub fn episode_rng(seed: u64, stream: u64) -> rand_chacha::ChaCha8Rng {
-    let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+pub fn episode_rng(seed: u64, stream: u64) -> chacha20::ChaCha8Rng {
+    let mut r = chacha20::ChaCha8Rng::seed_from_u64(seed);
     r.set_stream(stream);
     r
 }

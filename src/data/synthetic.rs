@@ -8,8 +8,8 @@
 use std::collections::BTreeMap;
 use std::f32::consts::FRAC_1_SQRT_2;
 
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
+use chacha20::ChaCha8Rng;
+use rand::{RngExt, SeedableRng};
 
 use super::episode::{
     Dataset, Embodiment, Episode, EpisodeMeta, FramePose, HAND_KEYPOINTS, PROPRIO_DIM, Primitive,

@@ -6,9 +6,9 @@
 
 use std::path::Path;
 
-use rand::Rng;
+use chacha20::ChaCha8Rng;
+use rand::RngExt;
 use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
 use super::checkpoint;
@@ -156,7 +156,7 @@ impl Policy {
     /// Runs the reverse steps with `k_to ≤ t ≤ k_from` from the normalized chunks `x`, with
     /// normalized conditions `cond` (see [`Sampler::sample_range`]). Demo-diffusion chains two
     /// policies through this.
-    pub fn denoise_range<R: Rng>(
+    pub fn denoise_range<R: RngExt>(
         &self,
         cond: &[f32],
         x: Vec<f32>,
@@ -196,7 +196,7 @@ impl Policy {
     }
 
     /// B action chunks `[B, T_p, A]` in raw units for B raw observation stacks, noise from `rng`.
-    pub fn predict_with<R: Rng>(&self, obs: &[f32], rng: &mut R) -> Result<Vec<f32>> {
+    pub fn predict_with<R: RngExt>(&self, obs: &[f32], rng: &mut R) -> Result<Vec<f32>> {
         let cond = self.normalize_obs(obs)?;
         let shape = self.shape();
         let b = cond.len() / shape.cond_dim;

@@ -5,7 +5,7 @@
 //! per reverse step serves all B rollouts. Noise is drawn on the host from a caller-owned
 //! seeded RNG, so sampling is reproducible and independent of the network backend.
 
-use rand::Rng;
+use rand::RngExt;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
@@ -158,7 +158,7 @@ impl<'a> Sampler<'a> {
     /// `(K−1, s)` then `(s−1, 0)` equals running it whole, which is how demo-diffusion hands
     /// the high-noise steps of one model to another.
     #[allow(clippy::too_many_arguments)]
-    pub fn sample_range<R: Rng>(
+    pub fn sample_range<R: RngExt>(
         &self,
         model: &dyn EpsModel,
         cond: &[f32],
@@ -195,7 +195,7 @@ impl<'a> Sampler<'a> {
     }
 
     /// Full reverse chain from pure noise `x_K ~ N(0, I)` to a clean batch `[b, n]`.
-    pub fn sample<R: Rng>(
+    pub fn sample<R: RngExt>(
         &self,
         model: &dyn EpsModel,
         cond: &[f32],

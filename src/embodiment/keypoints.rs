@@ -12,7 +12,7 @@ use crate::embodiment::proprio::Proprio;
 use crate::geometry::{KabschError, kabsch, pose_from_glam};
 use crate::sim::Sim;
 use nalgebra::{Isometry3, Translation3, Vector3};
-use rand::Rng;
+use rand::RngExt;
 use rand_distr::StandardNormal;
 
 /// Number of hand keypoints.
@@ -104,7 +104,7 @@ impl HandKeypoints {
 
     /// A copy with isotropic Gaussian detection noise of `sigma_mm` millimetres per axis.
     /// Zero (or negative, or NaN) sigma returns an exact copy and draws nothing.
-    pub fn with_noise(&self, sigma_mm: f32, rng: &mut impl Rng) -> Self {
+    pub fn with_noise(&self, sigma_mm: f32, rng: &mut impl RngExt) -> Self {
         if sigma_mm.is_nan() || sigma_mm <= 0.0 {
             return *self;
         }

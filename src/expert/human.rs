@@ -15,7 +15,7 @@ use crate::embodiment::retarget::{Retargeter, hand_to_grasp};
 use crate::expert::Waypoint;
 use crate::trajectory::duration_for_peak_speed;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
-use rand::Rng;
+use rand::RngExt;
 
 /// One move of the human plan, in the grasp frame of docs/design.md §3 (the thumb–index midpoint).
 #[derive(Clone, Copy, Debug)]
@@ -59,11 +59,7 @@ pub fn mimic(plan: &[Waypoint]) -> Vec<HumanWaypoint> {
 }
 
 /// Apply the task-independent knobs of `gap` to a human plan.
-pub fn apply_gap(
-    plan: &[HumanWaypoint],
-    gap: &Gap,
-    rng: &mut dyn rand::RngCore,
-) -> Vec<HumanWaypoint> {
+pub fn apply_gap(plan: &[HumanWaypoint], gap: &Gap, rng: &mut dyn rand::Rng) -> Vec<HumanWaypoint> {
     let ratio = gap.speed.ratio as f64;
     // One wrist roll about the approach axis for the whole demo.
     let max_roll = (gap.grasp.wrist_offset_deg as f64).to_radians();
@@ -201,7 +197,7 @@ impl HumanDriver {
         start: (Isometry3<f64>, Synergy, f64),
         plan: &[HumanWaypoint],
         gap: &Gap,
-        rng: &mut dyn rand::RngCore,
+        rng: &mut dyn rand::Rng,
     ) -> Self {
         let mut moves = Vec::new();
         let (mut at, mut syn, mut closure) = start;
@@ -474,7 +470,7 @@ pub fn release_in_place(
 
 /// Does this demo use the task's own human variant (side grasp, flat hand, …) instead of the
 /// robot-like mimic? Drawn once per demo with probability `gap.grasp.side_share`.
-pub fn takes_variant(gap: &Gap, rng: &mut dyn rand::RngCore) -> bool {
+pub fn takes_variant(gap: &Gap, rng: &mut dyn rand::Rng) -> bool {
     rng.random_bool(gap.grasp.side_share.clamp(0.0, 1.0) as f64)
 }
 
@@ -491,7 +487,7 @@ pub const PINCH_TIP_MARGIN: f64 = 0.008;
 pub fn half_turned(
     plan: Vec<HumanWaypoint>,
     gap: &Gap,
-    rng: &mut dyn rand::RngCore,
+    rng: &mut dyn rand::Rng,
 ) -> Vec<HumanWaypoint> {
     let turn = rng.random_bool((gap.grasp.wrist_offset_deg as f64 / 180.0).clamp(0.0, 1.0));
     let half = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI);

@@ -53,8 +53,8 @@ pub fn nearest_grasp_yaw(yaw: f64) -> f64 {
 }
 
 /// Uniform operator noise of ± `amplitude` (m) on each axis.
-pub fn jitter(rng: &mut dyn rand::RngCore, amplitude: f64) -> Vector3<f64> {
-    use rand::Rng;
+pub fn jitter(rng: &mut dyn rand::Rng, amplitude: f64) -> Vector3<f64> {
+    use rand::RngExt;
     if amplitude <= 0.0 {
         return Vector3::zeros();
     }

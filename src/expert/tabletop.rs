@@ -57,8 +57,8 @@ impl PickPlaceSpeeds {
 }
 
 /// An operator's pace for one demo: a speed factor drawn from 1 ± `jitter`.
-pub fn pace(rng: &mut dyn rand::RngCore, jitter: f64) -> f64 {
-    use rand::Rng;
+pub fn pace(rng: &mut dyn rand::Rng, jitter: f64) -> f64 {
+    use rand::RngExt;
     1.0 + rng.random_range(-jitter..=jitter)
 }
 

@@ -6,8 +6,8 @@
 //! are compared rollout by rollout (paired), never by overlapping intervals. The bootstrap is
 //! seeded: the same results give the same intervals on every machine and thread count.
 
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
+use chacha20::ChaCha8Rng;
+use rand::{RngExt, SeedableRng};
 
 /// z of the two-sided 5 % level, Φ⁻¹(0.975).
 pub const Z_975: f64 = 1.959_963_984_540_054;

@@ -17,7 +17,7 @@ use crate::expert::human::{
 use crate::expert::moves::{GraspMoves, backed_off, jitter, path_margin, shifted, top_down_at_yaw};
 use crate::sim::Sim;
 use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
-use rand::Rng;
+use rand::RngExt;
 use serde::Deserialize;
 use std::f64::consts::{FRAC_PI_2, PI};
 
@@ -143,7 +143,7 @@ impl Task for BottleUpright {
         })
     }
 
-    fn robot_plan(&self, inst: &SceneInstance, rng: &mut dyn rand::RngCore) -> Vec<Waypoint> {
+    fn robot_plan(&self, inst: &SceneInstance, rng: &mut dyn rand::Rng) -> Vec<Waypoint> {
         let start = iso(&inst.start.objects["bottle"]);
         let mut noise = jitter(rng, self.p.grasp.jitter);
         noise.z = 0.0;

@@ -8,7 +8,7 @@ use crate::expert::human::{HumanWaypoint, flat_hand_move, takes_variant, unrolle
 use crate::expert::tabletop::{FINGER_HALF_DEPTH, Push, PushTiming, pace};
 use crate::sim::Sim;
 use nalgebra::{Point3, Vector3};
-use rand::Rng;
+use rand::RngExt;
 use serde::Deserialize;
 
 #[derive(Deserialize)]
@@ -88,7 +88,7 @@ impl CloseDrawer {
 
     /// The expert's push from this start, with operator noise from `rng`: the plan a human
     /// variant can start from.
-    pub fn push(&self, inst: &SceneInstance, rng: &mut dyn rand::RngCore) -> Push {
+    pub fn push(&self, inst: &SceneInstance, rng: &mut dyn rand::Rng) -> Push {
         let p = &self.p;
         let parent = iso(&inst.start.objects[&self.parent]);
         // The start pose of a jointed child is its closed pose; the joint opens it at build.
@@ -138,7 +138,7 @@ impl Task for CloseDrawer {
         }
     }
 
-    fn robot_plan(&self, inst: &SceneInstance, rng: &mut dyn rand::RngCore) -> Vec<Waypoint> {
+    fn robot_plan(&self, inst: &SceneInstance, rng: &mut dyn rand::Rng) -> Vec<Waypoint> {
         self.push(inst, rng).waypoints()
     }
 

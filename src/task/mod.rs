@@ -37,7 +37,7 @@ pub trait Task: Send + Sync {
     /// upset: read after every control step of a rollout.
     fn progress(&self, sim: &Sim, inst: &SceneInstance) -> phase::Progress;
     /// The robot expert's TCP waypoints from this start, with operator noise drawn from `rng`.
-    fn robot_plan(&self, inst: &SceneInstance, rng: &mut dyn rand::RngCore) -> Vec<Waypoint>;
+    fn robot_plan(&self, inst: &SceneInstance, rng: &mut dyn rand::Rng) -> Vec<Waypoint>;
     /// The task's own human mismatches (side grasps, flat-hand pushes, in-hand rolls), applied
     /// to the robot plan re-expressed for the hand. The generic knobs of the gap (speed, wrist
     /// roll, reach, style, observation noise) are applied afterwards by the shared mechanism.
@@ -94,7 +94,7 @@ pub enum KeypointView {
 pub struct HumanPlan<'a> {
     pub inst: &'a SceneInstance,
     pub gap: &'a Gap,
-    pub rng: &'a mut dyn rand::RngCore,
+    pub rng: &'a mut dyn rand::Rng,
     pub plan: Vec<HumanWaypoint>,
 }
 
@@ -102,7 +102,7 @@ pub struct HumanPlan<'a> {
 type HumanPlanParts<'a> = (
     &'a SceneInstance,
     &'a Gap,
-    &'a mut dyn rand::RngCore,
+    &'a mut dyn rand::Rng,
     Vec<HumanWaypoint>,
 );
 

@@ -169,7 +169,7 @@ impl Task for MugOnRack {
         })
     }
 
-    fn robot_plan(&self, inst: &SceneInstance, rng: &mut dyn rand::RngCore) -> Vec<Waypoint> {
+    fn robot_plan(&self, inst: &SceneInstance, rng: &mut dyn rand::Rng) -> Vec<Waypoint> {
         let p = &self.p;
         let mug0 = iso(&inst.start.objects["mug"]);
         // Grasp: fingers across the mug's x walls, i.e. TCP y along mug x.

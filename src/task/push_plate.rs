@@ -90,8 +90,8 @@ impl Task for PushPlate {
         }
     }
 
-    fn robot_plan(&self, inst: &SceneInstance, rng: &mut dyn rand::RngCore) -> Vec<Waypoint> {
-        use rand::Rng;
+    fn robot_plan(&self, inst: &SceneInstance, rng: &mut dyn rand::Rng) -> Vec<Waypoint> {
+        use rand::RngExt;
         let start = &inst.start.objects["plate"];
         let plate = Vector3::new(start.pos[0], start.pos[1], 0.0);
         let mut dir = self.target() - plate;
@@ -100,7 +100,7 @@ impl Task for PushPlate {
         // Contact offset: plate radius + half the closed fingers' thickness + a little air.
         let back = self.radius + 0.009 + 0.02;
         let z_push = 0.012;
-        let jitter = |rng: &mut dyn rand::RngCore| {
+        let jitter = |rng: &mut dyn rand::Rng| {
             Vector3::new(
                 rng.random_range(-0.003..0.003),
                 rng.random_range(-0.003..0.003),

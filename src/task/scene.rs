@@ -5,7 +5,7 @@
 //! these files are meant to be copied and edited.
 
 use crate::sim::{Sim, friction, groups};
-use rand::Rng;
+use rand::RngExt;
 use rapier3d::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -317,8 +317,8 @@ impl Scene {
     }
 
     /// Draw the start state for `seed`: one offset per object, one opening per joint.
-    pub fn draw_start(&self, rng: &mut impl Rng) -> StartState {
-        let u = |rng: &mut dyn rand::RngCore, [lo, hi]: [f64; 2]| {
+    pub fn draw_start(&self, rng: &mut impl RngExt) -> StartState {
+        let u = |rng: &mut dyn rand::Rng, [lo, hi]: [f64; 2]| {
             if hi > lo {
                 rng.random_range(lo..hi)
             } else {

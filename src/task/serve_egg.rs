@@ -9,7 +9,7 @@ use crate::expert::moves::{nearest_grasp_yaw, top_down_at_yaw};
 use crate::expert::tabletop::{PickPlace, PickPlaceSpeeds, pace};
 use crate::sim::Sim;
 use nalgebra::{Isometry3, Matrix3, Rotation3, UnitQuaternion, Vector3};
-use rand::Rng;
+use rand::RngExt;
 use serde::Deserialize;
 
 #[derive(Deserialize)]
@@ -72,11 +72,11 @@ impl ServeEgg {
 
     /// The expert's pick-and-place from this start, with operator noise from `rng`: the plan a
     /// human variant can start from (it may swap the grasp for a side grasp).
-    pub fn pick_place(&self, inst: &SceneInstance, rng: &mut dyn rand::RngCore) -> PickPlace {
+    pub fn pick_place(&self, inst: &SceneInstance, rng: &mut dyn rand::Rng) -> PickPlace {
         let p = &self.p;
         let egg = &inst.start.objects["egg"];
         let plate = &inst.start.objects["plate"];
-        let jitter = |rng: &mut dyn rand::RngCore| {
+        let jitter = |rng: &mut dyn rand::Rng| {
             Vector3::new(
                 rng.random_range(-p.jitter..=p.jitter),
                 rng.random_range(-p.jitter..=p.jitter),
@@ -150,7 +150,7 @@ impl Task for ServeEgg {
         })
     }
 
-    fn robot_plan(&self, inst: &SceneInstance, rng: &mut dyn rand::RngCore) -> Vec<Waypoint> {
+    fn robot_plan(&self, inst: &SceneInstance, rng: &mut dyn rand::Rng) -> Vec<Waypoint> {
         self.pick_place(inst, rng).waypoints()
     }
 

@@ -4,8 +4,8 @@
 use std::collections::BTreeMap;
 use std::io::Cursor;
 
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
+use chacha20::ChaCha8Rng;
+use rand::{RngExt, SeedableRng};
 use xdiffusion::data::episode::{Embodiment, Episode, EpisodeMeta, FramePose, Primitive, Shape};
 use xdiffusion::data::mcap::{EPISODE_TOPIC, SCENE_TOPIC, STEP_TOPIC, TF_TOPIC};
 use xdiffusion::data::synthetic::{self, SyntheticConfig};

@@ -1,9 +1,9 @@
 //! Kabsch and the 6D rotation representation (issue 3 must-show "Kabsch").
 
+use chacha20::ChaCha8Rng;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use proptest::prelude::*;
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
+use rand::{RngExt, SeedableRng};
 use xdiffusion::geometry::{KabschError, kabsch, kabsch_f64, quat_from_rot6, rot6_from_quat};
 
 fn random_rigid(rng: &mut ChaCha8Rng) -> Isometry3<f64> {

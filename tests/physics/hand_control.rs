@@ -180,7 +180,7 @@ fn commands_with_nan_closure_or_offset_are_harmless() {
 #[test]
 fn tremor_has_the_requested_rms_and_band() {
     use rand::SeedableRng;
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+    let mut rng = chacha20::ChaCha8Rng::seed_from_u64(4);
     let tr = Tremor::new(3.0, &mut rng);
     let n = 24_000;
     let ms: f64 = (0..n)
@@ -191,7 +191,7 @@ fn tremor_has_the_requested_rms_and_band() {
     println!("tremor: requested 3 mm rms, measured {rms_mm:.3} mm over 10 s");
     assert!((rms_mm - 3.0).abs() < 0.15, "tremor rms {rms_mm} mm");
     // Same seed, same tremor; zero amplitude, no tremor.
-    let again = Tremor::new(3.0, &mut rand_chacha::ChaCha8Rng::seed_from_u64(4));
+    let again = Tremor::new(3.0, &mut chacha20::ChaCha8Rng::seed_from_u64(4));
     assert_eq!(tr, again);
     let none = Tremor::new(0.0, &mut rng);
     assert_eq!(none.offset_at(0.37), Vector3::zeros());

@@ -1,8 +1,8 @@
 //! The hand model: spec, dimensions, masses, multibody conventions, overlap check, determinism.
 
+use chacha20::ChaCha8Rng;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
+use rand::{RngExt, SeedableRng};
 use rapier3d::prelude::*;
 use xdiffusion::embodiment::hand::*;
 use xdiffusion::embodiment::keypoints::HandKeypoints;

@@ -1,8 +1,8 @@
 //! Retargeting hand keypoints into the unified `Proprio` (issue 3 must-show "Retargeting").
 
+use chacha20::ChaCha8Rng;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
+use rand::{RngExt, SeedableRng};
 use xdiffusion::embodiment::hand::*;
 use xdiffusion::embodiment::keypoints::{
     GripperKeypoints, HandKeypoints, NUM_HAND_KEYPOINTS, PALM_KEYPOINTS,

@@ -4,7 +4,7 @@
 //! flange rotated by −π/4 about z, the TCP 0.1034 m beyond the hand.
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
-use rand::{Rng, SeedableRng};
+use rand::{RngExt, SeedableRng};
 use std::f64::consts::FRAC_PI_2;
 use std::sync::Arc;
 use xdiffusion::embodiment::panda::{N_JOINTS, Panda, PandaModel, Q, robot::isometry};
@@ -36,7 +36,7 @@ fn dh_tcp(q: &Q) -> Isometry3<f64> {
         * Translation3::new(0.0, 0.0, 0.1034)
 }
 
-fn random_q(rng: &mut impl Rng, model: &PandaModel) -> Q {
+fn random_q(rng: &mut impl RngExt, model: &PandaModel) -> Q {
     std::array::from_fn(|i| rng.random_range(model.limits.lower[i]..model.limits.upper[i]))
 }
 
@@ -50,7 +50,7 @@ fn assert_close(a: &Isometry3<f64>, b: &Isometry3<f64>, tol_m: f64, tol_rad: f64
 #[test]
 fn urdf_chain_fk_matches_craig_dh_at_200_random_configurations() {
     let model = PandaModel::embedded();
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let mut rng = chacha20::ChaCha8Rng::seed_from_u64(7);
     for k in 0..200 {
         let q = random_q(&mut rng, &model);
         assert_close(
@@ -66,7 +66,7 @@ fn urdf_chain_fk_matches_craig_dh_at_200_random_configurations() {
 #[test]
 fn rapier_multibody_fk_matches_craig_dh_at_100_random_configurations() {
     let model = Arc::new(PandaModel::embedded());
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let mut rng = chacha20::ChaCha8Rng::seed_from_u64(11);
     let mut sim = Sim::new(SimConfig {
         table: false,
         ..Default::default()

@@ -1,8 +1,8 @@
 //! Pure-math tests of the diffusion core: schedules, samplers, windows, normalizer, LR and EMA
 //! schedules. Reference numbers come from closed forms or diffusers v0.11.1's tables.
 
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
+use chacha20::ChaCha8Rng;
+use rand::{RngExt, SeedableRng};
 use xdiffusion::diffusion::sampler::{EpsModel, Sampler};
 use xdiffusion::diffusion::window::make_windows;
 use xdiffusion::diffusion::{

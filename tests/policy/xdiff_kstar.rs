@@ -8,8 +8,8 @@
 //! alone tells the bodies apart; only their relation does. The normalizer is fitted on robot
 //! frames only, so d means the same in every run.
 
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
+use chacha20::ChaCha8Rng;
+use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;
 use xdiffusion::diffusion::{BetaSchedule, K, NoiseSchedule, Normalizer, ObsActNormalizer, Window};
 use xdiffusion::policy_data::{HUMAN_TAG, ROBOT_TAG};

@@ -4,7 +4,7 @@
 //! [`super::MinJerkSegment::overshoot`]); tremor is an additive offset, here.
 
 use nalgebra::{Rotation3, Vector3};
-use rand::Rng;
+use rand::RngExt;
 use std::f64::consts::TAU;
 
 /// Physiological tremor band (Hz): 8–12 Hz (Elble & Koller 1990).
@@ -22,7 +22,7 @@ impl Tremor {
     /// Tremor whose offset has an RMS norm of `rms_mm` millimetres over time. A non-positive
     /// or NaN amplitude gives a zero tremor (and still draws the same numbers, so that the
     /// RNG stream does not depend on the amplitude).
-    pub fn new(rms_mm: f32, rng: &mut impl Rng) -> Self {
+    pub fn new(rms_mm: f32, rng: &mut impl RngExt) -> Self {
         let axes = Rotation3::new(Vector3::new(
             rng.random_range(-std::f32::consts::PI..std::f32::consts::PI),
             rng.random_range(-std::f32::consts::PI..std::f32::consts::PI),
