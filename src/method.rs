@@ -282,12 +282,13 @@ pub enum NormSource {
 }
 
 /// `train` with a task's [`PolicyView`]: seen from the grasp point, every keypoint after the
-/// proprio is taken relative to the grasp point; the view's execution horizon replaces the
-/// profile's.
+/// proprio is taken relative to the grasp point (`Both`: appended to the recorded ones); the
+/// view's execution horizon replaces the profile's.
 pub fn for_view(train: TrainConfig, view: PolicyView) -> TrainConfig {
     let obs_frame = match view.keypoints {
         KeypointView::World => ObsFrame::Absolute,
         KeypointView::FromGrasp => ObsFrame::PointsFromGrasp { skip: PROPRIO_DIM },
+        KeypointView::Both => ObsFrame::AlsoFromGrasp { skip: PROPRIO_DIM },
     };
     TrainConfig {
         obs_frame,
@@ -596,7 +597,7 @@ impl ChunkActor for TrainedActor {
                 // partly denoised chunk means the same to both.
                 let cond = low.normalize_obs(obs)?;
                 let k_top = (low.schedule().len() - 1) as u16;
-                let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
+                let mut rng = <chacha20::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
                 let x = high.denoise_range(&cond, noise, b, k_top, *switch_k, &mut rng)?;
                 let mut out = low.denoise_range(&cond, x, b, switch_k - 1, 0, &mut rng)?;
                 low.decode(&mut out, obs);

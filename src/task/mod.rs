@@ -37,7 +37,7 @@ pub trait Task: Send + Sync {
     /// upset: read after every control step of a rollout.
     fn progress(&self, sim: &Sim, inst: &SceneInstance) -> phase::Progress;
     /// The robot expert's TCP waypoints from this start, with operator noise drawn from `rng`.
-    fn robot_plan(&self, inst: &SceneInstance, rng: &mut dyn rand::RngCore) -> Vec<Waypoint>;
+    fn robot_plan(&self, inst: &SceneInstance, rng: &mut dyn rand::Rng) -> Vec<Waypoint>;
     /// The task's own human mismatches (side grasps, flat-hand pushes, in-hand rolls), applied
     /// to the robot plan re-expressed for the hand. The generic knobs of the gap (speed, wrist
     /// roll, reach, style, observation noise) are applied afterwards by the shared mechanism.
@@ -77,13 +77,16 @@ impl PolicyView {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum KeypointView {
     /// As recorded, in the world frame: what must be precise is fixed in the world (a push's
-    /// target zone, a drawer's stop, the rack's peg), so the end of every demo is one constant
-    /// absolute action.
+    /// target zone, a drawer's stop), so the end of every demo is one constant absolute action.
     #[default]
     World,
     /// Seen from the grasp point: what must be precise is where the gripper closes on an object
     /// it picks up, which is a small offset in this frame wherever the object lies.
     FromGrasp,
+    /// Both: as recorded, then seen from the grasp point. For a task where the gripper must
+    /// meet two things in turn, one it picks up and one fixed in the world that it puts the
+    /// first on (the mug's handle onto the rack's peg).
+    Both,
 }
 
 /// What [`Task::human_variant`] works from: the start, the gap, the episode's random stream
@@ -91,7 +94,7 @@ pub enum KeypointView {
 pub struct HumanPlan<'a> {
     pub inst: &'a SceneInstance,
     pub gap: &'a Gap,
-    pub rng: &'a mut dyn rand::RngCore,
+    pub rng: &'a mut dyn rand::Rng,
     pub plan: Vec<HumanWaypoint>,
 }
 
@@ -99,7 +102,7 @@ pub struct HumanPlan<'a> {
 type HumanPlanParts<'a> = (
     &'a SceneInstance,
     &'a Gap,
-    &'a mut dyn rand::RngCore,
+    &'a mut dyn rand::Rng,
     Vec<HumanWaypoint>,
 );
 

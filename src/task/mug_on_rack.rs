@@ -106,8 +106,15 @@ impl Task for MugOnRack {
             && !support::touches_embodiment(sim, inst, "mug")
     }
 
+    /// Keypoints in the world (the peg is fixed there) and from the grasp point (the handle
+    /// must meet the peg), and chunks of 12 steps: the carry onto the peg and the hang are the
+    /// longest committed moves of the five tasks, and re-planning every 8 steps dropped or
+    /// stalled more mugs (docs/experiments/policy.md, "Session 12" and "Session 13").
     fn policy_view(&self) -> super::PolicyView {
-        super::PolicyView::pick(super::KeypointView::World)
+        super::PolicyView {
+            keypoints: super::KeypointView::Both,
+            execute: Some(12),
+        }
     }
 
     fn phases(&self) -> &'static phase::Phases {
@@ -132,7 +139,7 @@ impl Task for MugOnRack {
         })
     }
 
-    fn robot_plan(&self, inst: &SceneInstance, rng: &mut dyn rand::RngCore) -> Vec<Waypoint> {
+    fn robot_plan(&self, inst: &SceneInstance, rng: &mut dyn rand::Rng) -> Vec<Waypoint> {
         let p = &self.p;
         let mug0 = iso(&inst.start.objects["mug"]);
         // Grasp: fingers across the mug's x walls, i.e. TCP y along mug x.
