@@ -50,6 +50,11 @@ pub fn hand_to_grasp() -> UnitQuaternion<f32> {
 /// (`embodiments/panda.urdf`, `panda_leftfinger`), so a jaw closed on a 44 mm egg reads ≈ 41 mm.
 pub const JAW_PAD_INSET: f32 = 0.003;
 
+/// Largest distance (m) between the middle and index fingertips at which the middle finger
+/// still opposes the thumb in a pinch ([`Retargeter::pinch_gap`]): side by side they are a
+/// finger's breadth or two apart.
+pub const MIDDLE_BESIDE: f32 = 0.035;
+
 /// Maps keypoints of one hand spec to [`Proprio`].
 #[derive(Clone, Debug)]
 pub struct Retargeter {
@@ -163,20 +168,24 @@ impl Retargeter {
     /// The free gap (m) between the thumb's distal phalanx and the nearest of the middle and
     /// distal phalanges of the index and middle fingers: 0 when they touch or overlap, the
     /// object's width when they hold one. A pinch opposes the thumb to both fingers, and
-    /// either may be the one that touches.
+    /// either may be the one that touches. The middle finger counts only while its tip is
+    /// beside the index's ([`MIDDLE_BESIDE`]): curled into the palm, out of a fingertip pinch,
+    /// it is nearer the thumb than the index is, but it does not oppose it.
     pub fn pinch_gap(&self, kp: &HandKeypoints) -> f32 {
         let k = &kp.0;
         let [rt, ri1, ri0, rm1, rm0] = self.radii;
         let thumb = phalanx(k[3], k[4], rt, true);
+        let beside = (k[12] - k[8]).norm() <= MIDDLE_BESIDE;
         let fingers = [
-            phalanx(k[6], k[7], ri1, false),
-            phalanx(k[7], k[8], ri0, true),
-            phalanx(k[10], k[11], rm1, false),
-            phalanx(k[11], k[12], rm0, true),
+            Some(phalanx(k[6], k[7], ri1, false)),
+            Some(phalanx(k[7], k[8], ri0, true)),
+            beside.then(|| phalanx(k[10], k[11], rm1, false)),
+            beside.then(|| phalanx(k[11], k[12], rm0, true)),
         ];
         let id = parry3d::math::Pose::IDENTITY;
         fingers
             .iter()
+            .flatten()
             .map(|c| {
                 parry3d::query::distance(&id, &thumb, &id, c).map_or(f32::INFINITY, |d| d.distance)
             })

@@ -38,6 +38,10 @@ pub struct HumanWaypoint {
     /// The move works in contact with the scene (pushing, carrying near the table): humans
     /// slow down there, so the gap's speed ratio applies only as its square root.
     pub contact: bool,
+    /// How far past the closure where the fingers met an object a width of 0 squeezes
+    /// ([`HumanDriver`]); 1 squeezes on to the closed shape, as the jaw squeezes. A task
+    /// lowers it for an object that the curling fingers roll in the hand.
+    pub squeeze: f64,
 }
 
 /// Map a robot gripper opening (m) to a pinch closure: open at 8 cm, shut at 0.
@@ -66,6 +70,7 @@ pub fn mimic(plan: &[Waypoint]) -> Vec<HumanWaypoint> {
             dwell: w.dwell,
             rollable: true,
             contact: w.close_work || w.tcp.translation.z < 0.05,
+            squeeze: 1.0,
         })
         .collect()
 }
@@ -189,6 +194,12 @@ pub struct HumanDriver {
     /// The width the fingers last held an object at (while squeezing), and the cap a release
     /// from it opens to ([`crate::embodiment::gap::StyleGap::narrow_release`]).
     held_width: Option<f64>,
+    /// The closure at which the closing fingers met an object, and how far past it the
+    /// current waypoint squeezes ([`Self::squeeze_cap`]).
+    stall_closure: Option<f64>,
+    squeeze: f64,
+    /// The closure commanded at the last physics step.
+    last_closure: f64,
     release_cap: Option<f64>,
     narrow_release: f64,
     gaps: GapTable,
@@ -389,6 +400,9 @@ impl HumanDriver {
             width_trim: 0.0,
             open_wide: true,
             held_width: None,
+            stall_closure: None,
+            squeeze: 1.0,
+            last_closure: closure0,
             release_cap: None,
             narrow_release: gap.style.narrow_release as f64,
             gaps,
@@ -425,14 +439,15 @@ impl HumanDriver {
         .inverse();
         // The fingers: width mode rate-limits the width as the Panda's jaw does, and trims the
         // closure until the measured gap is the commanded one; 0 squeezes.
-        let closure = if self.width_mode {
+        let measured = self.retarget.width(&kp) as f64;
+        let raw = if self.width_mode {
             let max = self.width_rate * dt;
             self.width_ref += (self.width_target - self.width_ref).clamp(-max, max);
             if self.width_target <= 0.0 && self.width_ref <= 0.0 {
-                self.held_width = Some(self.retarget.width(&kp) as f64);
+                self.held_width = Some(measured);
                 1.0
             } else {
-                let e = self.retarget.width(&kp) as f64 - self.width_ref;
+                let e = measured - self.width_ref;
                 let tracking =
                     self.width_ref < crate::embodiment::proprio::MAX_WIDTH as f64 - OPEN_BLEND;
                 if tracking && e.abs() < 0.02 {
@@ -454,6 +469,7 @@ impl HumanDriver {
             let s = ((now + dt - self.tick_start) * CONTROL_HZ).clamp(0.0, 1.0);
             self.closure_from + (self.closure_to - self.closure_from) * s
         };
+        let closure = self.squeeze_cap(sim, raw, measured);
         // The servo: the wrist that puts the grasp point on the target, now and one step ahead
         // (the controller's velocity feed-forward).
         let t0 = self.start.unwrap_or(now);
@@ -489,6 +505,41 @@ impl HumanDriver {
         sim.step();
     }
 
+    /// The closure `raw` with the squeeze capped at the waypoint's [`HumanWaypoint::squeeze`] past where the closing fingers
+    /// met an object, as a force-limited jaw stops pressing: fingers that curl on to the
+    /// closed shape roll what they hold in the hand. This is the jaw's behaviour, so it applies
+    /// to width-driven moves (the robot plan's); a task's own closure-driven shapes close as
+    /// they say. The fingers meet an object when the thumb and the index both touch one while
+    /// the command still closes; they are then at the
+    /// closure whose free gap is the measured one (plus the width tracking's trim, which makes
+    /// up the model's error). Opening below that closure ends the hold.
+    fn squeeze_cap(&mut self, sim: &crate::sim::Sim, raw: f64, measured: f64) -> f64 {
+        match self.stall_closure {
+            Some(c) if raw < c => self.stall_closure = None,
+            None if self.width_mode
+                && raw > self.last_closure + 1e-6
+                && self.pinch_touches(sim) =>
+            {
+                let c = (self.gaps.closure_at_width(self.synergy, measured) + self.width_trim)
+                    .clamp(0.0, 1.0);
+                self.stall_closure = Some(c);
+            }
+            _ => {}
+        }
+        let closure = self
+            .stall_closure
+            .map_or(raw, |c| raw.min((c + self.squeeze).min(1.0)));
+        self.last_closure = closure;
+        closure
+    }
+
+    /// Whether the thumb and the index finger both touch an object.
+    fn pinch_touches(&self, sim: &crate::sim::Sim) -> bool {
+        use crate::sim::groups::OBJECT;
+        use crate::task::support::TOUCH_DISTANCE;
+        (0..2).all(|i| self.hand.finger_touches(sim, i, OBJECT, TOUCH_DISTANCE))
+    }
+
     /// Issue the command of the current 10 Hz tick. Returns false when the plan is over.
     pub fn command(&mut self, sim: &crate::sim::Sim) -> bool {
         if self.tick >= self.total_ticks() {
@@ -507,6 +558,7 @@ impl HumanDriver {
         let (old_closure, old_synergy) = (self.closure_to, self.synergy);
         let full = crate::embodiment::proprio::MAX_WIDTH as f64;
         self.synergy = w.synergy;
+        self.squeeze = w.squeeze;
         self.width_mode = w.width.is_some();
         if self.width_mode {
             // The jaw's full opening opens the hand all the way only once the hand moves on
@@ -692,6 +744,7 @@ pub fn flat_hand_move(
         width: None,
         rollable: false,
         contact: in_contact,
+        squeeze: 1.0,
     }
 }
 

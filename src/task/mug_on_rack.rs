@@ -34,6 +34,7 @@ struct Params {
     carry_time: f64,
     side_grasp_height: f64,
     side_grasp_tilt: f64,
+    pinch_squeeze: f64,
     grasp: GraspMoves,
 }
 
@@ -69,6 +70,13 @@ impl MugOnRack {
                 file: file.into(),
                 field: "task.peg_to".into(),
                 problem: "the peg needs a length: peg_to must differ from peg_from".into(),
+            });
+        }
+        if !(0.0..=1.0).contains(&p.pinch_squeeze) {
+            return Err(SceneError::Invalid {
+                file: file.into(),
+                field: "task.pinch_squeeze".into(),
+                problem: format!("{} is not a closure in [0, 1]", p.pinch_squeeze),
             });
         }
         Ok(Self { scene, p })
@@ -165,8 +173,8 @@ impl Task for MugOnRack {
     /// wall and the table.
     /// The robot-like top-down pinch may instead be half-turned (thumb on the far side, past
     /// joint 7 for many starts; [`half_turned`]); a side pinch is not, because thumb side down
-    /// it lost 22 of 24 mugs at g = 1. Either way the pinch is aimed where its fingers stall
-    /// on the walls ([`grip_squeezed`]).
+    /// it lost 22 of 24 mugs at g = 1. Either way the pinch squeezes only `pinch_squeeze` past
+    /// where its fingers meet the walls ([`HumanWaypoint::squeeze`]).
     fn human_variant(&self, h: HumanPlan<'_>) -> Vec<HumanWaypoint> {
         let (inst, gap, rng, plan) = h.parts();
         let side = takes_variant(gap, rng);
@@ -175,7 +183,10 @@ impl Task for MugOnRack {
         } else {
             half_turned(plan, gap, rng)
         };
-        plan
+        let squeeze = self.p.pinch_squeeze;
+        plan.into_iter()
+            .map(|w| HumanWaypoint { squeeze, ..w })
+            .collect()
     }
 }
 

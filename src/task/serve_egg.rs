@@ -211,6 +211,7 @@ impl Task for ServeEgg {
             dwell,
             rollable: false,
             contact,
+            squeeze: 1.0,
         };
         let side = vec![
             wp(hover(back(at)), 0.0, s.travel, 0.8, 0.0, false),
