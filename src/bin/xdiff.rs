@@ -165,7 +165,7 @@ struct KstarArgs {
     /// [default: robot-null].
     #[arg(long, value_enum)]
     rule: Option<xdiffusion::xdiff::kstar::KstarRule>,
-    /// q of the robot null, in (0, 0.5] [default: 0.1].
+    /// q of the robot null, in (0, 0.5] [default: 0.25].
     #[arg(long)]
     null_quantile: Option<f32>,
     /// ε of the threshold τ = 0.5 − ε (the tau rule and the sensitivity lines) [default: 0.05].

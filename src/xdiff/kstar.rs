@@ -43,7 +43,8 @@ pub struct KstarConfig {
     /// Which rule turns curves into k\*.
     pub rule: KstarRule,
     /// q of the robot null: "robot-like at k" means a P(robot) at or above the q-quantile of
-    /// the held-out robot windows' at k. In (0, 0.5]. 0.1: nine robot windows in ten pass.
+    /// the held-out robot windows' at k. In (0, 0.5]. 0.25: three robot windows in four pass
+    /// (chosen on a validation seed, `docs/experiments/instrument.md`).
     pub null_quantile: f32,
     /// ε of τ = 0.5 − ε for the τ rule and the sensitivity report, in [0, 0.5). 0.05 as in
     /// Ambient Diffusion Omni.
@@ -68,7 +69,7 @@ impl Default for KstarConfig {
     fn default() -> Self {
         Self {
             rule: KstarRule::RobotNull,
-            null_quantile: 0.1,
+            null_quantile: 0.25,
             tau_eps: 0.05,
             draws: 16,
             folds: 5,
