@@ -16,8 +16,10 @@ pub struct KstarSummary {
     pub samples: usize,
     /// Share of samples that never crossed τ (never admitted).
     pub never_share: f64,
-    /// Quantiles of k* over the samples that crossed (linear interpolation, as numpy's
-    /// default); `None` if none crossed.
+    /// Quantiles of k* over all samples (linear interpolation, as numpy's default), a sample
+    /// that never crossed ranking above every k: it is used at no k, as if its k* were past
+    /// K. A quantile that reaches such a sample is `None` ("never"), so the median is `None`
+    /// when half the samples never cross. The claims' k* medians rank them the same way.
     pub p10: Option<f64>,
     pub p25: Option<f64>,
     pub p50: Option<f64>,
@@ -97,14 +99,21 @@ impl KstarSummary {
             return None;
         }
         crossed.sort_by(f64::total_cmp);
+        // Rank i of all n samples: the crossed ones in order, then the never-crossed ones.
+        let q = |q: f64| {
+            let pos = q * (n - 1) as f64;
+            let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
+            let (a, b) = (crossed.get(lo)?, crossed.get(hi)?);
+            Some(a + (b - a) * (pos - lo as f64))
+        };
         Some(Self {
             samples: n,
             never_share: (n - crossed.len()) as f64 / n as f64,
-            p10: quantile_sorted(&crossed, 0.10),
-            p25: quantile_sorted(&crossed, 0.25),
-            p50: quantile_sorted(&crossed, 0.50),
-            p75: quantile_sorted(&crossed, 0.75),
-            p90: quantile_sorted(&crossed, 0.90),
+            p10: q(0.10),
+            p25: q(0.25),
+            p50: q(0.50),
+            p75: q(0.75),
+            p90: q(0.90),
         })
     }
 }
@@ -253,14 +262,26 @@ mod tests {
     #[test]
     fn quantiles_match_numpy_linear() {
         // numpy.quantile([1, 2, 3, 4], [0.1, 0.25, 0.5, 0.75, 0.9]) = [1.3, 1.75, 2.5, 3.25, 3.7]
-        let k = KstarSummary::from_samples([Some(4), None, Some(1), Some(3), Some(2)]).unwrap();
-        assert_eq!(k.samples, 5);
-        assert_eq!(k.never_share, 0.2);
+        let k = KstarSummary::from_samples([Some(4), Some(1), Some(3), Some(2)]).unwrap();
+        assert_eq!((k.samples, k.never_share), (4, 0.0));
         let got = [k.p10, k.p25, k.p50, k.p75, k.p90].map(Option::unwrap);
         let want = [1.3, 1.75, 2.5, 3.25, 3.7];
         for (g, w) in got.iter().zip(want) {
             assert!((g - w).abs() < 1e-12, "{got:?}");
         }
+    }
+
+    #[test]
+    fn a_sample_that_never_crossed_ranks_above_every_k() {
+        // numpy.quantile([1, 2, 3, 4, inf], [0.1, 0.25, 0.5]) = [1.4, 2, 3]; p75 lies at rank
+        // 3 exactly (4), and p90 between 4 and inf: never.
+        let k = KstarSummary::from_samples([Some(4), None, Some(1), Some(3), Some(2)]).unwrap();
+        assert_eq!((k.samples, k.never_share), (5, 0.2));
+        assert_eq!([k.p25, k.p50, k.p75, k.p90], [Some(2.0), Some(3.0), Some(4.0), None]);
+        assert!((k.p10.unwrap() - 1.4).abs() < 1e-12);
+        // Half never cross: the median is never, though every crossing sample is at 0.
+        let half = KstarSummary::from_samples([Some(0), Some(0), None, None]).unwrap();
+        assert_eq!((half.p25, half.p50), (Some(0.0), None));
     }
 
     #[test]

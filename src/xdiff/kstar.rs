@@ -299,7 +299,8 @@ pub fn kstars(curves: &[Vec<f32>], tau: f32) -> Vec<Option<u16>> {
     curves.iter().map(|c| kstar_from_curve(c, tau)).collect()
 }
 
-/// Quantiles of k* over the samples that cross; all null if none do.
+/// Quantiles of k* over all samples, a never-crossing one ranking above every k; a quantile
+/// that reaches one is null (`data::KstarSummary`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Quantiles {
     pub p10: Option<f64>,
@@ -318,7 +319,8 @@ pub struct KstarSummary {
     pub tau: f32,
     /// Human samples summarized.
     pub samples: usize,
-    /// Quantiles (linear interpolation, numpy's default) over samples that cross.
+    /// Quantiles (linear interpolation, numpy's default) over all samples, never-crossing ones
+    /// ranked last (null where a quantile reaches them).
     pub kstar: Quantiles,
     /// Share of samples that never cross (never used in training).
     pub never_share: f64,

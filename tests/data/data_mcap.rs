@@ -381,7 +381,8 @@ fn summary_reports_the_inspect_keys() {
     assert_eq!(s.replayed, 2);
     assert_eq!(s.failures.get("unreachable"), Some(&1));
     let k = s.kstar.unwrap();
-    assert_eq!((k.samples, k.never_share, k.p50), (5, 0.4, Some(20.0)));
+    // 10, 20, 30 and two that never cross, ranked last: the median is the third, 30.
+    assert_eq!((k.samples, k.never_share, k.p50), (5, 0.4, Some(30.0)));
     assert!(!s.per_episode[0].peak_speed_mps.is_nan());
 }
 

@@ -234,14 +234,15 @@ fn kstar_from_curve_edge_cases() {
 
 #[test]
 fn summary_quantiles_and_admitted_share() {
-    // k* = 0, 10, 20, 30, 40 and one never: quantiles over the five that cross (numpy linear).
+    // k* = 0, 10, 20, 30, 40 and one never, ranked last: numpy.quantile([0, 10, 20, 30, 40,
+    // inf], [0.1, 0.25, 0.5]) = [5, 12.5, 25]; p90 falls between 40 and the never: null.
     let ks = [Some(0), Some(10), Some(20), Some(30), Some(40), None];
     let s = summarize(&ks, 0.45, 50);
     assert_eq!(s.samples, 6);
-    assert_eq!(s.kstar.p50, Some(20.0));
-    assert_eq!(s.kstar.p25, Some(10.0));
-    assert_eq!(s.kstar.p10, Some(4.0));
-    assert_eq!(s.kstar.p90, Some(36.0));
+    assert_eq!(s.kstar.p50, Some(25.0));
+    assert_eq!(s.kstar.p25, Some(12.5));
+    assert_eq!(s.kstar.p10, Some(5.0));
+    assert_eq!(s.kstar.p90, None);
     assert!((s.never_share - 1.0 / 6.0).abs() < 1e-12);
     assert_eq!(s.admitted_by_k.len(), 50);
     assert!((s.admitted_by_k[0] - 1.0 / 6.0).abs() < 1e-12);
