@@ -277,7 +277,10 @@ mod tests {
         // 3 exactly (4), and p90 between 4 and inf: never.
         let k = KstarSummary::from_samples([Some(4), None, Some(1), Some(3), Some(2)]).unwrap();
         assert_eq!((k.samples, k.never_share), (5, 0.2));
-        assert_eq!([k.p25, k.p50, k.p75, k.p90], [Some(2.0), Some(3.0), Some(4.0), None]);
+        assert_eq!(
+            [k.p25, k.p50, k.p75, k.p90],
+            [Some(2.0), Some(3.0), Some(4.0), None]
+        );
         assert!((k.p10.unwrap() - 1.4).abs() < 1e-12);
         // Half never cross: the median is never, though every crossing sample is at 0.
         let half = KstarSummary::from_samples([Some(0), Some(0), None, None]).unwrap();
