@@ -70,14 +70,19 @@ pub struct DatasetSummary {
 
 /// Quantile `q` ∈ [0, 1] of sorted `v` by linear interpolation between order statistics.
 pub fn quantile_sorted(sorted: &[f64], q: f64) -> Option<f64> {
-    let n = sorted.len();
+    quantile_ranked(sorted, sorted.len(), q)
+}
+
+/// Quantile `q` of `n` values: `sorted` are the smallest, and the other `n − sorted.len()` rank
+/// above them all with no value. `None` where the quantile reaches one of those, or if n = 0.
+fn quantile_ranked(sorted: &[f64], n: usize, q: f64) -> Option<f64> {
     if n == 0 {
         return None;
     }
     let pos = q * (n - 1) as f64;
-    let lo = pos.floor() as usize;
-    let hi = pos.ceil() as usize;
-    Some(sorted[lo] + (sorted[hi] - sorted[lo]) * (pos - lo as f64))
+    let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
+    let (a, b) = (sorted.get(lo)?, sorted.get(hi)?);
+    Some(a + (b - a) * (pos - lo as f64))
 }
 
 fn share(num: usize, den: usize) -> Option<f64> {
@@ -99,13 +104,7 @@ impl KstarSummary {
             return None;
         }
         crossed.sort_by(f64::total_cmp);
-        // Rank i of all n samples: the crossed ones in order, then the never-crossed ones.
-        let q = |q: f64| {
-            let pos = q * (n - 1) as f64;
-            let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
-            let (a, b) = (crossed.get(lo)?, crossed.get(hi)?);
-            Some(a + (b - a) * (pos - lo as f64))
-        };
+        let q = |q| quantile_ranked(&crossed, n, q);
         Some(Self {
             samples: n,
             never_share: (n - crossed.len()) as f64 / n as f64,
