@@ -43,7 +43,8 @@ pub struct KstarConfig {
     /// Which rule turns curves into k\*.
     pub rule: KstarRule,
     /// q of the robot null: "robot-like at k" means a P(robot) at or above the q-quantile of
-    /// the held-out robot windows' at k. In (0, 0.5]. 0.1: nine robot windows in ten pass.
+    /// the held-out robot windows' at k. In (0, 0.5]. 0.25: three robot windows in four pass
+    /// (chosen on a validation seed, `docs/experiments/instrument.md`).
     pub null_quantile: f32,
     /// ε of τ = 0.5 − ε for the τ rule and the sensitivity report, in [0, 0.5). 0.05 as in
     /// Ambient Diffusion Omni.
@@ -68,7 +69,7 @@ impl Default for KstarConfig {
     fn default() -> Self {
         Self {
             rule: KstarRule::RobotNull,
-            null_quantile: 0.1,
+            null_quantile: 0.25,
             tau_eps: 0.05,
             draws: 16,
             folds: 5,
@@ -298,7 +299,8 @@ pub fn kstars(curves: &[Vec<f32>], tau: f32) -> Vec<Option<u16>> {
     curves.iter().map(|c| kstar_from_curve(c, tau)).collect()
 }
 
-/// Quantiles of k* over the samples that cross; all null if none do.
+/// Quantiles of k* over all samples, a never-crossing one ranking above every k; a quantile
+/// that reaches one is null (`data::KstarSummary`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Quantiles {
     pub p10: Option<f64>,
@@ -317,7 +319,8 @@ pub struct KstarSummary {
     pub tau: f32,
     /// Human samples summarized.
     pub samples: usize,
-    /// Quantiles (linear interpolation, numpy's default) over samples that cross.
+    /// Quantiles (linear interpolation, numpy's default) over all samples, never-crossing ones
+    /// ranked last (null where a quantile reaches them).
     pub kstar: Quantiles,
     /// Share of samples that never cross (never used in training).
     pub never_share: f64,
