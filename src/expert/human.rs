@@ -536,8 +536,13 @@ impl HumanDriver {
     /// Whether the thumb and the index finger both touch an object.
     fn pinch_touches(&self, sim: &crate::sim::Sim) -> bool {
         use crate::sim::groups::OBJECT;
-        use crate::task::support::TOUCH_DISTANCE;
-        (0..2).all(|i| self.hand.finger_touches(sim, i, OBJECT, TOUCH_DISTANCE))
+        (0..2).all(|i| {
+            self.hand.finger_bodies(i).iter().any(|&b| {
+                crate::task::support::body_touches(sim, b, |c| {
+                    c.collision_groups().memberships.intersects(OBJECT)
+                })
+            })
+        })
     }
 
     /// Issue the command of the current 10 Hz tick. Returns false when the plan is over.

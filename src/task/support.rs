@@ -17,10 +17,19 @@ pub fn touches(
     sim: &Sim,
     inst: &SceneInstance,
     name: &str,
+    other: impl FnMut(&Collider) -> bool,
+) -> bool {
+    body_touches(sim, inst.body(name), other)
+}
+
+/// Whether rigid body `body` has an active contact with a collider accepted by `other`.
+pub fn body_touches(
+    sim: &Sim,
+    body: RigidBodyHandle,
     mut other: impl FnMut(&Collider) -> bool,
 ) -> bool {
     let w = &sim.world;
-    w.bodies[inst.body(name)].colliders().iter().any(|&c| {
+    w.bodies[body].colliders().iter().any(|&c| {
         w.narrow_phase.contact_pairs_with(c).any(|pair| {
             let o = if pair.collider1 == c {
                 pair.collider2

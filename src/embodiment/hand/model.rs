@@ -314,31 +314,6 @@ impl Hand {
         self.finger_bodies.get(i).map(Vec::as_slice).unwrap_or(&[])
     }
 
-    /// Whether a body of finger `i` has a contact point closer than `within` (m) with a
-    /// collider whose membership includes `group`, read from the narrow phase of the last step.
-    pub fn finger_touches(&self, sim: &Sim, i: usize, group: Group, within: f32) -> bool {
-        let w = &sim.world;
-        self.finger_bodies(i).iter().any(|&b| {
-            w.bodies[b].colliders().iter().any(|&c| {
-                w.narrow_phase.contact_pairs_with(c).any(|pair| {
-                    let o = if pair.collider1 == c {
-                        pair.collider2
-                    } else {
-                        pair.collider1
-                    };
-                    let close = pair
-                        .manifolds()
-                        .iter()
-                        .any(|m| m.points.iter().any(|p| p.dist < within));
-                    close
-                        && w.colliders
-                            .get(o)
-                            .is_some_and(|c| c.collision_groups().memberships.intersects(group))
-                })
-            })
-        })
-    }
-
     pub(crate) fn carrier_handles(&self) -> &[MultibodyJointHandle; 6] {
         &self.carriers
     }
