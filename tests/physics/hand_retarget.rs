@@ -44,21 +44,36 @@ fn a_known_pinch_retargets_to_its_grasp_point_width_and_top_down_frame() {
     let spec = HandSpec::default();
     let wrist = top_down([0.42, -0.05, 0.15]);
     let q = spec.synergy_targets("pinch", 0.6).unwrap();
-    // Ground truth from the spec's FK, independent of rapier.
+    // Ground truth from the spec's FK, independent of rapier: the grasp point is midway
+    // between the pads, each the centre of a fingertip's rounded end, one distal-phalanx
+    // radius back from the tip keypoint along the phalanx (keypoints 3–4 thumb, 7–8 index).
     let truth = HandKeypoints::from_model(&spec, &wrist, &q);
-    let (thumb, index) = (truth.thumb_tip(), truth.index_tip());
+    let distal_radius = |name: &str| {
+        let f = spec.fingers.iter().find(|f| f.name == name).unwrap();
+        f.joints
+            .iter()
+            .rev()
+            .find(|j| j.length > 0.0)
+            .unwrap()
+            .radius
+    };
+    let pad = |dip: usize, tip: usize, r: f32| {
+        let (a, b) = (truth.0[dip], truth.0[tip]);
+        b - (b - a).normalize() * r
+    };
+    let thumb = pad(3, 4, distal_radius("thumb"));
+    let index = pad(7, 8, distal_radius("index"));
     let want_pos = (thumb + index) / 2.0;
 
     let mut sim = Sim::new(SimConfig::default());
     let hand = Hand::build(&mut sim, &spec, &wrist, Some(&q)).unwrap();
     // The width is the free gap between the finger surfaces, as the Panda's is between its
-    // pads. Ground truth: rapier's own colliders of the thumb's distal phalanx and the index's
+    // pads, less the pads' inset. Ground truth: rapier's own colliders of the thumb's distal phalanx and the index's
     // middle and distal phalanges, measured by parry (the retargeter sees keypoints only).
-    let want_width = free_gap(&sim, &hand);
-    assert!(
-        want_width > 0.02 && want_width < MAX_WIDTH,
-        "pinch width {want_width}"
-    );
+    // The retargeter reads it as the Panda's jaw would, less the jaw's pad inset.
+    let gap = free_gap(&sim, &hand);
+    assert!(gap > 0.02 && gap < MAX_WIDTH, "pinch width {gap}");
+    let want_width = gap - xdiffusion::embodiment::retarget::JAW_PAD_INSET;
     let kp = HandKeypoints::from_sim(&hand, &sim);
     let p = Retargeter::new(&spec).retarget(&kp).unwrap();
     let pos_err = (p.position() - want_pos).norm();
