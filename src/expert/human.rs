@@ -38,9 +38,9 @@ pub struct HumanWaypoint {
     /// The move works in contact with the scene (pushing, carrying near the table): humans
     /// slow down there, so the gap's speed ratio applies only as its square root.
     pub contact: bool,
-    /// How far past the closure where the fingers met an object a width of 0 squeezes
-    /// ([`HumanDriver`]); 1 squeezes on to the closed shape, as the jaw squeezes. A task
-    /// lowers it for an object that the curling fingers roll in the hand.
+    /// How far past the closure where the fingers met an object a grasp squeezes (a width of
+    /// 0, or a closing `closure`; [`HumanDriver`]); 1 squeezes on to the closed shape, as the
+    /// jaw squeezes. A task lowers it for an object that the curling fingers roll in the hand.
     pub squeeze: f64,
 }
 
@@ -505,21 +505,17 @@ impl HumanDriver {
         sim.step();
     }
 
-    /// The closure `raw` with the squeeze capped at the waypoint's [`HumanWaypoint::squeeze`] past where the closing fingers
-    /// met an object, as a force-limited jaw stops pressing: fingers that curl on to the
-    /// closed shape roll what they hold in the hand. This is the jaw's behaviour, so it applies
-    /// to width-driven moves (the robot plan's); a task's own closure-driven shapes close as
-    /// they say. The fingers meet an object when the thumb and the index both touch one while
-    /// the command still closes; they are then at the
-    /// closure whose free gap is the measured one (plus the width tracking's trim, which makes
-    /// up the model's error). Opening below that closure ends the hold.
+    /// The closure `raw` with the squeeze capped at the waypoint's [`HumanWaypoint::squeeze`]
+    /// past where the closing fingers met an object, as a force-limited jaw stops pressing:
+    /// fingers that curl on to the closed shape roll what they hold in the hand. Width-driven
+    /// and closure-driven moves alike; a squeeze of 1 never caps. The fingers meet an object
+    /// when the thumb and the index both touch one while the command still closes; they are
+    /// then at the closure whose free gap is the measured one (plus the width tracking's trim,
+    /// which makes up the model's error). Opening below that closure ends the hold.
     fn squeeze_cap(&mut self, sim: &crate::sim::Sim, raw: f64, measured: f64) -> f64 {
         match self.stall_closure {
             Some(c) if raw < c => self.stall_closure = None,
-            None if self.width_mode
-                && raw > self.last_closure + 1e-6
-                && self.pinch_touches(sim) =>
-            {
+            None if raw > self.last_closure + 1e-6 && self.pinch_touches(sim) => {
                 let c = (self.gaps.closure_at_width(self.synergy, measured) + self.width_trim)
                     .clamp(0.0, 1.0);
                 self.stall_closure = Some(c);

@@ -40,7 +40,9 @@ pub fn robot_points(p: &Proprio) -> [Vector3<f32>; BODY_POINTS] {
 /// - left tip = **index tip**, right tip = **thumb tip**: the retargeted grasp frame has its
 ///   opening axis +y along the hand's distal axis, and in an open pinch the index tip lies
 ///   distal of the thumb tip, so the index plays the +y jaw;
-/// - grasp point = their midpoint, as in the retargeting (docs/design.md §3);
+/// - grasp point = their midpoint. The retargeting's grasp point lies between the pads
+///   instead (docs/design.md §3), each a fingertip radius back from its tip: the two differ
+///   by at most that radius, part of the body difference this representation keeps;
 /// - hand point = **pinky MCP**, hand-side point = **index MCP**: the two ends of the knuckle
 ///   row. Both sit ≈ 6 cm behind the grasp point against the approach axis (out of the palm),
 ///   and the second lies ≈ 5.5 cm from the first along the grasp frame's +x (the radial side),

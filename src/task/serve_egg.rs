@@ -24,6 +24,7 @@ struct Params {
     jitter: f64,
     yaw_jitter_deg: f64,
     speed_jitter: f64,
+    side_squeeze: f64,
     speeds: PickPlaceSpeeds,
 }
 
@@ -60,6 +61,12 @@ impl ServeEgg {
             if !(v.is_finite() && v > 0.0) {
                 return Err(bad(field, "must be > 0"));
             }
+        }
+        if !(0.0..=1.0).contains(&p.side_squeeze) {
+            return Err(bad(
+                "task.side_squeeze",
+                &format!("{} is not a closure in [0, 1]", p.side_squeeze),
+            ));
         }
         p.speeds
             .check()
@@ -161,8 +168,11 @@ impl Task for ServeEgg {
     /// thumb and index across its waist, and it carries and sets the egg down that way. The
     /// retargeted grasp frame then has a horizontal approach axis at the egg's height, which a
     /// Panda can only follow with its hand on its side at table height (collisions, joint
-    /// limits). Otherwise the human pinches from above like the robot. Either way the pinch is
-    /// aimed where its fingers stall on the egg ([`grip`]).
+    /// limits). The side pinch squeezes only the scene's `side_squeeze` past where its fingers
+    /// meet the egg (curling on rolls the near-round egg out), and, a fingertip hold being
+    /// precarious, the hand lifts and carries that egg with care: as close work, at the
+    /// square root of the gap's speed ratio. Otherwise the human pinches from above like the
+    /// robot.
     fn human_variant(&self, h: HumanPlan<'_>) -> Vec<HumanWaypoint> {
         let (inst, gap, rng, plan) = h.parts();
         if !takes_variant(gap, rng) {
@@ -211,15 +221,16 @@ impl Task for ServeEgg {
             dwell,
             rollable: false,
             contact,
-            squeeze: 1.0,
+            squeeze: self.p.side_squeeze,
         };
         let side = vec![
             wp(hover(back(at)), 0.0, s.travel, 0.8, 0.0, false),
             wp(back(at), 0.0, s.vertical, 0.0, 0.0, true),
             wp(at, 0.0, s.vertical, 0.0, 0.2, true),
             wp(at, 1.0, s.vertical, 0.8, 0.3, true),
-            wp(hover(at), 1.0, s.vertical, 0.0, 0.0, false),
-            wp(hover(place), 1.0, s.carry, 0.6, 0.0, false),
+            // Lifted and carried with care (see above).
+            wp(hover(at), 1.0, s.vertical, 0.0, 0.0, true),
+            wp(hover(place), 1.0, s.carry, 0.6, 0.0, true),
             wp(place, 1.0, s.vertical, 0.0, 0.2, true),
             wp(place, 0.0, s.vertical, 0.8, 0.2, true),
             // Up off the egg first: backing out along the approach drags it with the fingers.

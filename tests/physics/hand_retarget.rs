@@ -42,7 +42,17 @@ fn free_gap(sim: &Sim, hand: &Hand) -> f32 {
 #[test]
 fn a_known_pinch_retargets_to_its_grasp_point_width_and_top_down_frame() {
     let spec = HandSpec::default();
-    let wrist = top_down([0.42, -0.05, 0.15]);
+    // The wrist of a top-down grasp: the Panda's top-down TCP frame (approach −z, opening +x
+    // world) less the hand-to-grasp rotation, which pitches the grasp frame along the pads of
+    // a reference pinch. Kabsch must recover the wrist from the simulated palm to give it back.
+    let top_down_tcp =
+        UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(
+            nalgebra::Matrix3::from_columns(&[Vector3::y(), Vector3::x(), -Vector3::z()]),
+        ));
+    let wrist = Isometry3::from_parts(
+        Translation3::new(0.42, -0.05, 0.15),
+        top_down_tcp * Retargeter::new(&spec).grasp_rotation().inverse(),
+    );
     let q = spec.synergy_targets("pinch", 0.6).unwrap();
     // Ground truth from the spec's FK, independent of rapier: the grasp point is midway
     // between the pads, each the centre of a fingertip's rounded end, one distal-phalanx
@@ -210,17 +220,40 @@ fn retargeting_error_with_5mm_keypoint_noise() {
     println!("  grasp point  mean {mp:.2} mm, p95 {pp:.2} mm");
     println!("  orientation  mean {mr:.2} deg, p95 {pr:.2} deg");
     println!("  width        mean {mw:.2} mm, p95 {pw:.2} mm");
-    // The midpoint of two points with σ = 5 mm per axis has σ/√2 per axis, so its error norm
-    // follows a Maxwell law with mean (5/√2)·√(8/π) = 5.64 mm and p95 (5/√2)·2.80 = 9.89 mm.
-    assert!((mp - 5.64).abs() < 0.3, "mean grasp point error {mp} mm");
-    assert!((pp - 9.89).abs() < 0.6, "p95 grasp point error {pp} mm");
+    // The grasp point is the midpoint of the pads, each a fingertip radius r back from its tip
+    // along the distal phalanx (length l, a = r / l). To first order in the noise a pad moves
+    // with its tip along the phalanx, and by (1 − a)·tip + a·(distal joint) across it, so its
+    // error has variance σ² along and σ²((1 − a)² + a²) on each axis across; the midpoint of two
+    // independent pads then has RMS error σ·√((1 + s_thumb + s_index) / 2), s = (1 − a)² + a²
+    // (σ·√(3/2) = 6.12 mm for tip midpoints, a = 0).
+    let sigma_mm = 5.0f32;
+    let canon = HandKeypoints::from_model(&spec, &Isometry3::identity(), &[0.0; 10]);
+    let s_pad = |name: &str, dip: usize, tip: usize| {
+        let f = spec.fingers.iter().find(|f| f.name == name).unwrap();
+        let r = f
+            .joints
+            .iter()
+            .rev()
+            .find(|j| j.length > 0.0)
+            .unwrap()
+            .radius;
+        let a = r / (canon.0[tip] - canon.0[dip]).norm();
+        (1.0 - a).powi(2) + a * a
+    };
+    let rms_pos_pred =
+        sigma_mm * ((1.0 + s_pad("thumb", 3, 4) + s_pad("index", 7, 8)) / 2.0).sqrt();
+    let rms_pos = (pos.iter().map(|x| x * x).sum::<f32>() / N as f32).sqrt();
+    println!("  grasp point  rms {rms_pos:.2} mm, first-order prediction {rms_pos_pred:.2} mm");
+    assert!(
+        (rms_pos / rms_pos_pred - 1.0).abs() < 0.05,
+        "rms grasp point error {rms_pos} mm against {rms_pos_pred} mm"
+    );
     // Width = a distance between two noisy points: |error| ≈ |N(0, 5√2 mm)|, mean 5.64 mm
     // (clamping to [0, 80] mm can only shrink it).
     assert!(mw < 6.2, "mean width error {mw} mm");
     // Orientation: small-angle Kabsch theory gives a rotation-error covariance σ²·J⁻¹, with J
     // the inertia tensor Σ(|r|²I − rrᵀ) of the centred canonical palm keypoints. The palm
     // points lie nearly in one plane, so the roll about the finger axis is the weak direction.
-    let canon = HandKeypoints::from_model(&spec, &Isometry3::identity(), &[0.0; 10]);
     let pts: Vec<Vector3<f64>> = PALM_KEYPOINTS
         .iter()
         .map(|&i| canon.0[i].cast::<f64>())

@@ -87,7 +87,22 @@ fn robot_demo_round_trips_to_its_proprio_in_both_representations() {
 #[test]
 fn human_demo_round_trips_and_keeps_the_body_difference() {
     let (_, human) = real();
-    let retarget = Retargeter::new(&HandSpec::default());
+    let spec = HandSpec::default();
+    let retarget = Retargeter::new(&spec);
+    // The larger of the thumb's and the index's distal radii: how far back from its tip a pad
+    // lies, and so the most that the two midpoints can differ.
+    let pad_radius = ["thumb", "index"]
+        .iter()
+        .map(|name| {
+            let f = spec.fingers.iter().find(|f| f.name == *name).unwrap();
+            f.joints
+                .iter()
+                .rev()
+                .find(|j| j.length > 0.0)
+                .unwrap()
+                .radius
+        })
+        .fold(0.0f32, f32::max);
     let tracks = Codec::new(Representation::Tracks);
     let mut angles = Vec::new();
     for (t, s) in human.steps.iter().enumerate() {
@@ -102,17 +117,25 @@ fn human_demo_round_trips_and_keeps_the_body_difference() {
         for (p, q) in set.iter().zip(tracks.decode(&enc).unwrap()) {
             assert!((p - q).norm() <= 1e-4, "step {t}: {p:?} vs {q:?}");
         }
-        // Kabsch of the hand set: the grasp point is the retargeting's (docs/design.md §3); the
-        // opening is the hand's own tip distance (the retargeting's width is the free gap
-        // between the finger surfaces), and the rotation is the hand's own, off the retargeted
-        // frame: the body difference stays in the keypoints, as in Point Policy.
+        // Kabsch of the hand set: the grasp point is the tips' midpoint, within a fingertip
+        // radius of the retargeting's pad-centred one (docs/design.md §3); the opening is the
+        // hand's own tip distance (the retargeting's width is the free gap between the finger
+        // surfaces), and the rotation is the hand's own, off the retargeted frame: the body
+        // difference stays in the keypoints, as in Point Policy.
         let hk = xdiffusion::embodiment::keypoints::HandKeypoints(std::array::from_fn(|i| {
             Vector3::from(kp[i])
         }));
         let want = retarget.retarget(&hk).unwrap();
         let got = points::to_proprio(&set).unwrap();
-        assert!(max_diff(&got.pos, &want.pos) <= 1e-4, "step {t}");
-        let tips = (Vector3::from(kp[4]) - Vector3::from(kp[8])).norm();
+        let (index_tip, thumb_tip) = (Vector3::from(kp[8]), Vector3::from(kp[4]));
+        let mid = (index_tip + thumb_tip) / 2.0;
+        assert!((got.position() - mid).norm() <= 1e-4, "step {t}");
+        let off = (got.position() - want.position()).norm();
+        assert!(
+            off <= pad_radius + 1e-4,
+            "step {t}: tips' midpoint {off} m from the pads' (radius {pad_radius} m)"
+        );
+        let tips = (thumb_tip - index_tip).norm();
         assert!((got.width - tips.min(MAX_WIDTH)).abs() <= 1e-4, "step {t}");
         // The roles, in the retargeted grasp frame: the hand and hand-side points behind the
         // grasp point (−z), the hand-side point on +x of the hand point. (The tips' side is
