@@ -190,18 +190,15 @@ pub fn summarize(point: f64, samples: &mut [f64]) -> Effect {
     }
 }
 
-/// The median of `values` (`None` counts as `never`, above every step: `k_never`).
+/// The median of `values` (`None` counts as `never`, above every step: `k_never`); NaN if
+/// empty. The quantile rule is the k\* summaries' ([`crate::data::quantile_sorted`]).
 pub fn median_kstar(values: &[Option<u16>], k_never: f64) -> f64 {
     let mut v: Vec<f64> = values
         .iter()
         .map(|k| k.map_or(k_never, f64::from))
         .collect();
     v.sort_by(f64::total_cmp);
-    match v.len() {
-        0 => f64::NAN,
-        n if n % 2 == 1 => v[n / 2],
-        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
-    }
+    crate::data::quantile_sorted(&v, 0.5).unwrap_or(f64::NAN)
 }
 
 /// k\* of the windows of two sets to compare (`None`: never robot-like).
