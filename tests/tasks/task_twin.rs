@@ -5,7 +5,7 @@
 //! gripper-width RMS difference ≤ 3 mm, episode lengths within 1 step. Mug-on-rack misses the
 //! width budget for a reason on the robot's side: sliding onto the peg levers the Panda's jaw
 //! open by up to 2 cm for about a second, where the hand's pinch holds; its width is held to
-//! the figure measured when this test was written instead (see `docs/experiments/twin.md`).
+//! the figure measured when this test was written instead (see `docs/experiments/instrument.md`, "Twin figures").
 
 use rayon::prelude::*;
 use std::sync::Arc;
