@@ -72,15 +72,6 @@ pub struct Retargeter {
 /// egg's width, the middle of the objects the tasks pinch.
 pub const PINCH_REFERENCE_GAP: f32 = 0.045;
 
-/// Radius of the last link of finger `name` that has a body, `back` links before the tip.
-fn phalanx_radius(spec: &HandSpec, name: &str, back: usize) -> f32 {
-    spec.fingers
-        .iter()
-        .find(|f| f.name == name)
-        .and_then(|f| f.joints.iter().rev().filter(|j| j.length > 0.0).nth(back))
-        .map_or(0.0, |j| j.radius)
-}
-
 /// A capsule between keypoints `a` and `b` of radius `r`; `rounded_tip`: `b` is the
 /// fingertip, which the phalanx reaches with its rounded end, so the segment stops `r` short.
 fn phalanx(a: Vector3<f32>, b: Vector3<f32>, r: f32, rounded_tip: bool) -> parry3d::shape::Capsule {
@@ -101,11 +92,11 @@ impl Retargeter {
         let mut r = Self {
             canonical: PALM_KEYPOINTS.iter().map(|&i| kp.0[i]).collect(),
             radii: [
-                phalanx_radius(spec, "thumb", 0),
-                phalanx_radius(spec, "index", 1),
-                phalanx_radius(spec, "index", 0),
-                phalanx_radius(spec, "middle", 1),
-                phalanx_radius(spec, "middle", 0),
+                spec.phalanx_radius("thumb", 0),
+                spec.phalanx_radius("index", 1),
+                spec.phalanx_radius("index", 0),
+                spec.phalanx_radius("middle", 1),
+                spec.phalanx_radius("middle", 0),
             ],
             grasp_rotation: hand_to_grasp(),
         };

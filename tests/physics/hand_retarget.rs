@@ -58,21 +58,12 @@ fn a_known_pinch_retargets_to_its_grasp_point_width_and_top_down_frame() {
     // between the pads, each the centre of a fingertip's rounded end, one distal-phalanx
     // radius back from the tip keypoint along the phalanx (keypoints 3–4 thumb, 7–8 index).
     let truth = HandKeypoints::from_model(&spec, &wrist, &q);
-    let distal_radius = |name: &str| {
-        let f = spec.fingers.iter().find(|f| f.name == name).unwrap();
-        f.joints
-            .iter()
-            .rev()
-            .find(|j| j.length > 0.0)
-            .unwrap()
-            .radius
-    };
     let pad = |dip: usize, tip: usize, r: f32| {
         let (a, b) = (truth.0[dip], truth.0[tip]);
         b - (b - a).normalize() * r
     };
-    let thumb = pad(3, 4, distal_radius("thumb"));
-    let index = pad(7, 8, distal_radius("index"));
+    let thumb = pad(3, 4, spec.phalanx_radius("thumb", 0));
+    let index = pad(7, 8, spec.phalanx_radius("index", 0));
     let want_pos = (thumb + index) / 2.0;
 
     let mut sim = Sim::new(SimConfig::default());
@@ -229,14 +220,7 @@ fn retargeting_error_with_5mm_keypoint_noise() {
     let sigma_mm = 5.0f32;
     let canon = HandKeypoints::from_model(&spec, &Isometry3::identity(), &[0.0; 10]);
     let s_pad = |name: &str, dip: usize, tip: usize| {
-        let f = spec.fingers.iter().find(|f| f.name == name).unwrap();
-        let r = f
-            .joints
-            .iter()
-            .rev()
-            .find(|j| j.length > 0.0)
-            .unwrap()
-            .radius;
+        let r = spec.phalanx_radius(name, 0);
         let a = r / (canon.0[tip] - canon.0[dip]).norm();
         (1.0 - a).powi(2) + a * a
     };

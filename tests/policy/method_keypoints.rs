@@ -91,18 +91,9 @@ fn human_demo_round_trips_and_keeps_the_body_difference() {
     let retarget = Retargeter::new(&spec);
     // The larger of the thumb's and the index's distal radii: how far back from its tip a pad
     // lies, and so the most that the two midpoints can differ.
-    let pad_radius = ["thumb", "index"]
-        .iter()
-        .map(|name| {
-            let f = spec.fingers.iter().find(|f| f.name == *name).unwrap();
-            f.joints
-                .iter()
-                .rev()
-                .find(|j| j.length > 0.0)
-                .unwrap()
-                .radius
-        })
-        .fold(0.0f32, f32::max);
+    let pad_radius = spec
+        .phalanx_radius("thumb", 0)
+        .max(spec.phalanx_radius("index", 0));
     let tracks = Codec::new(Representation::Tracks);
     let mut angles = Vec::new();
     for (t, s) in human.steps.iter().enumerate() {

@@ -156,6 +156,16 @@ impl Default for HandSpec {
 }
 
 impl HandSpec {
+    /// Radius (m) of finger `name`'s phalanx `back` bodies before its tip (0: the distal
+    /// one), counting only links that have a body; 0 for a finger or link the spec lacks.
+    pub fn phalanx_radius(&self, name: &str, back: usize) -> f32 {
+        self.fingers
+            .iter()
+            .find(|f| f.name == name)
+            .and_then(|f| f.joints.iter().rev().filter(|j| j.length > 0.0).nth(back))
+            .map_or(0.0, |j| j.radius)
+    }
+
     /// Read and validate a spec file.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, HandError> {
         let path = path.as_ref();
