@@ -277,3 +277,26 @@ fn the_side_pinch_takes_the_mug_thumb_up_and_hangs_it() {
     let ok = human_successes(&t, &gap, 10);
     assert!(ok >= 9, "{ok}/10 side grasps hung");
 }
+
+#[test]
+fn a_pinch_squeeze_outside_zero_to_one_is_a_typed_error_naming_the_field() {
+    let shipped = task::embedded_scene("mug-on-rack").expect("embedded");
+    assert!(
+        shipped.contains("\npinch_squeeze = 0.15\n"),
+        "the scene sets it"
+    );
+    for bad in ["1.5", "-0.1"] {
+        let text = shipped.replace(
+            "\npinch_squeeze = 0.15\n",
+            &format!("\npinch_squeeze = {bad}\n"),
+        );
+        let err = task::from_scene_text("mug-on-rack", &text, "my-mug.toml")
+            .err()
+            .expect("rejected")
+            .to_string();
+        assert!(
+            err.contains("my-mug.toml") && err.contains("task.pinch_squeeze"),
+            "{err}"
+        );
+    }
+}

@@ -227,3 +227,26 @@ fn a_zero_carry_speed_is_a_typed_error_naming_the_field() {
         .to_string();
     assert!(err.contains("task.speeds.carry"), "{err}");
 }
+
+#[test]
+fn a_side_squeeze_outside_zero_to_one_is_a_typed_error_naming_the_field() {
+    let shipped = embedded_scene("serve-egg").expect("registered");
+    assert!(
+        shipped.contains("\nside_squeeze = 0.3\n"),
+        "the scene sets it"
+    );
+    for bad in ["1.5", "-0.1"] {
+        let text = shipped.replace(
+            "\nside_squeeze = 0.3\n",
+            &format!("\nside_squeeze = {bad}\n"),
+        );
+        let err = xdiffusion::task::from_scene_text("serve-egg", &text, "my-egg.toml")
+            .err()
+            .expect("rejected")
+            .to_string();
+        assert!(
+            err.contains("my-egg.toml") && err.contains("task.side_squeeze"),
+            "{err}"
+        );
+    }
+}
