@@ -2,6 +2,7 @@
 //! success checks, determinism. Each file is a module; `cargo test --release --test tasks` runs
 //! them all, `cargo test --release --test tasks <module>::` one file's (docs/experiments/tools.md).
 
+mod scene_edits;
 mod task_bottle_upright;
 mod task_close_drawer;
 mod task_close_drawer_human;

@@ -1,5 +1,6 @@
 //! Bottle Upright: the success test can fail, and the start is physically clean.
 
+use crate::scene_edits::assert_edit_rejected;
 use std::sync::Arc;
 use xdiffusion::embodiment::panda::{CartesianTarget, PandaModel};
 use xdiffusion::expert::Script;
@@ -91,15 +92,11 @@ fn a_bottle_set_upright_but_still_held_is_not_a_success() {
 
 #[test]
 fn bad_task_parameters_name_the_field() {
-    let text = task::embedded_scene("bottle-upright").expect("embedded");
-    let bad = text.replace("tilt_tolerance_deg = 10.0", "tilt_tolerance_deg = 120.0");
-    let err = task::from_scene_text("bottle-upright", &bad, "edited.toml")
-        .err()
-        .expect("rejected");
-    let msg = err.to_string();
-    assert!(
-        msg.contains("edited.toml") && msg.contains("tilt_tolerance_deg"),
-        "{msg}"
+    assert_edit_rejected(
+        "bottle-upright",
+        "tilt_tolerance_deg = 10.0",
+        "tilt_tolerance_deg = 120.0",
+        "tilt_tolerance_deg",
     );
 }
 
@@ -117,16 +114,11 @@ fn no_start_of_100_seeds_overlaps_the_robot() {
 
 #[test]
 fn a_prism_with_too_few_sides_is_rejected_by_field() {
-    let text = task::embedded_scene("bottle-upright").expect("embedded");
-    let bad = text.replace("prism = { sides = 8,", "prism = { sides = 2,");
-    assert_ne!(bad, text, "the scene has an 8-sided prism");
-    let err = task::from_scene_text("bottle-upright", &bad, "edited.toml")
-        .err()
-        .expect("rejected");
-    let msg = err.to_string();
-    assert!(
-        msg.contains("edited.toml") && msg.contains("prism.sides"),
-        "{msg}"
+    assert_edit_rejected(
+        "bottle-upright",
+        "prism = { sides = 8,",
+        "prism = { sides = 2,",
+        "prism.sides",
     );
 }
 
@@ -219,15 +211,10 @@ fn the_human_release_does_not_knock_over_the_placed_bottle() {
 
 #[test]
 fn a_pinch_yaw_past_45_degrees_is_rejected_by_field() {
-    let text = task::embedded_scene("bottle-upright").expect("embedded");
-    let bad = text.replace("human_pinch_yaw_deg = -15.0", "human_pinch_yaw_deg = 60.0");
-    assert_ne!(bad, text, "the scene sets the pinch yaw");
-    let err = task::from_scene_text("bottle-upright", &bad, "edited.toml")
-        .err()
-        .expect("rejected");
-    let msg = err.to_string();
-    assert!(
-        msg.contains("edited.toml") && msg.contains("human_pinch_yaw_deg"),
-        "{msg}"
+    assert_edit_rejected(
+        "bottle-upright",
+        "human_pinch_yaw_deg = -15.0",
+        "human_pinch_yaw_deg = 60.0",
+        "human_pinch_yaw_deg",
     );
 }

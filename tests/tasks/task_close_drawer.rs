@@ -1,6 +1,7 @@
 //! Close Drawer: the success test can fail, the start states are physical, and the expert
 //! closes the drawer by pushing it.
 
+use crate::scene_edits::assert_edit_rejected;
 use std::collections::BTreeSet;
 use std::sync::Arc;
 use xdiffusion::embodiment::panda::PandaModel;
@@ -190,15 +191,10 @@ fn the_expert_closes_the_drawer_from_wide_and_narrow_openings() {
 
 #[test]
 fn a_task_table_naming_a_missing_joint_is_a_typed_error_naming_the_field() {
-    let text = embedded_scene("close-drawer")
-        .expect("registered")
-        .replace("joint = \"slide\"", "joint = \"hinge\"");
-    let err = xdiffusion::task::from_scene_text("close-drawer", &text, "my-drawer.toml")
-        .err()
-        .expect("rejected")
-        .to_string();
-    assert!(
-        err.contains("my-drawer.toml") && err.contains("task.joint"),
-        "{err}"
+    assert_edit_rejected(
+        "close-drawer",
+        "joint = \"slide\"",
+        "joint = \"hinge\"",
+        "task.joint",
     );
 }

@@ -1,5 +1,6 @@
 //! Mug On Rack: the success test can fail, and the start is physically clean.
 
+use crate::scene_edits::assert_edit_rejected;
 use std::sync::Arc;
 use xdiffusion::embodiment::panda::{CartesianTarget, PandaModel};
 use xdiffusion::expert::Script;
@@ -280,23 +281,12 @@ fn the_side_pinch_takes_the_mug_thumb_up_and_hangs_it() {
 
 #[test]
 fn a_pinch_squeeze_outside_zero_to_one_is_a_typed_error_naming_the_field() {
-    let shipped = task::embedded_scene("mug-on-rack").expect("embedded");
-    assert!(
-        shipped.contains("\npinch_squeeze = 0.15\n"),
-        "the scene sets it"
-    );
     for bad in ["1.5", "-0.1"] {
-        let text = shipped.replace(
+        assert_edit_rejected(
+            "mug-on-rack",
             "\npinch_squeeze = 0.15\n",
             &format!("\npinch_squeeze = {bad}\n"),
-        );
-        let err = task::from_scene_text("mug-on-rack", &text, "my-mug.toml")
-            .err()
-            .expect("rejected")
-            .to_string();
-        assert!(
-            err.contains("my-mug.toml") && err.contains("task.pinch_squeeze"),
-            "{err}"
+            "task.pinch_squeeze",
         );
     }
 }

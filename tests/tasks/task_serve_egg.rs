@@ -1,6 +1,7 @@
 //! Serve Egg: the success test can fail, the start states are physical, and the expert's grasp
 //! is a contact grasp that carries the egg through the air.
 
+use crate::scene_edits::assert_edit_rejected;
 use rapier3d::math::Vector;
 use std::collections::BTreeSet;
 use std::sync::Arc;
@@ -189,64 +190,32 @@ fn a_grasp_above_the_egg_leaves_it_on_the_table() {
 
 #[test]
 fn an_egg_that_is_not_a_capsule_is_a_typed_error_naming_the_field() {
-    let text = embedded_scene("serve-egg").expect("registered").replace(
+    assert_edit_rejected(
+        "serve-egg",
         "capsule = { radius = 0.022, half_height = 0.008 }",
         "sphere = { radius = 0.022 }",
-    );
-    let err = xdiffusion::task::from_scene_text("serve-egg", &text, "my-egg.toml")
-        .err()
-        .expect("rejected")
-        .to_string();
-    assert!(
-        err.contains("my-egg.toml") && err.contains("objects.egg.shapes[0]"),
-        "{err}"
+        "objects.egg.shapes[0]",
     );
 }
 
 #[test]
 fn a_zero_carry_speed_is_a_typed_error_naming_the_field() {
-    let text: String = embedded_scene("serve-egg")
-        .expect("registered")
-        .lines()
-        .map(|l| {
-            if l.starts_with("carry = ") {
-                "carry = 0.0"
-            } else {
-                l
-            }
-        })
-        .collect::<Vec<_>>()
-        .join("\n");
-    assert!(
-        text.contains("carry = 0.0"),
-        "the scene sets task.speeds.carry"
+    assert_edit_rejected(
+        "serve-egg",
+        "\ncarry = 0.22\n",
+        "\ncarry = 0.0\n",
+        "task.speeds.carry",
     );
-    let err = xdiffusion::task::from_scene_text("serve-egg", &text, "my-egg.toml")
-        .err()
-        .expect("rejected")
-        .to_string();
-    assert!(err.contains("task.speeds.carry"), "{err}");
 }
 
 #[test]
 fn a_side_squeeze_outside_zero_to_one_is_a_typed_error_naming_the_field() {
-    let shipped = embedded_scene("serve-egg").expect("registered");
-    assert!(
-        shipped.contains("\nside_squeeze = 0.3\n"),
-        "the scene sets it"
-    );
     for bad in ["1.5", "-0.1"] {
-        let text = shipped.replace(
+        assert_edit_rejected(
+            "serve-egg",
             "\nside_squeeze = 0.3\n",
             &format!("\nside_squeeze = {bad}\n"),
-        );
-        let err = xdiffusion::task::from_scene_text("serve-egg", &text, "my-egg.toml")
-            .err()
-            .expect("rejected")
-            .to_string();
-        assert!(
-            err.contains("my-egg.toml") && err.contains("task.side_squeeze"),
-            "{err}"
+            "task.side_squeeze",
         );
     }
 }
