@@ -151,14 +151,15 @@ pub fn apply_gap(plan: &[HumanWaypoint], gap: &Gap, rng: &mut dyn rand::Rng) -> 
 /// target is approached linearly over its control period, as the Panda's Cartesian controller
 /// does. Two things make the hand act as a gripper would:
 /// - **a grasp-point servo**: every physics step the wrist is placed so that the grasp point
-///   (the thumb–index midpoint, where retargeting reads the pose) sits on the target, given the
-///   fingers' *measured* angles. Fingers that close, stall on an object or open therefore never
+///   (midway between the thumb's and the index's pads, where retargeting reads the pose) sits
+///   on the target, given the fingers' *measured* angles. Fingers that close, stall on an object or open therefore never
 ///   drag the grasp point, as a parallel jaw's closing never moves its TCP;
 /// - **width tracking**: a waypoint that gives a gripper width (every move taken from the robot
 ///   plan) drives the fingers to the closure whose free thumb–index gap is that width, rate
 ///   limited as the Panda's jaw is ([`GRIPPER_SPEED`], times the gap's speed ratio); a width of 0
-///   squeezes with the synergy's closed shape, past contact, as the jaw squeezes. Waypoints of a
-///   task's own human variants may give a closure instead.
+///   squeezes past contact, as the jaw squeezes, up to the waypoint's
+///   [`HumanWaypoint::squeeze`]. Waypoints of a task's own human variants may give a closure
+///   instead.
 pub struct HumanDriver {
     pub hand: Hand,
     pub ctrl: HandController,
