@@ -53,8 +53,10 @@ fn setup() -> Setup {
         action: Normalizer::fit(all.iter().flat_map(|w| w.actions.chunks(A)), A, "act").unwrap(),
     };
     let schedule = NoiseSchedule::new(BetaSchedule::SquaredcosCapV2, K).unwrap();
+    // Synthetic windows, not the unified layout: no planar shift.
     let cfg = ClassifierConfig {
         steps: 20,
+        shift_m: 0.0,
         ..ClassifierConfig::quick()
     };
     let (clf, _) = Classifier::train(&cfg, &all, &norm, &schedule).unwrap();

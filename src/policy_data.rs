@@ -46,6 +46,25 @@ pub fn with_grip_commands(mut ep: EpisodeData) -> EpisodeData {
 /// Index of the gripper width in a proprio vector.
 const WIDTH: usize = crate::embodiment::proprio::PROPRIO_DIM - 1;
 
+/// The `[x, y]` dims of every position in a trainer vector of `dim` values: the grasp point
+/// (proprio dims 0 and 1) and, in a state (`state`), each keypoint after the proprio. `None`
+/// when `dim` does not fit that layout: `PROPRIO_DIM` for an action, `PROPRIO_DIM + 3·P` for a
+/// state.
+pub fn planar_position_dims(dim: usize, state: bool) -> Option<Vec<[usize; 2]>> {
+    use crate::embodiment::proprio::PROPRIO_DIM;
+    let keypoints = dim.checked_sub(PROPRIO_DIM)?;
+    if (state && !keypoints.is_multiple_of(3)) || (!state && keypoints != 0) {
+        return None;
+    }
+    let points = (0..keypoints / 3).map(|j| PROPRIO_DIM + 3 * j);
+    Some(
+        std::iter::once(0)
+            .chain(points)
+            .map(|i| [i, i + 1])
+            .collect(),
+    )
+}
+
 /// The trainer tag of an embodiment.
 pub fn tag(e: Embodiment) -> u32 {
     match e {

@@ -24,6 +24,7 @@ use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
+use super::shift::PlanarShift;
 use crate::diffusion::burn_net::{
     ResBlock, adamw_apply, grad_norm, infer_device, init_now, sinusoidal, tensor, train_device,
     with_seeded_init, zeros_like_module,
@@ -101,6 +102,12 @@ pub enum ClassifierArch {
     },
 }
 
+/// The default [`ClassifierConfig::shift_m`] (m): the widest span of the tasks' start
+/// randomization (bottle-upright's 30 cm in y, `scenes/*.toml`), so that a shifted robot start
+/// can reach any start. Chosen on validation data seeds against 0, 0.1 and 0.2
+/// (docs/experiments/instrument.md, "Session 18").
+pub const SHIFT_M: f32 = 0.3;
+
 /// Every knob of a classifier run. Missing fields deserialize to [`Self::quick`]'s values.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
@@ -143,6 +150,11 @@ pub struct ClassifierConfig {
     /// (measured on the kstar tests' same-distribution set: 36 % of humans admitted at k = 0
     /// after 1500 steps without it).
     pub select_every: u64,
+    /// Half-width r (m) of the planar shift augmentation: every training sample's scene moves
+    /// by one uniform (dx, dy) ∈ [−r, r]², so that a few robot demos do not teach the
+    /// classifier where they were (see `shift.rs`). 0 disables it; > 0 needs windows in the
+    /// unified state layout.
+    pub shift_m: f32,
 }
 
 impl Default for ClassifierConfig {
@@ -169,6 +181,7 @@ impl ClassifierConfig {
             eval_draws: 4,
             eval_windows: 512,
             select_every: 100,
+            shift_m: SHIFT_M,
         }
     }
 
@@ -237,6 +250,12 @@ impl ClassifierConfig {
             return bad(
                 "classifier.heldout_share",
                 format!("must be in [0, 0.5], got {}", self.heldout_share),
+            );
+        }
+        if !(self.shift_m.is_finite() && self.shift_m >= 0.0) {
+            return bad(
+                "classifier.shift_m",
+                format!("must be ≥ 0 m, got {}", self.shift_m),
             );
         }
         if self.eval_draws == 0 || self.eval_windows == 0 {
@@ -990,6 +1009,8 @@ impl Classifier {
             SelectSet::new(&d, schedule, cfg)
         });
         let select = select.as_ref();
+        let shift = PlanarShift::new(cfg.shift_m, norm)?;
+        let shift = shift.as_ref();
         let dsed = cfg.step_embed_dim;
         let t0 = Instant::now();
         let (net, t) = match &cfg.arch {
@@ -1004,7 +1025,7 @@ impl Classifier {
                         d,
                     ))
                 });
-                let t = solo(|| train_net(net, cfg, &train, select, shape, schedule))??;
+                let t = solo(|| train_net(net, cfg, &train, select, shift, shape, schedule))??;
                 (Net::Mlp(t.net), t.rest)
             }
             ClassifierArch::UnetDown { down_dims, kernel } => {
@@ -1018,7 +1039,7 @@ impl Classifier {
                         d,
                     ))
                 });
-                let t = solo(|| train_net(net, cfg, &train, select, shape, schedule))??;
+                let t = solo(|| train_net(net, cfg, &train, select, shift, shape, schedule))??;
                 (Net::UnetDown(t.net), t.rest)
             }
         };
@@ -1225,6 +1246,7 @@ fn train_net<N: ClsNet>(
     cfg: &ClassifierConfig,
     train: &[Normalized; 2],
     select: Option<&SelectSet>,
+    shift: Option<&PlanarShift>,
     s: Shape3,
     schedule: &NoiseSchedule,
 ) -> Result<Trained<N>> {
@@ -1264,7 +1286,18 @@ fn train_net<N: ClsNet>(
             let i = rng.random_range(0..d.n);
             let k = rng.random_range(0..kn);
             kk.push(k as f32);
+            let (x0, o0) = (x.len(), o.len());
             push_noised(d, i, k, schedule, cfg.noise_state, &mut rng, &mut x, &mut o);
+            if let Some(sh) = shift {
+                let delta = sh.draw(&mut rng);
+                let gain = schedule.alpha_bar[k].sqrt();
+                sh.shift_actions(&mut x[x0..], delta, gain);
+                sh.shift_obs(
+                    &mut o[o0..],
+                    delta,
+                    if cfg.noise_state { gain } else { 1.0 },
+                );
+            }
         }
         let z = net.logits(
             tensor(&x, [b, s.horizon, s.action_dim], &dev),

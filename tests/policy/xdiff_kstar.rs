@@ -80,6 +80,15 @@ fn cosine() -> NoiseSchedule {
     NoiseSchedule::new(BetaSchedule::SquaredcosCapV2, K).unwrap()
 }
 
+/// The quick classifier without the planar shift: these windows are not in the unified
+/// layout, so nothing in them is a position to shift.
+fn quick() -> ClassifierConfig {
+    ClassifierConfig {
+        shift_m: 0.0,
+        ..ClassifierConfig::quick()
+    }
+}
+
 /// A small, fast classifier for the tests (≈ 2–4 s each in release on one core).
 fn test_cfg(seed: u64) -> ClassifierConfig {
     ClassifierConfig {
@@ -92,7 +101,7 @@ fn test_cfg(seed: u64) -> ClassifierConfig {
         seed,
         eval_draws: 2,
         eval_windows: 200,
-        ..ClassifierConfig::quick()
+        ..quick()
     }
 }
 
@@ -380,7 +389,7 @@ fn missing_embodiment_is_a_typed_error() {
 fn measure_arch_and_grid() {
     use std::time::Instant;
     let archs = [
-        ("mlp 128x2 (quick default)", ClassifierConfig::quick()),
+        ("mlp 128x2 (quick default)", quick()),
         (
             "unet_down [32,64,128] k5",
             ClassifierConfig {
@@ -388,7 +397,7 @@ fn measure_arch_and_grid() {
                     down_dims: vec![32, 64, 128],
                     kernel: 5,
                 },
-                ..ClassifierConfig::quick()
+                ..quick()
             },
         ),
     ];

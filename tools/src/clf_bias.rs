@@ -1,87 +1,98 @@
-//! Does the k* classifier lean "human" on anything it has not seen? Trains it on the task's
-//! robot and human demos at g = 0 and prints the mean P(robot) by k, and the k* distribution,
-//! for the training robot and human windows and for fresh robot and human demos (other seeds).
+//! The coverage probe: does the k* classifier lean "human" on robot demos it has not seen?
 //!
-//! Measured on push-plate (after the free-gap width): fresh *robot* demos score P(robot)
-//! 0.26–0.30 at k = 0 and get median k* 72–75, as high as the humans'. Five robot demos cover
-//! a few start states of a wide range, so "robot" is learned as "near those five", whatever
-//! the body.
+//! Fresh robot demos from other seeds are labelled human and go through `method::kstar_for`,
+//! the exact pipeline of `xdiff kstar`, beside the task's robot demos. No body differs, so their
+//! k* should match the robot null's. A higher median is coverage bias: the classifier has
+//! learnt where the few robot demos started, not how the robot moves.
 //!
-//! `cargo run --release -p xdiffusion-tools -- clf-bias push-plate`
-//! `cargo run --release -p xdiffusion-tools -- clf-bias push-plate --set classifier.steps=2000`
+//! `cargo run --release -p xdiffusion-tools -- clf-bias close-drawer --seed 49`
+//! `cargo run --release -p xdiffusion-tools -- clf-bias close-drawer --set classifier.shift_m=0`
 
-use crate::g0_probe::probe_config;
-use anyhow::Result;
+use anyhow::{Result, ensure};
 use std::sync::Arc;
-use xdiffusion::diffusion::{self, Window};
+use xdiffusion::data::Embodiment;
+use xdiffusion::diffusion::Profile;
 use xdiffusion::embodiment::panda::PandaModel;
 use xdiffusion::generate::{DemoSpec, demos};
-use xdiffusion::policy_data::from_episode;
-use xdiffusion::xdiff::classifier::Classifier;
-use xdiffusion::xdiff::kstar;
+use xdiffusion::method::{self, MethodConfig};
 
 #[derive(clap::Args)]
 pub struct Args {
     /// Task name.
     #[arg(default_value = "push-plate")]
     task: String,
-    /// Override the method settings (`MethodConfig` of the quick profile, with
-    /// `kstar.draws=4` and `classifier.steps=600`): KEY is a dotted path into its JSON form
-    /// (e.g. `classifier.steps`), VALUE is JSON or a bare string. Repeatable.
+    /// Data seed of the robot demos (choose settings on one no study uses, such as 49).
+    #[arg(long, default_value_t = 49)]
+    seed: u64,
+    /// Data seed of the fresh robot demos; must differ from `--seed`.
+    #[arg(long, default_value_t = 48)]
+    fresh_seed: u64,
+    /// Robot demos the classifier trains on, as `xdiff kstar --robot-demos`.
+    #[arg(long, default_value_t = 5)]
+    robot: usize,
+    /// Fresh robot demos, labelled human, in place of `xdiff kstar --human-demos`.
+    #[arg(long, default_value_t = 100)]
+    fresh: usize,
+    /// Override the method settings of the quick profile, as `xdiff kstar --set`. Repeatable.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     sets: Vec<String>,
 }
 
 pub fn run(a: Args) -> Result<()> {
+    ensure!(
+        a.fresh_seed != a.seed,
+        "--fresh-seed: must differ from --seed"
+    );
     let task = xdiffusion::task::by_name(&a.task)?;
+    // Checked before the demos are generated: a typo fails at once.
+    let cfg = MethodConfig::resolve(Profile::Quick, task.policy_view(), a.seed, None, &a.sets)?;
     let model = Arc::new(PandaModel::embedded());
-    let spec = |seed, robot, human| DemoSpec {
+    let robot_demos = |seed, robot| DemoSpec {
         task: a.task.clone(),
         gap_level: 0.0,
         robot,
-        human,
+        human: 0,
         seed,
         replay: false,
     };
-    // Checked before the demos are generated: a typo fails at once.
-    let cfg = probe_config(&a.sets)?;
-    let (robot, human) = demos(task.as_ref(), model.clone(), &spec(0, 5, 40), false)?;
-    let (robot2, human2) = demos(task.as_ref(), model, &spec(7, 10, 10), false)?;
-    let tc = &cfg.train;
-    let win = |eps: &[xdiffusion::data::Episode]| -> Result<Vec<Window>> {
-        Ok(tc.windows(&eps.iter().map(from_episode).collect::<Vec<_>>())?)
-    };
-    let (rw, hw) = (win(&robot.episodes)?, win(&human.episodes)?);
-    let all: Vec<Window> = rw.iter().chain(&hw).cloned().collect();
-    let norm = tc.fit_normalizer(&all)?;
-    let schedule = diffusion::NoiseSchedule::new(tc.schedule, diffusion::K)?;
-    let (clf, rep) = Classifier::train(&cfg.classifier, &all, &norm, &schedule)?;
-    println!(
-        "selected step {:?}, held-out BCE {:.3?}",
-        rep.selected_step, rep.heldout_bce
-    );
-    for (label, w) in [
-        ("train robot", rw.clone()),
-        ("fresh robot", win(&robot2.episodes)?),
-        ("train human", hw.clone()),
-        ("fresh human", win(&human2.episodes)?),
-    ] {
-        let c = kstar::curves(&clf, &w, &norm, &schedule, &cfg.kstar)?;
-        let mean = |k: usize| c.iter().map(|v| v[k]).sum::<f32>() / c.len() as f32;
-        let ks = kstar::kstars(&c, cfg.kstar.tau());
-        let s = kstar::summarize(&ks, cfg.kstar.tau(), diffusion::K);
-        println!(
-            "{label:12} mean P(robot) k=0 {:.2} 10 {:.2} 25 {:.2} 50 {:.2} 75 {:.2} 90 {:.2} 99 {:.2} | k* p50 {:?} never {:.0}%",
-            mean(0),
-            mean(10),
-            mean(25),
-            mean(50),
-            mean(75),
-            mean(90),
-            mean(99),
-            s.kstar.p50,
-            100.0 * s.never_share
-        );
+    let (robot, _) = demos(
+        task.as_ref(),
+        model.clone(),
+        &robot_demos(a.seed, a.robot),
+        false,
+    )?;
+    let (mut fresh, _) = demos(
+        task.as_ref(),
+        model,
+        &robot_demos(a.fresh_seed, a.fresh),
+        false,
+    )?;
+    for ep in &mut fresh.episodes {
+        ep.meta.embodiment = Embodiment::Human;
     }
+    let (k, _) = method::kstar_for(
+        &robot.episodes.iter().collect::<Vec<_>>(),
+        &fresh.episodes.iter().collect::<Vec<_>>(),
+        &cfg,
+    )?;
+    let q = |s: &xdiffusion::xdiff::kstar::KstarSummary| {
+        format!(
+            "p25 {:?} p50 {:?} p75 {:?} never {:.0} %",
+            s.kstar.p25,
+            s.kstar.p50,
+            s.kstar.p75,
+            100.0 * s.never_share
+        )
+    };
+    println!(
+        "{} seed {} ({} robot + {} fresh robot demos of seed {}, classifier.shift_m {}):",
+        a.task, a.seed, a.robot, a.fresh, a.fresh_seed, cfg.classifier.shift_m
+    );
+    println!("  fresh robot k*  {}", q(&k.summary));
+    println!("  robot null k*   {}", q(&k.robot_null));
+    println!(
+        "  held-out balanced accuracy k=0 {:.2}, failed {}",
+        k.accuracy_by_k[0], k.classifier.failed
+    );
     Ok(())
 }

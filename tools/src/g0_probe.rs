@@ -3,41 +3,53 @@
 //! blanked in both bodies, and prints the held-out accuracy by k and the k* distribution.
 //!
 //! `cargo run --release -p xdiffusion-tools -- g0-probe push-plate`
-//! `cargo run --release -p xdiffusion-tools -- g0-probe serve-egg --set classifier.steps=1200`
+//! `cargo run --release -p xdiffusion-tools -- g0-probe close-drawer --seed 44 --only rot6`
 
 use anyhow::Result;
 use std::sync::Arc;
 use xdiffusion::data::Episode;
-use xdiffusion::diffusion::TrainConfig;
+use xdiffusion::diffusion::Profile;
 use xdiffusion::embodiment::panda::PandaModel;
 use xdiffusion::generate::{DemoSpec, demos};
 use xdiffusion::method::{self, MethodConfig};
+use xdiffusion::task::Task;
 
 #[derive(clap::Args)]
 pub struct Args {
     /// Task name.
     #[arg(default_value = "push-plate")]
     task: String,
-    /// Robot demos (seeds from 0).
+    /// Data seed of the demos, as `xdiff kstar --seed` (choose settings on one no study uses,
+    /// such as 44 or 49).
+    #[arg(long, default_value_t = 49)]
+    seed: u64,
+    /// Only the probes whose label contains this text (e.g. `rot6`).
+    #[arg(long)]
+    only: Option<String>,
+    /// Robot demos.
     #[arg(long, default_value_t = 5)]
     robot: usize,
     /// Human demos at g = 0.
-    #[arg(long, default_value_t = 40)]
+    #[arg(long, default_value_t = 100)]
     human: usize,
-    /// Override the method settings (`MethodConfig` of the quick profile, with
-    /// `kstar.draws=4` and `classifier.steps=600`): KEY is a dotted path into its JSON form
+    /// Override the method settings (`xdiff kstar`'s `MethodConfig`): KEY is a dotted path
+    /// into its JSON form
     /// (e.g. `classifier.steps`, `kstar.draws`, `train.horizons.t_o`), VALUE is JSON or a bare
     /// string. Repeatable.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     sets: Vec<String>,
 }
 
-/// The probes' method settings: the quick profile, 4 draws, 600 classifier steps, then `sets`.
-pub fn probe_config(sets: &[String]) -> Result<MethodConfig> {
-    let mut cfg = MethodConfig::new(TrainConfig::quick());
-    cfg.kstar.draws = 4;
-    cfg.classifier.steps = 600;
-    Ok(xdiffusion::overrides::apply(&cfg, sets)?)
+/// The probes' method settings: exactly `xdiff kstar`'s (the quick profile with the task's
+/// policy view), then `sets`.
+fn probe_config(task: &dyn Task, seed: u64, sets: &[String]) -> Result<MethodConfig> {
+    Ok(MethodConfig::resolve(
+        Profile::Quick,
+        task.policy_view(),
+        seed,
+        None,
+        sets,
+    )?)
 }
 
 fn blank(eps: &mut [Episode], dims: &[usize], keypoints: bool) {
@@ -62,19 +74,23 @@ pub fn run(a: Args) -> Result<()> {
         gap_level: 0.0,
         robot: a.robot,
         human: a.human,
-        seed: 0,
+        seed: a.seed,
         replay: false,
     };
     // Checked before the demos are generated: a typo fails at once.
-    let cfg = probe_config(&a.sets)?;
+    let cfg = probe_config(task.as_ref(), a.seed, &a.sets)?;
     let (robot, human) = demos(task.as_ref(), model, &spec, false)?;
     for (label, dims, kp) in [
         ("as is", vec![], false),
         ("width blanked", vec![9], false),
+        ("rot6 blanked", vec![3, 4, 5, 6, 7, 8], false),
         ("keypoints blanked", vec![], true),
         ("width+keypoints", vec![9], true),
         ("width+rot6+keypoints", vec![3, 4, 5, 6, 7, 8, 9], true),
     ] {
+        if a.only.as_ref().is_some_and(|o| !label.contains(o.as_str())) {
+            continue;
+        }
         let (mut r, mut h) = (robot.episodes.clone(), human.episodes.clone());
         blank(&mut r, &dims, kp);
         blank(&mut h, &dims, kp);

@@ -12,6 +12,7 @@ use std::ops::Range;
 mod clf_bias;
 mod expert_tables;
 mod g0_probe;
+mod kstar_starts;
 mod mug_replay;
 mod seeds;
 mod speed;
@@ -46,9 +47,12 @@ enum Command {
     /// Which part of the unified representation gives the body away at g = 0: the k*
     /// classifier with parts of the proprio blanked in both bodies.
     G0Probe(g0_probe::Args),
-    /// Does the k* classifier lean "human" on windows it has not seen? Mean P(robot) by k for
-    /// training and fresh robot and human windows at g = 0.
+    /// The coverage probe: fresh robot demos, labelled human, through `xdiff kstar`'s
+    /// pipeline beside the task's robot demos. Their k* should match the robot null's.
     ClfBias(clf_bias::Args),
+    /// Per human episode of a `xdiff kstar --out` dataset: median k* beside its start, sorted
+    /// by y (does k* follow where the episode started?).
+    KstarStarts(kstar_starts::Args),
     /// Replay the mug robot expert's own actions on the Panda: outcome and first non-finger
     /// link to touch the mug or the rack, per seed.
     MugReplay(mug_replay::Args),
@@ -88,6 +92,7 @@ fn main() -> Result<()> {
         Command::Twin(a) => twin::run(a),
         Command::G0Probe(a) => g0_probe::run(a),
         Command::ClfBias(a) => clf_bias::run(a),
+        Command::KstarStarts(a) => kstar_starts::run(a),
         Command::MugReplay(a) => mug_replay::run(a),
         Command::Speed(a) => speed::run(a),
     }
