@@ -2,10 +2,10 @@
 //!
 //! Why: the scenes spread their start poses wide on purpose (docs/design.md §4), so 5 robot
 //! demos, 3 per cross-fitting fold, leave most of the table unseen. A classifier that can read
-//! absolute positions then learns *where* the robot demos were rather than *how* the robot
-//! moves. Human windows far from those few starts then read "human" even at g = 0, and so
-//! would fresh robot ones. The held-out robot null cannot see this when the robot demos happen
-//! to cluster (docs/experiments/instrument.md, "Session 18").
+//! absolute positions can then lean on *where* the robot demos were rather than *how* the
+//! robot moves. On some data seeds the g = 0 humans read "human" by where their drawer stood.
+//! The held-out robot null cannot see that when all the robot demos lie on one side
+//! (docs/experiments/instrument.md, "Session 18").
 //!
 //! The remedy moves each training sample's whole scene by one random planar offset
 //! (dx, dy) ∈ [−r, r]². That covers the grasp point, every keypoint and the whole action chunk.
