@@ -27,16 +27,10 @@ const S: usize = 13;
 const A: usize = 10;
 const PER_EPISODE: usize = 30;
 
-/// Windows of `episodes` episodes of one body, and each episode's object y.
-fn synth(
-    tag: u32,
-    episodes: usize,
-    first: usize,
-    y: (f32, f32),
-    seed: u64,
-) -> (Vec<Window>, Vec<f32>) {
+/// Windows of `episodes` episodes of one body, objects at y ∈ `y` (m).
+fn synth(tag: u32, episodes: usize, first: usize, y: (f32, f32), seed: u64) -> Vec<Window> {
     let mut r = ChaCha8Rng::seed_from_u64(seed);
-    let (mut out, mut ys) = (Vec::new(), Vec::new());
+    let mut out = Vec::new();
     for e in 0..episodes {
         let p = [r.random_range(0.4..0.6), r.random_range(y.0..y.1), 0.1f32];
         let from = [r.random_range(-0.1..0.1), r.random_range(-0.1..0.1), 0.3f32];
@@ -71,9 +65,8 @@ fn synth(
                 current: t0 + TO - 1,
             });
         }
-        ys.push(p[1]);
     }
-    (out, ys)
+    out
 }
 
 fn normalizer(all: &[Window]) -> ObsActNormalizer {
@@ -85,8 +78,8 @@ fn normalizer(all: &[Window]) -> ObsActNormalizer {
 /// The held-out robot windows' mean P(robot) at k = 0 less the human windows', cross-fitted
 /// with shift half-width `shift_m`.
 fn confidence_gap(shift_m: f32) -> f64 {
-    let (robot, _) = synth(ROBOT_TAG, 6, 0, (-0.15, -0.05), 1);
-    let (human, _) = synth(HUMAN_TAG, 30, 6, (0.05, 0.15), 2);
+    let robot = synth(ROBOT_TAG, 6, 0, (-0.15, -0.05), 1);
+    let human = synth(HUMAN_TAG, 30, 6, (0.05, 0.15), 2);
     let all: Vec<Window> = robot.iter().chain(&human).cloned().collect();
     let cls = ClassifierConfig {
         arch: ClassifierArch::Mlp {
@@ -130,8 +123,8 @@ fn the_shift_needs_the_unified_layout_and_a_sane_radius() {
     assert_eq!(planar_position_dims(12, true), None);
     assert_eq!(planar_position_dims(13, false), None);
     assert_eq!(planar_position_dims(4, true), None);
-    let (robot, _) = synth(ROBOT_TAG, 3, 0, (-0.1, 0.1), 1);
-    let (human, _) = synth(HUMAN_TAG, 3, 3, (-0.1, 0.1), 2);
+    let robot = synth(ROBOT_TAG, 3, 0, (-0.1, 0.1), 1);
+    let human = synth(HUMAN_TAG, 3, 3, (-0.1, 0.1), 2);
     let all: Vec<Window> = robot.iter().chain(&human).cloned().collect();
     let schedule = NoiseSchedule::new(BetaSchedule::SquaredcosCapV2, K).unwrap();
     let k = KstarConfig {
