@@ -10,8 +10,9 @@
 //! at the very ends, so their distance read 4.2 cm for a pinch closed on nothing (the thumb
 //! slides past the index; the Panda reads 0 there) and 5.1 cm on a 4.4 cm egg. That constant
 //! offset alone let the k* classifier tell the bodies apart at g = 0 (held-out accuracy 1.00 at
-//! k = 0, median k* 93 on push-plate; 0.96 and 72 with the width blanked in both bodies:
-//! `cargo run --release -p xdiffusion-tools -- g0-probe`). The gap is measured between the
+//! k = 0, median k* 93 on push-plate; 0.96 and 72 with the width blanked in both bodies,
+//! measured before the gap replaced the tip distance, with `g0-probe`'s settings of that time:
+//! data seed 0, 40 humans, 4 draws, 600 classifier steps). The gap is measured between the
 //! capsules the hand spec gives the thumb's distal phalanx and the index's middle and distal
 //! phalanges, built on the keypoints alone (what a hand-pose estimator reports) with the spec's
 //! radii.

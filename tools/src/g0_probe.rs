@@ -33,9 +33,8 @@ pub struct Args {
     #[arg(long, default_value_t = 100)]
     human: usize,
     /// Override the method settings (`xdiff kstar`'s `MethodConfig`): KEY is a dotted path
-    /// into its JSON form
-    /// (e.g. `classifier.steps`, `kstar.draws`, `train.horizons.t_o`), VALUE is JSON or a bare
-    /// string. Repeatable.
+    /// into its JSON form (e.g. `classifier.steps`, `kstar.draws`, `train.horizons.t_o`),
+    /// VALUE is JSON or a bare string. Repeatable.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     sets: Vec<String>,
 }
