@@ -19,8 +19,9 @@ use crate::diffusion::{
 use crate::embodiment::proprio::PROPRIO_DIM;
 use crate::eval::ChunkActor;
 use crate::keyspace::{Codec, KeyspaceActor, KeyspaceError, Representation};
-use crate::policy_data::{from_episode, with_grip_commands};
+use crate::policy_data::{from_episode, proprio_windows, with_grip_commands};
 use crate::task::{KeypointView, PolicyView};
+use crate::xdiff::WindowFrames;
 use crate::xdiff::classifier::{ClassifierConfig, XdiffError};
 use crate::xdiff::crossfit::{self, ClassifierSummary};
 use crate::xdiff::kstar::{self, KstarConfig, KstarRule, KstarSummary};
@@ -451,7 +452,9 @@ pub fn kstar_for(
 }
 
 /// Cross-fits the classifier on robot + human windows ([`crossfit::cross_fit`]) and returns
-/// k\* per human window, with the robot null's own k\* beside it.
+/// k\* per human window, with the robot null's own k\* beside it. The classifier is told the
+/// trainer's frames (which dims its motion augmentation turns as points, which as vectors),
+/// and with `classifier.keypoints` off it reads every state frame cut to its proprio.
 pub fn compute_kstar(
     cfg: &MethodConfig,
     robot: &[Window],
@@ -460,13 +463,32 @@ pub fn compute_kstar(
 ) -> Result<KstarReport> {
     let schedule = diffusion::NoiseSchedule::new(cfg.train.schedule, diffusion::K)?;
     let kc = &cfg.kstar;
-    let fit = crossfit::cross_fit(&cfg.classifier, kc, robot, human, norm, &schedule)?;
+    let mut classifier = ClassifierConfig {
+        frames: WindowFrames {
+            obs: cfg.train.obs_frame,
+            action: cfg.train.action_frame,
+        },
+        ..cfg.classifier.clone()
+    };
+    let fit = if classifier.keypoints {
+        crossfit::cross_fit(&classifier, kc, robot, human, norm, &schedule)?
+    } else {
+        // The proprio leads every state frame, whatever the frame of the keypoints after it.
+        classifier.frames.obs = ObsFrame::Absolute;
+        let t_o = cfg.train.horizons.t_o;
+        let (robot, human) = (proprio_windows(robot, t_o), proprio_windows(human, t_o));
+        let norm = ObsActNormalizer {
+            obs: norm.obs.leading(PROPRIO_DIM),
+            action: norm.action.clone(),
+        };
+        crossfit::cross_fit(&classifier, kc, &robot, &human, &norm, &schedule)?
+    };
     let t1 = Instant::now();
     let ks = &fit.summary.ks;
     let rule_of = |curves: &[Vec<f32>]| -> Vec<Option<u16>> {
         match kc.rule {
             KstarRule::RobotNull => {
-                let level = kstar::null_levels(&fit.robot, kc.null_quantile);
+                let level = kc.null_level(&fit.robot);
                 curves
                     .iter()
                     .map(|c| kstar::kstar_vs_null(c, &level, ks))

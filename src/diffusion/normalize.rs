@@ -101,6 +101,17 @@ impl Normalizer {
         self.scale.len()
     }
 
+    /// The map of the first `n` dims (all of them if there are fewer).
+    pub fn leading(&self, n: usize) -> Self {
+        let cut = |v: &[f32]| v[..n.min(v.len())].to_vec();
+        Self {
+            scale: cut(&self.scale),
+            offset: cut(&self.offset),
+            min: cut(&self.min),
+            max: cut(&self.max),
+        }
+    }
+
     /// Normalizes a flat buffer of whole rows in place.
     pub fn normalize(&self, x: &mut [f32]) {
         let d = self.dim();

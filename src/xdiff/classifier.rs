@@ -24,7 +24,7 @@ use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
-use super::shift::PlanarShift;
+use super::motion::{PlanarMotion, WindowFrames};
 use crate::diffusion::burn_net::{
     ResBlock, adamw_apply, grad_norm, infer_device, init_now, sinusoidal, tensor, train_device,
     with_seeded_init, zeros_like_module,
@@ -108,6 +108,14 @@ pub enum ClassifierArch {
 /// (docs/experiments/instrument.md, "Session 18").
 pub const SHIFT_M: f32 = 0.3;
 
+/// The default [`ClassifierConfig::turn_deg`] (°). Chosen on validation data seeds
+/// (docs/experiments/instrument.md, "Session 19").
+pub const TURN_DEG: f32 = 0.0;
+
+/// The default [`ClassifierConfig::keypoints`]. Chosen on validation data seeds
+/// (docs/experiments/instrument.md, "Session 19").
+pub const KEYPOINTS: bool = true;
+
 /// Every knob of a classifier run. Missing fields deserialize to [`Self::quick`]'s values.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
@@ -152,9 +160,22 @@ pub struct ClassifierConfig {
     pub select_every: u64,
     /// Half-width r (m) of the planar shift augmentation: every training sample's scene moves
     /// by one uniform (dx, dy) ∈ [−r, r]², so that a few robot demos do not teach the
-    /// classifier where they were (see `shift.rs`). 0 disables it; > 0 needs windows in the
+    /// classifier where they were (see `motion.rs`). 0 disables it; > 0 needs windows in the
     /// unified state layout.
     pub shift_m: f32,
+    /// Half-width φ (°) of the turn augmentation: every training sample's scene turns by one
+    /// uniform θ ∈ [−φ, φ] about the vertical through its grasp point, so that a few robot
+    /// demos do not teach the classifier which way their scenes faced (see `motion.rs`). 0
+    /// disables it; > 0 needs the unified layout, as `shift_m` does. At most 180.
+    pub turn_deg: f32,
+    /// Condition on the task keypoints (the state after the proprio). When false, the method
+    /// cuts every state frame to its proprio before the classifier sees it, so the classifier
+    /// reads c(k, A^k, proprio): the body's own motion, not the scene it happened in.
+    pub keypoints: bool,
+    /// The frames the windows are in (which dims are points, which vectors). Not a knob: the
+    /// method sets it from its trainer.
+    #[serde(skip)]
+    pub frames: WindowFrames,
 }
 
 impl Default for ClassifierConfig {
@@ -182,6 +203,9 @@ impl ClassifierConfig {
             eval_windows: 512,
             select_every: 100,
             shift_m: SHIFT_M,
+            turn_deg: TURN_DEG,
+            keypoints: KEYPOINTS,
+            frames: WindowFrames::default(),
         }
     }
 
@@ -256,6 +280,12 @@ impl ClassifierConfig {
             return bad(
                 "classifier.shift_m",
                 format!("must be ≥ 0 m, got {}", self.shift_m),
+            );
+        }
+        if !(0.0..=180.0).contains(&self.turn_deg) {
+            return bad(
+                "classifier.turn_deg",
+                format!("must be in [0, 180]°, got {}", self.turn_deg),
             );
         }
         if self.eval_draws == 0 || self.eval_windows == 0 {
@@ -599,6 +629,20 @@ pub(crate) struct Normalized {
     pub(crate) n: usize,
 }
 
+impl Normalized {
+    /// Window `i`'s chunk.
+    pub(crate) fn act(&self, i: usize) -> &[f32] {
+        let nc = self.act.len() / self.n;
+        &self.act[i * nc..(i + 1) * nc]
+    }
+
+    /// Window `i`'s observation stack.
+    pub(crate) fn obs(&self, i: usize) -> &[f32] {
+        let no = self.obs.len() / self.n;
+        &self.obs[i * no..(i + 1) * no]
+    }
+}
+
 /// Checks every window against the normalizer and returns the shape. `field` names the input.
 pub(crate) fn window_shape(
     windows: &[&Window],
@@ -761,12 +805,12 @@ const DOMAIN_STEP: u64 = 0x5844_4946_4301;
 const DOMAIN_EVAL: u64 = 0x5844_4946_4302;
 const DOMAIN_SELECT: u64 = 0x5844_4946_4304;
 
-/// Appends window `i` of `d`, noised to step `k`, to `x` (chunk) and `o` (obs, noised too if
-/// `noise_state`), drawing ε from `rng` (chunk first, then obs).
+/// Appends one clean normalized window (`act`, `obs`), noised to step `k`, to `x` (chunk) and
+/// `o` (obs, noised too if `noise_state`), drawing ε from `rng` (chunk first, then obs).
 #[allow(clippy::too_many_arguments)]
 fn push_noised(
-    d: &Normalized,
-    i: usize,
+    act: &[f32],
+    obs: &[f32],
     k: usize,
     schedule: &NoiseSchedule,
     noise_state: bool,
@@ -774,15 +818,13 @@ fn push_noised(
     x: &mut Vec<f32>,
     o: &mut Vec<f32>,
 ) {
-    let nc = d.act.len() / d.n;
-    let no = d.obs.len() / d.n;
     let ab = schedule.alpha_bar[k];
     let (s0, s1) = (ab.sqrt(), (1.0 - ab).sqrt());
-    for &v in &d.act[i * nc..(i + 1) * nc] {
+    for &v in act {
         let e: f32 = rng.sample(StandardNormal);
         x.push(s0 * v + s1 * e);
     }
-    for &v in &d.obs[i * no..(i + 1) * no] {
+    for &v in obs {
         if noise_state {
             let e: f32 = rng.sample(StandardNormal);
             o.push(s0 * v + s1 * e);
@@ -812,8 +854,8 @@ impl SelectSet {
                     let kk = rng.random_range(0..schedule.len());
                     k.push(kk as f32);
                     push_noised(
-                        d,
-                        i,
+                        d.act(i),
+                        d.obs(i),
                         kk,
                         schedule,
                         cfg.noise_state,
@@ -1009,8 +1051,8 @@ impl Classifier {
             SelectSet::new(&d, schedule, cfg)
         });
         let select = select.as_ref();
-        let shift = PlanarShift::new(cfg.shift_m, norm)?;
-        let shift = shift.as_ref();
+        let motion = PlanarMotion::new(cfg.shift_m, cfg.turn_deg, norm, cfg.frames)?;
+        let motion = motion.as_ref();
         let dsed = cfg.step_embed_dim;
         let t0 = Instant::now();
         let (net, t) = match &cfg.arch {
@@ -1025,7 +1067,7 @@ impl Classifier {
                         d,
                     ))
                 });
-                let t = solo(|| train_net(net, cfg, &train, select, shift, shape, schedule))??;
+                let t = solo(|| train_net(net, cfg, &train, select, motion, shape, schedule))??;
                 (Net::Mlp(t.net), t.rest)
             }
             ClassifierArch::UnetDown { down_dims, kernel } => {
@@ -1039,7 +1081,7 @@ impl Classifier {
                         d,
                     ))
                 });
-                let t = solo(|| train_net(net, cfg, &train, select, shift, shape, schedule))??;
+                let t = solo(|| train_net(net, cfg, &train, select, motion, shape, schedule))??;
                 (Net::UnetDown(t.net), t.rest)
             }
         };
@@ -1184,7 +1226,16 @@ impl Classifier {
                 for _ in 0..draws {
                     kk.push(k as u16);
                     let ns = self.cfg.noise_state;
-                    push_noised(data, i, k, &self.schedule, ns, &mut rng, &mut x, &mut o);
+                    push_noised(
+                        data.act(i),
+                        data.obs(i),
+                        k,
+                        &self.schedule,
+                        ns,
+                        &mut rng,
+                        &mut x,
+                        &mut o,
+                    );
                 }
             }
             self.forward_probs(&kk, &x, &o)
@@ -1246,7 +1297,7 @@ fn train_net<N: ClsNet>(
     cfg: &ClassifierConfig,
     train: &[Normalized; 2],
     select: Option<&SelectSet>,
-    shift: Option<&PlanarShift>,
+    motion: Option<&PlanarMotion>,
     s: Shape3,
     schedule: &NoiseSchedule,
 ) -> Result<Trained<N>> {
@@ -1262,6 +1313,8 @@ fn train_net<N: ClsNet>(
     let select = select.filter(|_| cfg.select_every > 0);
     let mut heldout_bce = Vec::new();
     let mut best: Option<(f64, u64, N)> = None;
+    // One moved sample's chunk and observation stack, reused.
+    let mut moved: (Vec<f32>, Vec<f32>) = (Vec::new(), Vec::new());
     for step in 0..=cfg.steps {
         if let Some(sel) = select
             && (step % cfg.select_every == 0 || step == cfg.steps)
@@ -1286,18 +1339,20 @@ fn train_net<N: ClsNet>(
             let i = rng.random_range(0..d.n);
             let k = rng.random_range(0..kn);
             kk.push(k as f32);
-            let (x0, o0) = (x.len(), o.len());
-            push_noised(d, i, k, schedule, cfg.noise_state, &mut rng, &mut x, &mut o);
-            if let Some(sh) = shift {
-                let delta = sh.draw(&mut rng);
-                let gain = schedule.alpha_bar[k].sqrt();
-                sh.shift_actions(&mut x[x0..], delta, gain);
-                sh.shift_obs(
-                    &mut o[o0..],
-                    delta,
-                    if cfg.noise_state { gain } else { 1.0 },
-                );
-            }
+            let (act, obs) = match motion {
+                None => (d.act(i), d.obs(i)),
+                Some(m) => {
+                    moved.0.clear();
+                    moved.0.extend_from_slice(d.act(i));
+                    moved.1.clear();
+                    moved.1.extend_from_slice(d.obs(i));
+                    let draw = m.draw(&mut rng);
+                    m.apply(&mut moved.1, &mut moved.0, draw);
+                    (&moved.0[..], &moved.1[..])
+                }
+            };
+            let ns = cfg.noise_state;
+            push_noised(act, obs, k, schedule, ns, &mut rng, &mut x, &mut o);
         }
         let z = net.logits(
             tensor(&x, [b, s.horizon, s.action_dim], &dev),

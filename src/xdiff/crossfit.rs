@@ -105,6 +105,8 @@ fn folds_of(windows: &[Window], tag: u32, folds: usize) -> BTreeMap<usize, usize
 /// Needs at least 3 episodes of each embodiment (train, select, score); the fold count is
 /// capped at the smaller episode count. Deterministic for any thread count: folds train on
 /// one thread each, and a window's noise depends only on `(kcfg.seed, fold, window, k, draw)`.
+/// `cfg.frames` must name the windows' frames (the default is as recorded), and
+/// `cfg.keypoints` is not read here: [`crate::method::compute_kstar`] applies both.
 pub fn cross_fit(
     cfg: &ClassifierConfig,
     kcfg: &KstarConfig,

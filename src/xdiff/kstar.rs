@@ -26,9 +26,10 @@ pub const REPORT_TAUS: [f32; 3] = [0.5, 0.45, 0.4];
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum KstarRule {
-    /// Against the robot null ([`null_levels`]): k\* is the first k from which the window's
-    /// curve, fitted monotone in k, stays at or above the `null_quantile` of the held-out
-    /// robot windows' P(robot) at the same k ([`kstar_vs_null`]).
+    /// Against the robot null ([`KstarConfig::null_level`]): k\* is the first k from which
+    /// the window's curve, fitted monotone in k, stays at or above the `null_quantile` of the
+    /// held-out robot windows' P(robot) at the same k, capped at τ when `null_cap`
+    /// ([`kstar_vs_null`]).
     #[default]
     RobotNull,
     /// The paper's fixed threshold, made usable: the first k from which the raw averaged curve
@@ -46,6 +47,12 @@ pub struct KstarConfig {
     /// the held-out robot windows' at k. In (0, 0.5]. 0.25: three robot windows in four pass
     /// (chosen on a validation seed, `docs/experiments/instrument.md`).
     pub null_quantile: f32,
+    /// Cap the null's level at τ (`tau_eps`): a window whose P(robot) is at or above τ at k
+    /// is robot-like there even when the null sits higher. Why: at high k every curve is
+    /// flat near 0.5, and an uncapped null asks a human to beat robot windows by a hundredth
+    /// there, which decides k* by the classifier's bias, not by the body
+    /// (`docs/experiments/instrument.md`, "Session 19").
+    pub null_cap: bool,
     /// ε of τ = 0.5 − ε for the τ rule and the sensitivity report, in [0, 0.5). 0.05 as in
     /// Ambient Diffusion Omni.
     pub tau_eps: f32,
@@ -70,6 +77,7 @@ impl Default for KstarConfig {
         Self {
             rule: KstarRule::RobotNull,
             null_quantile: 0.25,
+            null_cap: NULL_CAP,
             tau_eps: 0.05,
             draws: 16,
             folds: 5,
@@ -80,10 +88,25 @@ impl Default for KstarConfig {
     }
 }
 
+/// The default [`KstarConfig::null_cap`]. Chosen on validation data seeds
+/// (docs/experiments/instrument.md, "Session 19").
+pub const NULL_CAP: bool = true;
+
 impl KstarConfig {
     /// τ = 0.5 − ε.
     pub fn tau(&self) -> f32 {
         0.5 - self.tau_eps
+    }
+
+    /// `[|ks|]`: "robot-like at k" under [`KstarRule::RobotNull`]: the null's
+    /// `null_quantile` at each step ([`null_levels`]), capped at τ when `null_cap`.
+    pub fn null_level(&self, robot: &[Vec<f32>]) -> Vec<f32> {
+        let mut level = null_levels(robot, self.null_quantile);
+        if self.null_cap {
+            let tau = self.tau();
+            level.iter_mut().for_each(|l| *l = l.min(tau));
+        }
+        level
     }
 
     /// Range checks, naming the field.

@@ -6,9 +6,11 @@
 //! - [`classifier`]: training (balanced BCE, k uniform), the held-out accuracy-by-k curve and
 //!   batched inference;
 //! - [`kstar`]: M-averaged curves over all K steps, k* at τ = 0.5 − ε, and summaries;
-//! - `shift`: the planar shift augmentation of the classifier's training samples.
+//! - `motion`: the planar rigid motion (turn and shift) of the classifier's training samples.
 
 pub mod classifier;
 pub mod crossfit;
 pub mod kstar;
-mod shift;
+mod motion;
+
+pub use motion::WindowFrames;

@@ -10,4 +10,4 @@ mod method_gating;
 mod method_keypoints;
 mod replay_grip;
 mod xdiff_kstar;
-mod xdiff_shift;
+mod xdiff_motion;

@@ -70,10 +70,17 @@ fn synth(
     out
 }
 
-fn robot_norm(robot: &[Window]) -> ObsActNormalizer {
-    let obs = Normalizer::fit(robot.iter().flat_map(|w| w.obs.chunks(S)), S, "obs").unwrap();
-    let action = Normalizer::fit(robot.iter().flat_map(|w| w.actions.chunks(A)), A, "act").unwrap();
+/// The min–max normalizer of `windows` with `s`-dim states and `a`-dim actions (shared with
+/// `xdiff_motion`).
+pub(crate) fn fit_normalizer(windows: &[Window], s: usize, a: usize) -> ObsActNormalizer {
+    let obs = Normalizer::fit(windows.iter().flat_map(|w| w.obs.chunks(s)), s, "obs").unwrap();
+    let action =
+        Normalizer::fit(windows.iter().flat_map(|w| w.actions.chunks(a)), a, "act").unwrap();
     ObsActNormalizer { obs, action }
+}
+
+fn robot_norm(robot: &[Window]) -> ObsActNormalizer {
+    fit_normalizer(robot, S, A)
 }
 
 fn cosine() -> NoiseSchedule {
@@ -89,8 +96,9 @@ fn quick() -> ClassifierConfig {
     }
 }
 
-/// A small, fast classifier for the tests (≈ 2–4 s each in release on one core).
-fn test_cfg(seed: u64) -> ClassifierConfig {
+/// A small, fast classifier for the tests (≈ 2–4 s each in release on one core; shared with
+/// `xdiff_motion`).
+pub(crate) fn test_cfg(seed: u64) -> ClassifierConfig {
     ClassifierConfig {
         arch: ClassifierArch::Mlp {
             hidden: 64,
@@ -556,6 +564,38 @@ fn null_levels_are_the_quantile_at_each_step() {
     assert!((l[1] - 0.5).abs() < 1e-6, "{l:?}");
 }
 
+#[test]
+fn the_capped_null_admits_a_curve_the_classifier_cannot_tell_from_a_robot() {
+    // At high k every curve is flat near 0.5. A null that sits at 0.52 there would keep out a
+    // human curve at 0.5 for good; capped at τ = 0.45 it admits it where it reaches 0.45.
+    let ks = k_grid(K, 10); // 0, 10, …, 90, 99
+    let robot: Vec<Vec<f32>> = (0..4).map(|_| vec![0.52f32; ks.len()]).collect();
+    let human: Vec<f32> = ks.iter().map(|&k| if k < 50 { 0.2 } else { 0.5 }).collect();
+    let uncapped = KstarConfig {
+        null_cap: false,
+        ..KstarConfig::default()
+    };
+    let capped = KstarConfig {
+        null_cap: true,
+        ..uncapped.clone()
+    };
+    assert_eq!(uncapped.null_level(&robot), null_levels(&robot, 0.25));
+    assert_eq!(
+        kstar_vs_null(&human, &uncapped.null_level(&robot), &ks),
+        None
+    );
+    let level = capped.null_level(&robot);
+    assert!(level.iter().all(|&l| (l - 0.45).abs() < 1e-6), "{level:?}");
+    let k = kstar_vs_null(&human, &level, &ks).unwrap();
+    assert!((41..=50).contains(&k), "k* = {k}");
+    // Below τ the null still rules: a null at 0.3 admits a curve at 0.35 from k = 0.
+    let low: Vec<Vec<f32>> = (0..4).map(|_| vec![0.3f32; ks.len()]).collect();
+    assert_eq!(
+        kstar_vs_null(&vec![0.35; ks.len()], &capped.null_level(&low), &ks),
+        Some(0)
+    );
+}
+
 /// 10 robot and 20 human episodes, human chunks shifted by `offset`, cross-fitted.
 fn cross(offset: f32, cls: &ClassifierConfig, k: &KstarConfig) -> crossfit::CrossFit {
     let robot = synth(ROBOT_TAG, 10, 40, 0, 0.0, 11);
@@ -565,7 +605,7 @@ fn cross(offset: f32, cls: &ClassifierConfig, k: &KstarConfig) -> crossfit::Cros
 }
 
 fn null_medians(c: &crossfit::CrossFit, k: &KstarConfig) -> (f64, f64) {
-    let level = null_levels(&c.robot, k.null_quantile);
+    let level = k.null_level(&c.robot);
     let med = |curves: &[Vec<f32>]| {
         median(
             curves
