@@ -3,6 +3,7 @@
 use crate::data::Embodiment;
 use crate::diffusion::window::{ActionFrame, EpisodeData, ObsFrame, Window};
 use crate::embodiment::Proprio;
+use crate::embodiment::proprio::PROPRIO_DIM;
 use crate::rollout::Recording;
 
 /// Tag of robot windows in the trainer (human windows carry [`HUMAN_TAG`]).
@@ -44,7 +45,7 @@ pub fn with_grip_commands(mut ep: EpisodeData) -> EpisodeData {
 }
 
 /// Index of the gripper width in a proprio vector.
-const WIDTH: usize = crate::embodiment::proprio::PROPRIO_DIM - 1;
+const WIDTH: usize = PROPRIO_DIM - 1;
 
 /// Which `[x, y]` dim pairs of a trainer vector a turn of the scene about the vertical moves,
 /// and how: a *point* (a position in the base frame) turns about a centre and shifts with the
@@ -76,7 +77,6 @@ fn proprio_dims(position_is_point: bool) -> PlanarDims {
 /// keypoint seen from the grasp point is a vector). `None` when `dim` or `frame` does not fit
 /// that layout.
 pub fn state_planar_dims(dim: usize, frame: ObsFrame) -> Option<PlanarDims> {
-    use crate::embodiment::proprio::PROPRIO_DIM;
     let rest = dim.checked_sub(PROPRIO_DIM)?;
     let xy = |j: usize| [PROPRIO_DIM + 3 * j, PROPRIO_DIM + 3 * j + 1];
     let mut d = proprio_dims(true);
@@ -99,7 +99,6 @@ pub fn state_planar_dims(dim: usize, frame: ObsFrame) -> Option<PlanarDims> {
 /// state, the position is a vector). `None` when `dim` is not the proprio's or the frame's
 /// relative dims split an `[x, y]` pair.
 pub fn action_planar_dims(dim: usize, frame: ActionFrame) -> Option<PlanarDims> {
-    use crate::embodiment::proprio::PROPRIO_DIM;
     let n = frame.relative_dims();
     if dim != PROPRIO_DIM || [1, 4, 7].contains(&n) {
         return None;
@@ -111,7 +110,6 @@ pub fn action_planar_dims(dim: usize, frame: ActionFrame) -> Option<PlanarDims> 
 /// classifier reads when it does not condition on the scene (`classifier.keypoints`). Every
 /// trainer frame keeps the proprio first (`ObsFrame`).
 pub fn proprio_windows(windows: &[Window], t_o: usize) -> Vec<Window> {
-    use crate::embodiment::proprio::PROPRIO_DIM;
     windows
         .iter()
         .map(|w| {
