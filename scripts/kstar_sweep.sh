@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # The instrument's k* sweep: `xdiff kstar --json` (default 5 robot + 100 human demos) for every
 # task at every gap, two at a time, one JSON file per cell in OUT (kept: a rerun skips them).
-# Usage: [SEED=S] [Q=q] [TASKS="t1 t2"] bash scripts/kstar_sweep.sh OUT [GAPS...]
+# Usage: [SEED=S] [Q=q] [TASKS="t1 t2"] [JOBS=n] bash scripts/kstar_sweep.sh OUT [GAPS...]
 #   (default gaps: 0 0.25 0.5 0.75 1; SEED is the master seed, 0 unless set: choose settings on
 #   a data seed no study trains on, such as 49; Q is the robot null's quantile, the CLI's
-#   default unless set, and then goes into the file names)
+#   default unless set, and then goes into the file names; JOBS is how many cells run at once,
+#   2 unless set: one per core, so use 1 beside another heavy job)
 set -euo pipefail
 out=${1:?usage: kstar_sweep.sh OUT [GAPS...]}
 shift
@@ -26,7 +27,7 @@ run() {
     ${Q:+--null-quantile "$Q"} --json > "$f.tmp" && mv "$f.tmp" "$f"
 }
 export -f run; export out SEED Q
-printf '%s\n' "${cells[@]}" | xargs -P 2 -L 1 bash -c 'run $0 $1'
+printf '%s\n' "${cells[@]}" | xargs -P "${JOBS:-2}" -L 1 bash -c 'run $0 $1'
 python3 - "$out" <<'PY'
 import json, sys, glob, os
 rows = []

@@ -212,8 +212,10 @@ pub struct HumanDriver {
 /// (placing, pushing, grasping near the table). At the full 3 mm a 9 Hz tremor shakes the hand
 /// at ≈ 1 g; kept at that in contact it knocked the just-released egg off the plate's centre.
 /// No person placing an egg shakes like that: people steady a hand that works close to things,
-/// as the speed knob already assumes (√ratio in contact).
-pub const TREMOR_IN_CONTACT: f64 = 0.3;
+/// as the speed knob already assumes (√ratio in contact). 0.6 mm of a 3 mm tremor is left, a
+/// braced hand's physiological tremor (the choice is in docs/experiments/instrument.md,
+/// "Session 20").
+pub const TREMOR_IN_CONTACT: f64 = 0.2;
 
 /// The Panda's jaw opening speed (m/s), which the hand's width tracking matches at g = 0.
 pub const GRIPPER_SPEED: f64 = crate::embodiment::panda::limits::GRIPPER_SPEED;

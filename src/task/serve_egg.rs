@@ -266,14 +266,12 @@ const SETTLE_DWELL: f64 = 0.8;
 
 /// Height of a side grasp's grasp point above the egg's centre (m): air under the thumb.
 const SIDE_GRASP_LIFT: f64 = 0.004;
-/// How far past the egg's centre a side grasp's grasp point (the tip midpoint) reaches along
-/// the approach (m). The finger pads touch with their sides behind the tips, so with the tips
-/// at the centre the egg hung off the front of the pads and crept out of a slow carry (seed 2
-/// at the robot's 0.22 m/s, 29/30 side grasps; a 0.35 m/s carry lost seed 19 instead); with
-/// the pads across the centre 30/30 hold at 0.22 m/s and 30/30 at g = 0.5 and 1 (`cargo run
-/// --release -p xdiffusion-tools -- seeds serve-egg --gap 1 --set grasp.side_share=1 --seeds
-/// 30`).
-const SIDE_GRASP_REACH: f64 = 0.01;
+/// How far past the egg's centre a side grasp's grasp point (the pads' midpoint) reaches
+/// along the approach (m), which runs along the egg's axis. The pinch pivots the egg about the
+/// line between the pads (point contacts resist no torque about it), so off the balance point
+/// the egg swings to hang on end, lands standing and topples off the plate's centre. The
+/// measured balance lies a few mm past the centre (docs/experiments/instrument.md, "Session 20").
+const SIDE_GRASP_REACH: f64 = 0.006;
 /// How far a side grasp rises off the placed egg before it backs away (m).
 const SIDE_LIFT_OFF: f64 = 0.05;
 /// How far back along the approach a side grasp starts and ends (m).
