@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The instrument's k* sweep: `xdiff kstar --json` (default 5 robot + 100 human demos) for every
-# task at every gap, two at a time, one JSON file per cell in OUT (kept: a rerun skips them).
+# task at every gap, two at a time (JOBS), one JSON file per cell in OUT (kept: a rerun skips them).
 # Usage: [SEED=S] [Q=q] [TASKS="t1 t2"] [JOBS=n] bash scripts/kstar_sweep.sh OUT [GAPS...]
 #   (default gaps: 0 0.25 0.5 0.75 1; SEED is the master seed, 0 unless set: choose settings on
 #   a data seed no study trains on, such as 49; Q is the robot null's quantile, the CLI's
