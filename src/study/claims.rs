@@ -81,6 +81,9 @@ pub struct Claim {
     pub effect: Option<Effect>,
     pub comparisons: Vec<Comparison>,
     pub evidence: Vec<String>,
+    /// `Some(m)` for an equivalence claim (within ±m): its power is what it can show
+    /// equivalent, not the smallest difference it can see.
+    pub equivalence_margin: Option<f64>,
 }
 
 impl Claim {
@@ -93,6 +96,7 @@ impl Claim {
             effect: None,
             comparisons: Vec::new(),
             evidence: vec![why],
+            equivalence_margin: None,
         }
     }
 
@@ -100,6 +104,22 @@ impl Claim {
     pub fn power_line(&self) -> String {
         match &self.effect {
             None => "not measured".into(),
+            Some(e) if let Some(m) = self.equivalence_margin => {
+                let reach = stats::equivalence_reach80(e.se, m);
+                if reach > 0.0 {
+                    format!(
+                        "80 % power to show equivalence within ±{m} when the true |difference| \
+                         is at most {reach:.3}"
+                    )
+                } else {
+                    format!(
+                        "underpowered for equivalence: the margin ±{m} is under {:.2} standard \
+                         errors ({:.3})",
+                        stats::Z_95 + stats::Z_80,
+                        e.se
+                    )
+                }
+            }
             Some(e) if e.effect.abs() < e.mde80 => format!(
                 "underpowered for this effect: 80 % power only for |effect| ≥ {:.3}, the \
                  estimate is {:+.3}",
@@ -346,6 +366,7 @@ fn claim1(s: &Summary) -> Claim {
         ),
         effect: headline,
         evidence: comparisons.iter().map(describe).collect(),
+        equivalence_margin: None,
         comparisons,
     }
 }
@@ -392,6 +413,7 @@ fn claim2(s: &Summary) -> Claim {
         measure: format!("naive − robot-only success at g = {gmax}, mean over tasks"),
         effect: headline,
         evidence: cs.iter().map(describe).collect(),
+        equivalence_margin: None,
         comparisons: cs,
     }
 }
@@ -450,6 +472,7 @@ fn at_least(s: &Summary, id: usize, statement: &'static str, baselines: &[Method
         }),
         effect: binding.map(|(_, e)| e),
         evidence: cs.iter().map(describe).collect(),
+        equivalence_margin: None,
         comparisons: cs,
     }
 }
@@ -529,6 +552,7 @@ fn claim5(s: &Summary) -> Claim {
         effect: Some(headline),
         comparisons: tasks,
         evidence,
+        equivalence_margin: Some(margin),
     }
 }
 

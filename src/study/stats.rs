@@ -73,6 +73,13 @@ pub fn mde80(se: f64) -> f64 {
     (Z_975 + Z_80) * se
 }
 
+/// The largest true |difference| that two one-sided 5 % tests within ±`margin` show
+/// equivalent with 80 % power, given the standard error of the estimate (the nearer bound's
+/// test decides; negative when the margin is too narrow for that standard error).
+pub fn equivalence_reach80(se: f64, margin: f64) -> f64 {
+    margin - (Z_95 + Z_80) * se
+}
+
 /// Two methods' rollouts of one (task, gap, training seed) cell, on the same test seeds.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PairedRollouts {
@@ -283,6 +290,12 @@ mod tests {
         // An estimate at the margin is never shown equivalent (p = 1/2).
         assert!((tost(2.0, 0.5, 2.0) - 0.5).abs() < 1e-12);
         assert!((mde80(0.025) - 0.070_039).abs() < 1e-5);
+        // SE 1, margin 3: 3 − z_0.95 − z_0.8 = 0.513525; there the nearer bound's test
+        // rejects with probability Φ(z_0.8) = 0.8.
+        let reach = equivalence_reach80(1.0, 3.0);
+        assert!((reach - 0.513_525).abs() < 1e-6, "{reach}");
+        assert!((normal_cdf((3.0 - reach) - Z_95) - 0.8).abs() < 1e-12);
+        assert!(equivalence_reach80(2.0, 3.0) < 0.0);
     }
 
     #[test]
