@@ -112,11 +112,23 @@ impl Normalizer {
         }
     }
 
+    /// The normalized value of raw `v` in dim `i`.
+    #[inline]
+    pub fn normalize_at(&self, i: usize, v: f32) -> f32 {
+        v * self.scale[i] + self.offset[i]
+    }
+
+    /// The raw value of normalized `v` in dim `i` (inverse of [`Self::normalize_at`]).
+    #[inline]
+    pub fn unnormalize_at(&self, i: usize, v: f32) -> f32 {
+        (v - self.offset[i]) / self.scale[i]
+    }
+
     /// Normalizes a flat buffer of whole rows in place.
     pub fn normalize(&self, x: &mut [f32]) {
         let d = self.dim();
         for (i, v) in x.iter_mut().enumerate() {
-            *v = *v * self.scale[i % d] + self.offset[i % d];
+            *v = self.normalize_at(i % d, *v);
         }
     }
 
@@ -124,7 +136,7 @@ impl Normalizer {
     pub fn unnormalize(&self, x: &mut [f32]) {
         let d = self.dim();
         for (i, v) in x.iter_mut().enumerate() {
-            *v = (*v - self.offset[i % d]) / self.scale[i % d];
+            *v = self.unnormalize_at(i % d, *v);
         }
     }
 }

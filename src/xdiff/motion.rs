@@ -129,7 +129,7 @@ impl PlanarMotion {
         let (on, od) = &self.obs;
         let s = on.dim();
         let last = &obs[obs.len() - s..];
-        let centre = [raw(on, 0, last[0]), raw(on, 1, last[1])];
+        let centre = [on.unnormalize_at(0, last[0]), on.unnormalize_at(1, last[1])];
         for frame in obs.chunks_mut(s) {
             move_frame(frame, on, od, centre, d);
         }
@@ -140,26 +140,25 @@ impl PlanarMotion {
     }
 }
 
-fn raw(n: &Normalizer, i: usize, v: f32) -> f32 {
-    (v - n.offset[i]) / n.scale[i]
-}
-
 fn move_frame(f: &mut [f32], n: &Normalizer, dims: &PlanarDims, c: [f32; 2], d: Draw) {
     let turn = |x: f32, y: f32| [d.cos * x - d.sin * y, d.sin * x + d.cos * y];
     for &[i, j] in &dims.points {
-        let [x, y] = turn(raw(n, i, f[i]) - c[0], raw(n, j, f[j]) - c[1]);
+        let [x, y] = turn(
+            n.unnormalize_at(i, f[i]) - c[0],
+            n.unnormalize_at(j, f[j]) - c[1],
+        );
         put(f, n, [i, j], [c[0] + x + d.shift[0], c[1] + y + d.shift[1]]);
     }
     for &[i, j] in &dims.vectors {
-        let v = turn(raw(n, i, f[i]), raw(n, j, f[j]));
+        let v = turn(n.unnormalize_at(i, f[i]), n.unnormalize_at(j, f[j]));
         put(f, n, [i, j], v);
     }
 }
 
 /// Writes raw values `v` into dims `[i, j]` of a normalized frame.
 fn put(f: &mut [f32], n: &Normalizer, [i, j]: [usize; 2], v: [f32; 2]) {
-    f[i] = v[0] * n.scale[i] + n.offset[i];
-    f[j] = v[1] * n.scale[j] + n.offset[j];
+    f[i] = n.normalize_at(i, v[0]);
+    f[j] = n.normalize_at(j, v[1]);
 }
 
 #[cfg(test)]
@@ -184,7 +183,7 @@ mod tests {
     fn raw_of(n: &Normalizer, v: &[f32]) -> Vec<f32> {
         v.iter()
             .enumerate()
-            .map(|(i, x)| raw(n, i % n.dim(), *x))
+            .map(|(i, x)| n.unnormalize_at(i % n.dim(), *x))
             .collect()
     }
 
