@@ -81,10 +81,27 @@ pub struct Claim {
     pub effect: Option<Effect>,
     pub comparisons: Vec<Comparison>,
     pub evidence: Vec<String>,
-    /// `Some(m)` for an equivalence claim (within ±m): its power is what it can show
-    /// equivalent, not the smallest difference it can see.
-    pub equivalence_margin: Option<f64>,
+    /// What the power line states.
+    pub test: ClaimTest,
 }
+
+/// The kind of test a claim's headline is, which decides what its power line states.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ClaimTest {
+    /// A difference in median k\* (steps): the smallest difference it could see.
+    Steps,
+    /// A difference in success rate: the smallest difference it could see, and its power at
+    /// [`DESIGN_DIFFERENCE`].
+    Success,
+    /// Equivalence within ±`margin`: what it can show equivalent, not the smallest difference
+    /// it can see.
+    Equivalence { margin: f64 },
+}
+
+/// The success difference between two methods at one gap that the claims profile is sized to
+/// detect with 80 % power (`studies/claims.toml`); every success claim states its power there.
+pub const DESIGN_DIFFERENCE: f64 = 0.10;
 
 impl Claim {
     fn unmeasured(id: usize, statement: &'static str, why: String) -> Self {
@@ -96,36 +113,46 @@ impl Claim {
             effect: None,
             comparisons: Vec::new(),
             evidence: vec![why],
-            equivalence_margin: None,
+            test: ClaimTest::Steps,
         }
     }
 
     /// The power line: what the study could have seen.
     pub fn power_line(&self) -> String {
-        match &self.effect {
-            None => "not measured".into(),
-            Some(e) if let Some(m) = self.equivalence_margin => {
-                let reach = stats::equivalence_reach80(e.se, m);
-                if reach > 0.0 {
-                    format!(
-                        "80 % power to show equivalence within ±{m} when the true |difference| \
-                         is at most {reach:.3}"
-                    )
-                } else {
-                    format!(
-                        "underpowered for equivalence: the margin ±{m} is under {:.2} standard \
-                         errors ({:.3})",
-                        stats::Z_95 + stats::Z_80,
-                        e.se
-                    )
-                }
-            }
-            Some(e) if e.effect.abs() < e.mde80 => format!(
+        let Some(e) = &self.effect else {
+            return "not measured".into();
+        };
+        if let ClaimTest::Equivalence { margin: m } = self.test {
+            let reach = stats::equivalence_reach80(e.se, m);
+            return if reach > 0.0 {
+                format!(
+                    "80 % power to show equivalence within ±{m} when the true |difference| is \
+                     at most {reach:.3}"
+                )
+            } else {
+                format!(
+                    "underpowered for equivalence: the margin ±{m} is under {:.2} standard \
+                     errors ({:.3})",
+                    stats::Z_95 + stats::Z_80,
+                    e.se
+                )
+            };
+        }
+        let reach = if e.effect.abs() < e.mde80 {
+            format!(
                 "underpowered for this effect: 80 % power only for |effect| ≥ {:.3}, the \
                  estimate is {:+.3}",
                 e.mde80, e.effect
+            )
+        } else {
+            format!("80 % power for |effect| ≥ {:.3}", e.mde80)
+        };
+        match self.test {
+            ClaimTest::Success => format!(
+                "{reach}; power {:.2} for a difference of {DESIGN_DIFFERENCE:.2}",
+                stats::power(DESIGN_DIFFERENCE, e.se)
             ),
-            Some(e) => format!("80 % power for |effect| ≥ {:.3}", e.mde80),
+            _ => reach,
         }
     }
 }
@@ -366,7 +393,7 @@ fn claim1(s: &Summary) -> Claim {
         ),
         effect: headline,
         evidence: comparisons.iter().map(describe).collect(),
-        equivalence_margin: None,
+        test: ClaimTest::Steps,
         comparisons,
     }
 }
@@ -413,7 +440,7 @@ fn claim2(s: &Summary) -> Claim {
         measure: format!("naive − robot-only success at g = {gmax}, mean over tasks"),
         effect: headline,
         evidence: cs.iter().map(describe).collect(),
-        equivalence_margin: None,
+        test: ClaimTest::Success,
         comparisons: cs,
     }
 }
@@ -472,7 +499,7 @@ fn at_least(s: &Summary, id: usize, statement: &'static str, baselines: &[Method
         }),
         effect: binding.map(|(_, e)| e),
         evidence: cs.iter().map(describe).collect(),
-        equivalence_margin: None,
+        test: ClaimTest::Success,
         comparisons: cs,
     }
 }
@@ -552,7 +579,7 @@ fn claim5(s: &Summary) -> Claim {
         effect: Some(headline),
         comparisons: tasks,
         evidence,
-        equivalence_margin: Some(margin),
+        test: ClaimTest::Equivalence { margin },
     }
 }
 
@@ -595,6 +622,9 @@ pub fn claims_json(claims: &[Claim]) -> serde_json::Value {
                     "p_value": e.map(|e| e.p_value),
                     "mde80": e.map(|e| e.mde80),
                     "power": c.power_line(),
+                    "power_at_design_difference": (c.test == ClaimTest::Success)
+                        .then(|| e.map(|e| stats::power(DESIGN_DIFFERENCE, e.se)))
+                        .flatten(),
                     "comparisons": c.comparisons,
                 })
             })

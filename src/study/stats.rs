@@ -73,6 +73,16 @@ pub fn mde80(se: f64) -> f64 {
     (Z_975 + Z_80) * se
 }
 
+/// The power of a two-sided 5 % z-test to detect a true effect `effect`, given the standard
+/// error of its estimate (both tails counted).
+pub fn power(effect: f64, se: f64) -> f64 {
+    if se <= 0.0 {
+        return if effect != 0.0 { 1.0 } else { 0.0 };
+    }
+    let z = effect.abs() / se;
+    normal_cdf(z - Z_975) + normal_cdf(-z - Z_975)
+}
+
 /// The largest true |difference| that two one-sided 5 % tests within ±`margin` show
 /// equivalent with 80 % power, given the standard error of the estimate (the nearer bound's
 /// test decides; negative when the margin is too narrow for that standard error).
@@ -296,6 +306,11 @@ mod tests {
         assert!((reach - 0.513_525).abs() < 1e-6, "{reach}");
         assert!((normal_cdf((3.0 - reach) - Z_95) - 0.8).abs() < 1e-12);
         assert!(equivalence_reach80(2.0, 3.0) < 0.0);
+        // SE 0.05, true difference 0.10: Φ(2 − z_0.975) + Φ(−2 − z_0.975) = 0.516005.
+        assert!((power(0.10, 0.05) - 0.516_005).abs() < 1e-6);
+        // At the mde80 the power is 80 % (the far tail adds ~1e-8).
+        assert!((power(mde80(0.025), 0.025) - 0.8).abs() < 1e-6);
+        assert_eq!(power(0.1, 0.0), 1.0);
     }
 
     #[test]
