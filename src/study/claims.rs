@@ -104,7 +104,7 @@ pub enum ClaimTest {
 pub const DESIGN_DIFFERENCE: f64 = 0.10;
 
 impl Claim {
-    fn unmeasured(id: usize, statement: &'static str, why: String) -> Self {
+    fn unmeasured(id: usize, statement: &'static str, test: ClaimTest, why: String) -> Self {
         Claim {
             id,
             statement,
@@ -113,7 +113,7 @@ impl Claim {
             effect: None,
             comparisons: Vec::new(),
             evidence: vec![why],
-            test: ClaimTest::Steps,
+            test,
         }
     }
 
@@ -310,7 +310,12 @@ fn claim1(s: &Summary) -> Claim {
     };
     let (gmin, gmax) = (order(|x, y| x < y), order(|x, y| x > y));
     if gmin == gmax {
-        return Claim::unmeasured(1, statement, "not measured: a single gap level".into());
+        return Claim::unmeasured(
+            1,
+            statement,
+            ClaimTest::Steps,
+            "not measured: a single gap level".into(),
+        );
     }
     let k_never = s.k_steps() as f64;
     let draws = s.config.report.bootstrap_draws;
@@ -335,6 +340,7 @@ fn claim1(s: &Summary) -> Claim {
         return Claim::unmeasured(
             1,
             statement,
+            ClaimTest::Steps,
             "not measured: no cell stored its k* per window (`extra.kstar_windows`)".into(),
         );
     }
@@ -402,7 +408,7 @@ fn claim2(s: &Summary) -> Claim {
     let statement = "Naive co-training can fall below robot-only as the gap grows.";
     let pair = (Method::Naive, Method::RobotOnly);
     if let Some(m) = missing(s, &[pair.0, pair.1]) {
-        return Claim::unmeasured(2, statement, m);
+        return Claim::unmeasured(2, statement, ClaimTest::Success, m);
     }
     let gaps = &s.config.gaps;
     let gmin = gaps.iter().copied().fold(f32::INFINITY, f32::min);
@@ -421,6 +427,7 @@ fn claim2(s: &Summary) -> Claim {
         return Claim::unmeasured(
             2,
             statement,
+            ClaimTest::Success,
             "not measured: no paired rollouts above the smallest gap".into(),
         );
     }
@@ -450,7 +457,7 @@ fn at_least(s: &Summary, id: usize, statement: &'static str, baselines: &[Method
     let mut need = vec![Method::XDiffusion];
     need.extend(baselines);
     if let Some(m) = missing(s, &need) {
-        return Claim::unmeasured(id, statement, m);
+        return Claim::unmeasured(id, statement, ClaimTest::Success, m);
     }
     let mut effects = Vec::new();
     let mut owner = Vec::new();
@@ -465,7 +472,12 @@ fn at_least(s: &Summary, id: usize, statement: &'static str, baselines: &[Method
         }
     }
     if effects.is_empty() {
-        return Claim::unmeasured(id, statement, "not measured: no paired rollouts".into());
+        return Claim::unmeasured(
+            id,
+            statement,
+            ClaimTest::Success,
+            "not measured: no paired rollouts".into(),
+        );
     }
     let cs = family(effects);
     let every_baseline_gains =
@@ -506,15 +518,17 @@ fn at_least(s: &Summary, id: usize, statement: &'static str, baselines: &[Method
 
 fn claim5(s: &Summary) -> Claim {
     let statement = "At g = 0 the humans pass for robots: human k* ≈ robot-null k*.";
+    let margin = s.config.report.kstar_margin;
+    let test = ClaimTest::Equivalence { margin };
     let Some(g0) = s.config.gaps.iter().position(|&g| g == 0.0) else {
         return Claim::unmeasured(
             5,
             statement,
+            test,
             "not measured: g = 0 is not in the grid".into(),
         );
     };
     let k_never = s.k_steps() as f64;
-    let margin = s.config.report.kstar_margin;
     let draws = s.config.report.bootstrap_draws;
     let mut per_task = Vec::new();
     let mut tasks = Vec::new();
@@ -546,6 +560,7 @@ fn claim5(s: &Summary) -> Claim {
         let mut c = Claim::unmeasured(
             5,
             statement,
+            test,
             "not measured: no cell at g = 0 stored its k* per window".into(),
         );
         c.evidence.extend(evidence);
@@ -579,7 +594,7 @@ fn claim5(s: &Summary) -> Claim {
         effect: Some(headline),
         comparisons: tasks,
         evidence,
-        test: ClaimTest::Equivalence { margin },
+        test,
     }
 }
 
