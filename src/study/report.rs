@@ -417,6 +417,15 @@ pub fn report_md(s: &Summary, cs: &[Claim], missing: &[super::Cell], plots: &[Pl
     // (b) Claims.
     let _ = writeln!(r, "## 2. The five claims (docs/design.md §12)\n");
     let _ = writeln!(r, "{RULES}\n");
+    if !missing.is_empty() {
+        let _ = writeln!(
+            r,
+            "**Provisional.** {} of {} cells are present, so these verdicts describe those cells \
+             only, not the study.\n",
+            s.cells,
+            s.cells + missing.len()
+        );
+    }
     let _ = writeln!(
         r,
         "| # | claim | verdict | effect | 95 % interval | p | mde80 |\n|---|---|---|---|---|---|---|"

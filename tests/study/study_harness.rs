@@ -352,10 +352,21 @@ fn two_shards_merged_equal_one_unsharded_run() {
         // Whole (task, gap, seed) groups per shard: each of its 6 datasets is made once.
         assert_eq!(runner.data_made.load(Ordering::SeqCst), 6);
         assert_eq!(r.missing.len(), 24);
+        // Half the grid: the claims are marked as covering the present cells only.
+        let report = std::fs::read_to_string(d.join("report.md")).expect("shard report");
+        assert!(
+            report.contains("**Provisional.** 24 of 48 cells are present"),
+            "a shard's report does not mark its claims provisional"
+        );
     }
     let merged = tmp("shard-merged");
     let r = merge(&dirs, &merged).expect("merge");
     assert!(r.missing.is_empty());
+    let report = std::fs::read_to_string(merged.join("report.md")).expect("merged report");
+    assert!(
+        !report.contains("Provisional"),
+        "a complete study is not provisional"
+    );
     assert_eq!(
         results_without_timing(&merged),
         results_without_timing(&whole)
