@@ -117,6 +117,12 @@ impl Claim {
         }
     }
 
+    /// A success claim's power at [`DESIGN_DIFFERENCE`] (`None` for other kinds, or unmeasured).
+    pub fn power_at_design(&self) -> Option<f64> {
+        let e = self.effect.as_ref()?;
+        (self.test == ClaimTest::Success).then(|| stats::power(DESIGN_DIFFERENCE, e.se))
+    }
+
     /// The power line: what the study could have seen.
     pub fn power_line(&self) -> String {
         let Some(e) = &self.effect else {
@@ -147,12 +153,9 @@ impl Claim {
         } else {
             format!("80 % power for |effect| ≥ {:.3}", e.mde80)
         };
-        match self.test {
-            ClaimTest::Success => format!(
-                "{reach}; power {:.2} for a difference of {DESIGN_DIFFERENCE:.2}",
-                stats::power(DESIGN_DIFFERENCE, e.se)
-            ),
-            _ => reach,
+        match self.power_at_design() {
+            Some(p) => format!("{reach}; power {p:.2} for a difference of {DESIGN_DIFFERENCE:.2}"),
+            None => reach,
         }
     }
 }
@@ -637,9 +640,7 @@ pub fn claims_json(claims: &[Claim]) -> serde_json::Value {
                     "p_value": e.map(|e| e.p_value),
                     "mde80": e.map(|e| e.mde80),
                     "power": c.power_line(),
-                    "power_at_design_difference": (c.test == ClaimTest::Success)
-                        .then(|| e.map(|e| stats::power(DESIGN_DIFFERENCE, e.se)))
-                        .flatten(),
+                    "power_at_design_difference": c.power_at_design(),
                     "comparisons": c.comparisons,
                 })
             })
