@@ -513,6 +513,30 @@ pub fn run_study(
     // final rebuild reports errors).
     let last_rebuild = Mutex::new(Instant::now());
     let workers = cfg.run.parallel_cells.min(todo.len()).max(1);
+    // timing.json keeps the earlier runs into `out` and is rewritten as each cell finishes,
+    // so a run cut off still leaves its entry (until its last finished cell).
+    let earlier_runs = results::StudyTiming::load(out).map_or_else(Vec::new, |t| t.runs);
+    let threads = pool
+        .as_ref()
+        .map_or_else(rayon::current_num_threads, |p| p.current_num_threads());
+    let timing_lock = Mutex::new(());
+    let record_timing = |finished: bool| -> Result<(), StudyError> {
+        let _one_writer = timing_lock.lock().unwrap_or_else(|p| p.into_inner());
+        let mut runs = earlier_runs.clone();
+        runs.push(results::RunTiming {
+            wall_s: started.elapsed().as_secs_f64(),
+            cells_run: done.load(Ordering::SeqCst),
+            cells_resumed: resumed,
+            threads,
+            parallel_cells: workers,
+            peak_rss_mb: results::RunTiming::peak_rss_mb(),
+            finished,
+        });
+        let timing = results::StudyTiming::new(runs);
+        let json = serde_json::to_string_pretty(&timing).expect("timing always serializes") + "\n";
+        write_atomic(out.join(results::StudyTiming::FILE), json.as_bytes())?;
+        Ok(())
+    };
     std::thread::scope(|s| {
         for _ in 0..workers {
             s.spawn(|| {
@@ -563,6 +587,9 @@ pub fn run_study(
                         Ok(rate) => {
                             let n = done.fetch_add(1, Ordering::SeqCst) + 1;
                             overall.inc(1);
+                            // A failed write here is retried at the next cell; the last one
+                            // reports it.
+                            let _ = record_timing(false);
                             if let Ok(mut t) = last_rebuild.try_lock()
                                 && t.elapsed() >= INTERIM_REBUILD
                             {
@@ -594,19 +621,7 @@ pub fn run_study(
     });
     overall.finish_and_clear();
 
-    let timing = results::RunTiming {
-        wall_s: started.elapsed().as_secs_f64(),
-        cells_run: done.load(Ordering::SeqCst),
-        cells_resumed: resumed,
-        threads: match &pool {
-            Some(p) => p.current_num_threads(),
-            None => rayon::current_num_threads(),
-        },
-        parallel_cells: workers,
-        peak_rss_mb: results::RunTiming::peak_rss_mb(),
-    };
-    let json = serde_json::to_string_pretty(&timing).expect("timing always serializes") + "\n";
-    write_atomic(out.join(results::RunTiming::FILE), json.as_bytes())?;
+    record_timing(true)?;
     let mut results = results::rebuild_outputs(out, cfg)?;
     results.ran = done.load(Ordering::SeqCst);
     results.resumed = resumed;

@@ -684,7 +684,8 @@ fn failure_table(s: &Summary) -> String {
     )
 }
 
-/// Where the time went: per stage, the training speed, and the last run's wall time and memory.
+/// Where the time went: per stage, the training speed, the study's wall time over its runs,
+/// and the last run's wall time and memory.
 fn compute_table(s: &Summary) -> String {
     let mut t = String::from("| stage | seconds (summed over cells) |\n|---|---|\n");
     for (stage, secs) in &s.stage_s {
@@ -697,7 +698,25 @@ fn compute_table(s: &Summary) -> String {
             "Policy training ran at {v:.0} optimizer steps/s per cell.\n"
         );
     }
-    if let Some(run) = &s.run {
+    if let Some(timing) = &s.run
+        && let Some(run) = timing.last()
+    {
+        if timing.runs.len() > 1 {
+            let cut = match timing.runs.iter().filter(|r| !r.finished).count() {
+                0 => String::new(),
+                n => {
+                    format!("; {n} of them were cut off, and count until their last finished cell")
+                }
+            };
+            let _ = writeln!(
+                t,
+                "The study took {} runs into this directory: {:.0} s wall ({:.1} h) in total for {} cells run{cut}.\n",
+                timing.runs.len(),
+                timing.wall_s,
+                timing.wall_s / 3600.0,
+                timing.cells_run,
+            );
+        }
         let _ = writeln!(
             t,
             "Last run: {:.0} s wall ({:.1} min) for {} cells run and {} resumed, {} threads, {} cells at once, peak memory {}.\n",

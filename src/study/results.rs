@@ -181,7 +181,7 @@ pub fn rebuild_outputs(out: &Path, cfg: &StudyConfig) -> Result<StudyResults, St
     // One summary and one set of claims (their bootstraps are the costly part) for
     // results.json, report.md and the caller.
     let mut summary = Summary::new(cfg, &cells);
-    summary.run = RunTiming::load(out);
+    summary.run = StudyTiming::load(out);
     let claims = super::claims::claims(&summary);
     let res = StudyResults {
         out: out.to_path_buf(),
@@ -434,8 +434,8 @@ pub struct Summary {
     pub stage_s: Vec<(&'static str, f64)>,
     /// Policy optimizer steps per second of training, over all cells that report both.
     pub train_steps_per_s: Option<f64>,
-    /// The last run's own timing (`timing.json`), if the directory has one.
-    pub run: Option<RunTiming>,
+    /// The runs' own timing (`timing.json`), if the directory has one.
+    pub run: Option<StudyTiming>,
     pub cells: usize,
 }
 
@@ -448,11 +448,12 @@ pub struct RobotDemosPoint {
     pub per_gap: Vec<Vec<GapSummary>>,
 }
 
-/// What one `run_study` call took: written to `timing.json` beside the results, never into
+/// What one `run_study` call took: an entry of `timing.json` beside the results, never of
 /// `results.json` (which must not depend on the machine).
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RunTiming {
-    /// Wall time of the run (s), resumed cells costing nothing.
+    /// Wall time of the run (s), resumed cells costing nothing. A run cut off before its end
+    /// counts until its last finished cell.
     pub wall_s: f64,
     pub cells_run: usize,
     pub cells_resumed: usize,
@@ -461,11 +462,17 @@ pub struct RunTiming {
     pub parallel_cells: usize,
     /// Peak resident memory of the process (MB; Linux `VmHWM`), if known.
     pub peak_rss_mb: Option<f64>,
+    /// Did the run reach its end? `false` while it runs, and for ever if it was cut off.
+    #[serde(default = "reached_end")]
+    pub finished: bool,
+}
+
+/// Files written before `finished` existed were written at the run's end.
+fn reached_end() -> bool {
+    true
 }
 
 impl RunTiming {
-    pub const FILE: &'static str = "timing.json";
-
     /// Peak resident set size of this process in MB, from `/proc/self/status` (Linux).
     pub fn peak_rss_mb() -> Option<f64> {
         let status = std::fs::read_to_string("/proc/self/status").ok()?;
@@ -473,10 +480,46 @@ impl RunTiming {
         let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
         Some(kb / 1024.0)
     }
+}
 
-    fn load(out: &Path) -> Option<Self> {
+/// `timing.json`: every run of a study into its directory, oldest first. A study cut off and
+/// resumed keeps each run's entry, so `wall_s` is the whole study's wall time (the runs
+/// summed), however many sessions it took.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct StudyTiming {
+    /// Sum of the runs' wall times (s).
+    pub wall_s: f64,
+    /// Sum of the runs' cells run.
+    pub cells_run: usize,
+    pub runs: Vec<RunTiming>,
+}
+
+impl StudyTiming {
+    pub const FILE: &'static str = "timing.json";
+
+    /// `runs` with their totals.
+    pub fn new(runs: Vec<RunTiming>) -> Self {
+        Self {
+            wall_s: runs.iter().map(|r| r.wall_s).sum(),
+            cells_run: runs.iter().map(|r| r.cells_run).sum(),
+            runs,
+        }
+    }
+
+    /// The directory's timing, if it has a readable one. A file of the older one-run format
+    /// reads as that one run.
+    pub fn load(out: &Path) -> Option<Self> {
         let text = std::fs::read_to_string(out.join(Self::FILE)).ok()?;
-        serde_json::from_str(&text).ok()
+        serde_json::from_str(&text).ok().or_else(|| {
+            serde_json::from_str::<RunTiming>(&text)
+                .ok()
+                .map(|r| Self::new(vec![r]))
+        })
+    }
+
+    /// The run that wrote the file last.
+    pub fn last(&self) -> Option<&RunTiming> {
+        self.runs.last()
     }
 }
 

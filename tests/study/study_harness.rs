@@ -5,6 +5,7 @@
 
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use xdiffusion::method::Method;
 use xdiffusion::study::cache::{Cache, fnv1a128};
@@ -28,6 +29,8 @@ pub(crate) struct HashRunner {
     /// Fail (return an error) on the cell with this index of the calls, counting from 0.
     fail_at_call: Option<usize>,
     pub(crate) calls: AtomicUsize,
+    /// At the failing call, the study's `timing.json` as a process killed then would leave it.
+    timing_at_failure: Mutex<Option<(PathBuf, Option<String>)>>,
 }
 
 impl HashRunner {
@@ -36,6 +39,7 @@ impl HashRunner {
             data_made: AtomicUsize::new(0),
             fail_at_call: None,
             calls: AtomicUsize::new(0),
+            timing_at_failure: Mutex::new(None),
         }
     }
 
@@ -67,6 +71,9 @@ impl CellRunner for HashRunner {
     ) -> Result<CellOutcome, StudyError> {
         let call = self.calls.fetch_add(1, Ordering::SeqCst);
         if self.fail_at_call == Some(call) {
+            if let Some((path, seen)) = &mut *self.timing_at_failure.lock().unwrap() {
+                *seen = std::fs::read_to_string(path).ok();
+            }
             return Err(StudyError::Runner("simulated crash".into()));
         }
         let t0 = std::time::Instant::now();
@@ -237,6 +244,8 @@ fn full_run_writes_every_output() {
         serde_json::from_str(&std::fs::read_to_string(out.join("timing.json")).unwrap()).unwrap();
     assert_eq!(timing["cells_run"], serde_json::json!(48));
     assert!(timing["wall_s"].as_f64().is_some_and(|w| w > 0.0));
+    assert_eq!(timing["runs"].as_array().map(Vec::len), Some(1), "{timing}");
+    assert_eq!(timing["runs"][0]["finished"], true, "{timing}");
     for f in [
         "success_vs_gap.svg",
         "kstar_vs_gap.svg",
@@ -304,8 +313,9 @@ fn resume_after_a_crash_gives_the_same_results() {
     run_study(&cfg, &HashRunner::new(), &opts(&reference)).expect("reference run");
 
     let out = tmp("resume");
-    let err = run_study(&cfg, &HashRunner::failing_at(17), &opts(&out))
-        .expect_err("the simulated crash is reported");
+    let crashing = HashRunner::failing_at(17);
+    *crashing.timing_at_failure.lock().unwrap() = Some((out.join("timing.json"), None));
+    let err = run_study(&cfg, &crashing, &opts(&out)).expect_err("the simulated crash is reported");
     assert!(err.to_string().contains("simulated crash"), "{err}");
     let present = std::fs::read_dir(out.join("cells"))
         .expect("cells dir")
@@ -328,6 +338,30 @@ fn resume_after_a_crash_gives_the_same_results() {
     assert_eq!(
         results_without_timing(&out),
         results_without_timing(&reference)
+    );
+
+    // timing.json keeps both runs. A process killed at the crash would have left the first
+    // run's entry as of its 17th cell, marked unfinished.
+    let json = |text: &str| serde_json::from_str::<serde_json::Value>(text).unwrap();
+    let killed = crashing.timing_at_failure.lock().unwrap().take().unwrap().1;
+    let killed = json(&killed.expect("timing.json is written as cells finish"));
+    assert_eq!(killed["runs"].as_array().map(Vec::len), Some(1), "{killed}");
+    assert_eq!(killed["runs"][0]["cells_run"], 17, "{killed}");
+    assert_eq!(killed["runs"][0]["finished"], false, "{killed}");
+    let timing = json(&std::fs::read_to_string(out.join("timing.json")).unwrap());
+    let runs = timing["runs"].as_array().expect("runs");
+    let field = |i: usize, k: &str| runs[i][k].as_u64().unwrap();
+    assert_eq!(runs.len(), 2, "{timing}");
+    assert_eq!((field(0, "cells_run"), field(0, "cells_resumed")), (17, 0));
+    assert_eq!((field(1, "cells_run"), field(1, "cells_resumed")), (31, 17));
+    assert!(runs.iter().all(|r| r["finished"] == true), "{timing}");
+    assert_eq!(timing["cells_run"], 48);
+    let walls: f64 = runs.iter().map(|r| r["wall_s"].as_f64().unwrap()).sum();
+    assert_eq!(timing["wall_s"].as_f64(), Some(walls));
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        report.contains("The study took 2 runs into this directory"),
+        "{report}"
     );
 }
 
