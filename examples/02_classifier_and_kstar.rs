@@ -2,11 +2,16 @@
 //!
 //! Run: `cargo run --release --example 02_classifier_and_kstar`
 //!
-//! Expected output: at every gap the classifier tells robot from human chunks at k = 0 and
-//! falls towards chance (0.5) as k grows; the median k* (the smallest noise step from which a
-//! human chunk passes for a robot one, τ = 0.45) is higher at g = 1 than at g = 0. With only 5
-//! robot demos the classifier also learns those 5 trajectories, so k* at g = 0 is not ≈ 0 here
-//! (the study's claim 5 measures exactly this).
+//! Expected output, for g = 0 and g = 1 (about 2 minutes of CPU):
+//! - At g = 0 the human is the robot's twin, so the classifier is at chance at every k
+//!   (held-out accuracy about 0.5), and most human windows are admitted from low noise steps
+//!   on (about three quarters by k = 25).
+//! - At g = 1 it tells the bodies apart (accuracy about 0.9 at k = 0 and 50, chance at k = 99).
+//!   The median k* is in the 90s, and only about a tenth of the windows are admitted below
+//!   k = 50.
+//! - Each gap prints k* at three thresholds τ; the study uses τ = 0.45. With 30 humans and 4
+//!   noise draws the g = 0 median is noisier (about 30) than the study's 0, which claim 5
+//!   tests with 40 (quick) or 100 humans and 16 draws.
 
 use std::sync::Arc;
 

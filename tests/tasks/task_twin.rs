@@ -143,7 +143,7 @@ fn with_equal_coverage_at_gap_zero_the_classifier_is_at_chance() {
     );
 }
 
-/// The same on every task (`cargo test --release --test twin -- --ignored`, ≈ 10 min).
+/// The same on every task (`cargo test --release --test tasks -- --ignored task_twin::`, ≈ 10 min).
 #[test]
 #[ignore]
 fn with_equal_coverage_at_gap_zero_the_classifier_is_at_chance_on_every_task() {
