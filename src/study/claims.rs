@@ -10,7 +10,8 @@ use serde::Serialize;
 
 use super::results::{KstarWindows, Summary};
 use super::stats::{
-    self, Effect, PairedRollouts, Z_95, median_difference_bootstrap, paired_bootstrap,
+    self, Effect, PairedRollouts, SeedStrata, WindowSets, Z_95, median_difference_bootstrap,
+    paired_bootstrap,
 };
 use crate::method::Method;
 
@@ -117,10 +118,26 @@ impl Claim {
         }
     }
 
-    /// A success claim's power at [`DESIGN_DIFFERENCE`] (`None` for other kinds, or unmeasured).
+    /// A success claim's power at [`DESIGN_DIFFERENCE`]: that of its least powered comparison,
+    /// each one gap's, since those decide the verdict (`None` for other kinds, or unmeasured).
     pub fn power_at_design(&self) -> Option<f64> {
-        let e = self.effect.as_ref()?;
-        (self.test == ClaimTest::Success).then(|| stats::power(DESIGN_DIFFERENCE, e.se))
+        if self.test != ClaimTest::Success || self.effect.is_none() {
+            return None;
+        }
+        self.comparisons
+            .iter()
+            .map(|c| stats::power(DESIGN_DIFFERENCE, c.effect.se))
+            .min_by(f64::total_cmp)
+    }
+
+    /// The largest standard error among the comparisons (the headline's if there are none):
+    /// where every comparison must pass, the weakest one bounds what the claim can show.
+    fn weakest_se(&self, headline: &Effect) -> f64 {
+        self.comparisons
+            .iter()
+            .map(|c| c.effect.se)
+            .max_by(f64::total_cmp)
+            .unwrap_or(headline.se)
     }
 
     /// The power line: what the study could have seen.
@@ -129,18 +146,20 @@ impl Claim {
             return "not measured".into();
         };
         if let ClaimTest::Equivalence { margin: m } = self.test {
-            let reach = stats::equivalence_reach80(e.se, m);
+            // Every task must be shown equivalent on its own, so its largest SE decides.
+            let se = self.weakest_se(e);
+            let reach = stats::equivalence_reach80(se, m);
             return if reach > 0.0 {
                 format!(
-                    "80 % power to show equivalence within ±{m} when the true |difference| is \
-                     at most {reach:.3}"
+                    "80 % power to show equivalence within ±{m} in every task when the true \
+                     |difference| is at most {reach:.3}"
                 )
             } else {
                 format!(
                     "underpowered for equivalence: the margin ±{m} is under {:.2} standard \
                      errors ({:.3})",
                     stats::Z_95 + stats::Z_80,
-                    e.se
+                    se
                 )
             };
         }
@@ -154,7 +173,9 @@ impl Claim {
             format!("80 % power for |effect| ≥ {:.3}", e.mde80)
         };
         match self.power_at_design() {
-            Some(p) => format!("{reach}; power {p:.2} for a difference of {DESIGN_DIFFERENCE:.2}"),
+            Some(p) => format!(
+                "{reach}; power {p:.2} for a difference of {DESIGN_DIFFERENCE:.2} at one gap"
+            ),
             None => reach,
         }
     }
@@ -167,14 +188,17 @@ test seeds, so methods are compared pair by pair: an exact McNemar test per cell
 effect (difference in success rate, the mean over tasks of the mean over training seeds) with a \
 95 % interval from a hierarchical bootstrap (training seeds, then rollouts, resampled). A \
 comparison is *significant* when its p-value, Holm-corrected over the comparisons of its claim, \
-is below 0.05. k* comparisons bootstrap the windows of each cell and compare median k* (a \
-window that is never robot-like counts as K). `mde80` is the smallest true effect the claim's \
-headline estimate detects with 80 % power (2.80 standard errors).
+is below 0.05. k* comparisons compare median k* (a window that is never robot-like counts as \
+K), with a bootstrap that resamples the training seeds (each has its own classifier) and then \
+each seed's windows. `mde80` is the smallest true effect the claim's headline estimate detects \
+with 80 % power (2.80 standard errors); a success claim's power at a difference of 0.10 is that \
+of its least powered comparison at one gap.
 
 1. k* rises with the gap and depends on the task: per task, median k* at the largest gap minus \
 at the smallest. **Holds** when it rises significantly in every task and, at some gap, the \
-tasks with the highest and lowest median differ significantly; **does not hold** when it falls \
-significantly in some task; otherwise **inconclusive**.
+tasks with the highest and lowest median differ significantly (their p-value multiplied by the \
+number of task pairs, since that pair was chosen for being the farthest apart); **does not \
+hold** when it falls significantly in some task; otherwise **inconclusive**.
 2. Naive can fall below robot-only as the gap grows: naive − robot-only at each gap above the \
 smallest, pooled over tasks. **Holds** when it is significantly below 0 at some gap; **does not \
 hold** when it is significantly above 0 at the largest gap; otherwise **inconclusive**.
@@ -223,7 +247,9 @@ fn missing(s: &Summary, methods: &[Method]) -> Option<String> {
     })
 }
 
-/// `a − b` in success over the (task, gap) `units`, paired on shared training seeds.
+/// `a − b` in success over the (task, gap) `units`, paired on shared training seeds. The
+/// bootstrap clusters each task's gaps by training seed ([`paired_bootstrap`]): one seed's
+/// cells at several gaps share their robot demos and test starts, and robot-only's policy.
 fn success_effect(
     s: &Summary,
     (a, b): (Method, Method),
@@ -231,14 +257,18 @@ fn success_effect(
     seed: u64,
 ) -> Option<(Effect, Vec<CellTest>)> {
     let mut cells = Vec::new();
-    let mut paired = Vec::new();
-    for &(t, g) in units {
-        let (Some(pa), Some(pb)) = (s.get(t, g, a), s.get(t, g, b)) else {
-            continue;
-        };
-        let mut unit = Vec::new();
-        for (seed_a, ra) in &pa.by_seed {
-            if let Some((_, rb)) = pb.by_seed.iter().find(|(sb, _)| sb == seed_a) {
+    let mut clusters = Vec::new();
+    for t in 0..s.config.tasks.len() {
+        let gaps: Vec<usize> = units.iter().filter(|u| u.0 == t).map(|u| u.1).collect();
+        let mut seeds: Vec<(u64, SeedStrata)> = Vec::new();
+        for (k, &g) in gaps.iter().enumerate() {
+            let (Some(pa), Some(pb)) = (s.get(t, g, a), s.get(t, g, b)) else {
+                continue;
+            };
+            for (seed_a, ra) in &pa.by_seed {
+                let Some((_, rb)) = pb.by_seed.iter().find(|(sb, _)| sb == seed_a) else {
+                    continue;
+                };
                 let p = PairedRollouts::new(ra, rb);
                 cells.push(CellTest {
                     task: s.config.tasks[t].clone(),
@@ -246,14 +276,26 @@ fn success_effect(
                     discordant: p.discordant(),
                     mcnemar_p: p.mcnemar(),
                 });
-                unit.push(p);
+                let i = match seeds.iter().position(|(x, _)| x == seed_a) {
+                    Some(i) => i,
+                    None => {
+                        seeds.push((*seed_a, vec![None; gaps.len()]));
+                        seeds.len() - 1
+                    }
+                };
+                seeds[i].1[k] = Some(p);
             }
         }
-        if !unit.is_empty() {
-            paired.push(unit);
+        if !seeds.is_empty() {
+            clusters.push(
+                seeds
+                    .into_iter()
+                    .map(|(_, strata)| strata)
+                    .collect::<Vec<_>>(),
+            );
         }
     }
-    let e = paired_bootstrap(&paired, s.config.report.bootstrap_draws, seed)?;
+    let e = paired_bootstrap(&clusters, s.config.report.bootstrap_draws, seed)?;
     Some((e, cells))
 }
 
@@ -293,14 +335,38 @@ fn describe(c: &Comparison) -> String {
     )
 }
 
-/// Windows of one (task, gap), pooled over training seeds: (humans, robot null).
-fn windows(s: &Summary, t: usize, g: usize) -> (Vec<Option<u16>>, Vec<Option<u16>>) {
-    let mut w = KstarWindows::default();
-    for (_, x) in &s.per_gap[t][g].kstar_windows {
-        w.human.extend(&x.human);
-        w.robot_null.extend(&x.robot_null);
-    }
-    (w.human, w.robot_null)
+/// Human windows of one (task, gap), pooled over training seeds.
+fn human_windows(s: &Summary, t: usize, g: usize) -> Vec<Option<u16>> {
+    let by_seed = &s.per_gap[t][g].kstar_windows;
+    by_seed
+        .iter()
+        .flat_map(|(_, w)| w.human.iter().copied())
+        .collect()
+}
+
+/// Window sets of two (task, gap) cells' training seeds, paired by seed: `a`'s side of the
+/// first and `b`'s of the second.
+fn paired_windows(
+    first: &[(u64, KstarWindows)],
+    second: &[(u64, KstarWindows)],
+    a: fn(&KstarWindows) -> &Vec<Option<u16>>,
+    b: fn(&KstarWindows) -> &Vec<Option<u16>>,
+) -> Vec<WindowSets> {
+    first
+        .iter()
+        .filter_map(|(seed, x)| {
+            let (_, y) = second.iter().find(|(other, _)| other == seed)?;
+            Some((a(x).clone(), b(y).clone()))
+        })
+        .collect()
+}
+
+fn human(w: &KstarWindows) -> &Vec<Option<u16>> {
+    &w.human
+}
+
+fn robot_null(w: &KstarWindows) -> &Vec<Option<u16>> {
+    &w.robot_null
 }
 
 fn claim1(s: &Summary) -> Claim {
@@ -325,10 +391,10 @@ fn claim1(s: &Summary) -> Claim {
     let mut rises = Vec::new();
     let mut per_task = Vec::new();
     for (t, task) in s.config.tasks.iter().enumerate() {
-        let (hi, _) = windows(s, t, gmax);
-        let (lo, _) = windows(s, t, gmin);
-        per_task.push((hi.clone(), lo.clone()));
-        if let Some(e) = median_difference_bootstrap(&[(hi, lo)], k_never, draws, stream(1, t)) {
+        let at = |g: usize| s.per_gap[t][g].kstar_windows.as_slice();
+        let unit = paired_windows(at(gmax), at(gmin), human, human);
+        per_task.push(unit.clone());
+        if let Some(e) = median_difference_bootstrap(&[unit], k_never, draws, stream(1, t)) {
             rises.push((
                 format!(
                     "{task}: median k* at g = {} − at g = {}",
@@ -348,29 +414,34 @@ fn claim1(s: &Summary) -> Claim {
         );
     }
     let measured = rises.len();
-    // Task dependence: at each gap, the tasks with the highest and the lowest median.
+    // Task dependence: at each gap, the tasks with the highest and the lowest median. Their
+    // p-value is multiplied by the number of task pairs (Bonferroni), because that pair was
+    // chosen for being the farthest apart.
     let mut depends = Vec::new();
     for (g, &gap) in gaps.iter().enumerate() {
         let med: Vec<(usize, f64)> = (0..s.config.tasks.len())
             .filter_map(|t| {
-                let (h, _) = windows(s, t, g);
+                let h = human_windows(s, t, g);
                 (!h.is_empty()).then(|| (t, stats::median_kstar(&h, k_never)))
             })
             .collect();
+        let pairs = (med.len() * med.len().saturating_sub(1) / 2) as f64;
         let top = med.iter().max_by(|a, b| a.1.total_cmp(&b.1));
         let bottom = med.iter().min_by(|a, b| a.1.total_cmp(&b.1));
+        let at = |t: usize| s.per_gap[t][g].kstar_windows.as_slice();
         if let (Some(&(a, _)), Some(&(b, _))) = (top, bottom)
             && a != b
-            && let Some(e) = median_difference_bootstrap(
-                &[(windows(s, a, g).0, windows(s, b, g).0)],
+            && let Some(mut e) = median_difference_bootstrap(
+                &[paired_windows(at(a), at(b), human, human)],
                 k_never,
                 draws,
                 stream(1, 100 + g),
             )
         {
+            e.p_value = (e.p_value * pairs).min(1.0);
             depends.push((
                 format!(
-                    "g = {gap}: median k* of {} − of {}",
+                    "g = {gap}: median k* of {} − of {} (the extreme pair; p × {pairs} pairs)",
                     s.config.tasks[a], s.config.tasks[b]
                 ),
                 e,
@@ -379,8 +450,10 @@ fn claim1(s: &Summary) -> Claim {
         }
     }
     let headline = median_difference_bootstrap(&per_task, k_never, draws, stream(1, 999));
-    let rises = family(rises);
-    let depends = family(depends);
+    // One family: the rises and the task comparisons are all this claim's.
+    let n_rises = rises.len();
+    let mut rises = family(rises.into_iter().chain(depends).collect());
+    let depends = rises.split_off(n_rises);
     let verdict = if rises.iter().any(Comparison::below) {
         Verdict::DoesNotHold
     } else if measured == s.config.tasks.len()
@@ -538,8 +611,8 @@ fn claim5(s: &Summary) -> Claim {
     let mut evidence = Vec::new();
     let mut failed = false;
     for (t, task) in s.config.tasks.iter().enumerate() {
-        let (h, n) = windows(s, t, g0);
-        let unit = [(h, n)];
+        let cell = s.per_gap[t][g0].kstar_windows.as_slice();
+        let unit = [paired_windows(cell, cell, human, robot_null)];
         if let Some(mut e) = median_difference_bootstrap(&unit, k_never, draws, stream(5, t)) {
             // Each task must pass on its own (an intersection–union test: no correction).
             e.p_value = stats::tost(e.effect, e.se, margin);

@@ -148,43 +148,100 @@ pub struct Effect {
     pub mde80: f64,
 }
 
-/// The effect of A against B pooled over `units` (for example the tasks of one gap), each a list
-/// of training seeds' paired rollouts: the mean over units of the mean over seeds of the
-/// success difference. The bootstrap resamples, within each unit, the training seeds and then
-/// each seed's rollouts (pairs kept together), so both the spread between training seeds and the
-/// binomial noise of the rollouts enter the interval. `None` when no unit has a rollout.
-pub fn paired_bootstrap(units: &[Vec<PairedRollouts>], draws: usize, seed: u64) -> Option<Effect> {
-    let units: Vec<&Vec<PairedRollouts>> = units
+/// One training seed's paired rollouts in each stratum (for example each gap) of a cluster;
+/// `None` where the seed has no cell in that stratum. The strata of one seed share their test
+/// seeds, so rollout i is the same start in every stratum.
+pub type SeedStrata = Vec<Option<PairedRollouts>>;
+
+/// The effect of A against B pooled over `clusters` (for example tasks), each a list of
+/// training seeds with their paired rollouts per stratum (for example per gap): the mean over
+/// every (cluster, stratum) of the mean over seeds of the success difference. The bootstrap
+/// resamples, within each cluster, the training seeds and then the rollouts, each drawn once
+/// for all strata of a seed (pairs kept together). So the spread between training seeds, the
+/// binomial noise of the rollouts, and what one seed or one start shares across the strata
+/// (a robot-only policy reused at every gap, say) all enter the interval. `None` when no
+/// stratum has a rollout.
+pub fn paired_bootstrap(clusters: &[Vec<SeedStrata>], draws: usize, seed: u64) -> Option<Effect> {
+    let clusters: Vec<&Vec<SeedStrata>> = clusters
         .iter()
-        .filter(|u| u.iter().any(|p| !p.a.is_empty()))
+        .filter(|c| c.iter().flatten().flatten().any(|p| !p.a.is_empty()))
         .collect();
-    if units.is_empty() {
+    if clusters.is_empty() {
         return None;
     }
-    let estimate = |pick: &mut dyn FnMut(&[PairedRollouts]) -> f64| {
-        units.iter().map(|u| pick(u)).sum::<f64>() / units.len() as f64
-    };
-    let point =
-        estimate(&mut |u| u.iter().map(PairedRollouts::difference).sum::<f64>() / u.len() as f64);
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut samples: Vec<f64> = (0..draws.max(1))
-        .map(|_| {
-            estimate(&mut |u| {
-                let mut sum = 0.0;
-                for _ in 0..u.len() {
-                    let s = &u[rng.random_range(0..u.len())];
-                    let n = s.a.len();
-                    let mut d = 0i64;
-                    for _ in 0..n {
-                        let i = rng.random_range(0..n);
-                        d += s.a[i] as i64 - s.b[i] as i64;
+    let strata = |c: &[SeedStrata]| c.iter().map(Vec::len).max().unwrap_or(0);
+    // The mean over (cluster, stratum) units of `per_seed`, averaged over the seeds `picks`
+    // (indices into the cluster's seeds, with repeats) that have the stratum.
+    let estimate = |picks: &[Vec<usize>], per_seed: &dyn Fn(usize, usize, usize) -> f64| {
+        let (mut sum, mut units) = (0.0, 0usize);
+        for (ci, c) in clusters.iter().enumerate() {
+            for g in 0..strata(c) {
+                let (mut s, mut n) = (0.0, 0usize);
+                for (draw, &j) in picks[ci].iter().enumerate() {
+                    if matches!(c[j].get(g), Some(Some(p)) if !p.a.is_empty()) {
+                        s += per_seed(ci, draw, g);
+                        n += 1;
                     }
-                    sum += d as f64 / n.max(1) as f64;
                 }
-                sum / u.len() as f64
-            })
-        })
-        .collect();
+                if n > 0 {
+                    sum += s / n as f64;
+                    units += 1;
+                }
+            }
+        }
+        (units > 0).then(|| sum / units as f64)
+    };
+    let every_seed: Vec<Vec<usize>> = clusters.iter().map(|c| (0..c.len()).collect()).collect();
+    let point = estimate(&every_seed, &|ci, j, g| {
+        clusters[ci][j][g]
+            .as_ref()
+            .map_or(0.0, PairedRollouts::difference)
+    })?;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut samples = Vec::with_capacity(draws.max(1));
+    for _ in 0..draws.max(1) {
+        // Per cluster: the drawn seeds, and per drawn seed the difference in each stratum
+        // over one shared draw of rollout indices.
+        let mut picks = Vec::with_capacity(clusters.len());
+        let mut diffs: Vec<Vec<Vec<f64>>> = Vec::with_capacity(clusters.len());
+        for c in &clusters {
+            let mut seeds = Vec::with_capacity(c.len());
+            let mut per_draw = Vec::with_capacity(c.len());
+            for _ in 0..c.len() {
+                let j = rng.random_range(0..c.len());
+                let n = c[j].iter().flatten().map(|p| p.a.len()).max().unwrap_or(0);
+                let idx: Vec<usize> = (0..n).map(|_| rng.random_range(0..n)).collect();
+                let d = c[j]
+                    .iter()
+                    .map(|p| match p {
+                        Some(p) if p.a.len() == n && n > 0 => {
+                            let sum: i64 = idx.iter().map(|&i| p.a[i] as i64 - p.b[i] as i64).sum();
+                            sum as f64 / n as f64
+                        }
+                        // A stratum with other rollout counts cannot share the draw.
+                        Some(p) if !p.a.is_empty() => {
+                            let m = p.a.len();
+                            let sum: i64 = (0..m)
+                                .map(|_| {
+                                    let i = rng.random_range(0..m);
+                                    p.a[i] as i64 - p.b[i] as i64
+                                })
+                                .sum();
+                            sum as f64 / m as f64
+                        }
+                        _ => 0.0,
+                    })
+                    .collect();
+                seeds.push(j);
+                per_draw.push(d);
+            }
+            picks.push(seeds);
+            diffs.push(per_draw);
+        }
+        if let Some(x) = estimate(&picks, &|ci, draw, g| diffs[ci][draw][g]) {
+            samples.push(x);
+        }
+    }
     Some(summarize(point, &mut samples))
 }
 
@@ -218,42 +275,61 @@ pub fn median_kstar(values: &[Option<u16>], k_never: f64) -> f64 {
     crate::data::quantile_sorted(&v, 0.5).unwrap_or(f64::NAN)
 }
 
-/// k\* of the windows of two sets to compare (`None`: never robot-like).
+/// k\* of the windows of two sets to compare, from one training seed (`None`: never
+/// robot-like).
 pub type WindowSets = (Vec<Option<u16>>, Vec<Option<u16>>);
 
 /// The difference of median k\* between two window sets (`a − b`), pooled as the mean over
-/// `units` (for example tasks), with a bootstrap over each set's windows.
+/// `units` (for example tasks). A unit lists its training seeds' window sets, paired by seed,
+/// and its medians pool the seeds' windows. The bootstrap resamples, within each unit, the
+/// training seeds and then each seed's windows: every seed has its own classifier, so the
+/// spread between classifiers enters the interval as well as the windows' own. Seeds with an
+/// empty set are left out; `None` when no unit keeps one.
 pub fn median_difference_bootstrap(
-    units: &[WindowSets],
+    units: &[Vec<WindowSets>],
     k_never: f64,
     draws: usize,
     seed: u64,
 ) -> Option<Effect> {
-    let units: Vec<_> = units
+    let units: Vec<Vec<&WindowSets>> = units
         .iter()
-        .filter(|(a, b)| !a.is_empty() && !b.is_empty())
+        .map(|u| {
+            u.iter()
+                .filter(|(a, b)| !a.is_empty() && !b.is_empty())
+                .collect::<Vec<_>>()
+        })
+        .filter(|u| !u.is_empty())
         .collect();
     if units.is_empty() {
         return None;
     }
     let n_units = units.len() as f64;
+    let pooled = |u: &[&WindowSets], side: fn(&WindowSets) -> &Vec<Option<u16>>| {
+        let all: Vec<Option<u16>> = u.iter().flat_map(|w| side(w).iter().copied()).collect();
+        median_kstar(&all, k_never)
+    };
     let point = units
         .iter()
-        .map(|(a, b)| median_kstar(a, k_never) - median_kstar(b, k_never))
+        .map(|u| pooled(u, |w| &w.0) - pooled(u, |w| &w.1))
         .sum::<f64>()
         / n_units;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let resample = |v: &[Option<u16>], rng: &mut ChaCha8Rng| -> f64 {
-        let r: Vec<Option<u16>> = (0..v.len())
-            .map(|_| v[rng.random_range(0..v.len())])
-            .collect();
-        median_kstar(&r, k_never)
-    };
+    let mut a = Vec::new();
+    let mut b = Vec::new();
     let mut samples: Vec<f64> = (0..draws.max(1))
         .map(|_| {
             units
                 .iter()
-                .map(|(a, b)| resample(a, &mut rng) - resample(b, &mut rng))
+                .map(|u| {
+                    a.clear();
+                    b.clear();
+                    for _ in 0..u.len() {
+                        let (wa, wb) = u[rng.random_range(0..u.len())];
+                        a.extend((0..wa.len()).map(|_| wa[rng.random_range(0..wa.len())]));
+                        b.extend((0..wb.len()).map(|_| wb[rng.random_range(0..wb.len())]));
+                    }
+                    median_kstar(&a, k_never) - median_kstar(&b, k_never)
+                })
                 .sum::<f64>()
                 / n_units
         })
@@ -321,14 +397,15 @@ mod tests {
         let b: Vec<bool> = (0..10).map(|i| i % 2 == 0).collect();
         let cell = PairedRollouts::new(&a, &b);
         assert_eq!(cell.discordant(), (5, 0));
-        let e = paired_bootstrap(&[vec![cell.clone(), cell.clone()]], 500, 1).unwrap();
+        let e =
+            paired_bootstrap(&[vec![vec![Some(cell.clone())], vec![Some(cell)]]], 500, 1).unwrap();
         // Resampled rollouts vary the count, so only the point and the sign are exact.
         assert_eq!(e.effect, 0.5);
         assert!(e.ci95[0] > 0.0 && e.ci95[1] <= 1.0, "{e:?}");
         assert!(e.p_value <= 2.0 / 500.0, "{e:?}");
         // Identical methods: effect 0, interval [0, 0], no evidence against equality.
         let same = PairedRollouts::new(&a, &a);
-        let e = paired_bootstrap(&[vec![same]], 200, 1).unwrap();
+        let e = paired_bootstrap(&[vec![vec![Some(same)]]], 200, 1).unwrap();
         assert_eq!(
             (e.effect, e.ci95, e.p_value, e.se),
             (0.0, [0.0, 0.0], 1.0, 0.0)
@@ -343,7 +420,8 @@ mod tests {
         // ±1.96 · 0.069 around 0.2.
         let a: Vec<bool> = (0..100).map(|i| i % 5 < 3).collect();
         let b: Vec<bool> = (0..100).map(|i| (i / 5) % 5 < 2).collect();
-        let e = paired_bootstrap(&[vec![PairedRollouts::new(&a, &b)]], 4000, 7).unwrap();
+        let one = || vec![vec![vec![Some(PairedRollouts::new(&a, &b))]]];
+        let e = paired_bootstrap(&one(), 4000, 7).unwrap();
         assert!((e.effect - 0.2).abs() < 1e-12);
         assert!((e.se - 0.069).abs() < 0.008, "{e:?}");
         assert!(
@@ -351,8 +429,27 @@ mod tests {
             "{e:?}"
         );
         // Bit-identical for one seed.
-        let again = paired_bootstrap(&[vec![PairedRollouts::new(&a, &b)]], 4000, 7).unwrap();
+        let again = paired_bootstrap(&one(), 4000, 7).unwrap();
         assert_eq!(e, again);
+    }
+
+    #[test]
+    fn strata_of_one_seed_share_their_rollout_draws() {
+        // The same cell at two gaps (a policy reused at both, on the same test starts): the
+        // pooled difference is as uncertain as one gap's, SE 0.069 as above. Two independent
+        // cells pooled have SE 0.069 / √2 = 0.049.
+        let a: Vec<bool> = (0..100).map(|i| i % 5 < 3).collect();
+        let b: Vec<bool> = (0..100).map(|i| (i / 5) % 5 < 2).collect();
+        let p = || Some(PairedRollouts::new(&a, &b));
+        let shared = paired_bootstrap(&[vec![vec![p(), p()]]], 4000, 7).unwrap();
+        let apart = paired_bootstrap(&[vec![vec![p()]], vec![vec![p()]]], 4000, 7).unwrap();
+        assert!((shared.effect - 0.2).abs() < 1e-12 && (apart.effect - 0.2).abs() < 1e-12);
+        assert!((shared.se - 0.069).abs() < 0.008, "{shared:?}");
+        assert!((apart.se - 0.049).abs() < 0.006, "{apart:?}");
+        // A seed missing at one gap leaves that stratum to the other seeds.
+        let one_gap = vec![vec![p(), None], vec![p(), p()]];
+        let e = paired_bootstrap(&[one_gap], 500, 3).unwrap();
+        assert!((e.effect - 0.2).abs() < 1e-12, "{e:?}");
     }
 
     #[test]
@@ -361,7 +458,26 @@ mod tests {
         assert_eq!(median_kstar(&[None, None], 100.0), 100.0);
         assert_eq!(median_kstar(&[Some(1), Some(3)], 100.0), 2.0);
         let same = vec![Some(5u16); 50];
-        let e = median_difference_bootstrap(&[(same.clone(), same)], 100.0, 100, 3).unwrap();
+        let e = median_difference_bootstrap(&[vec![(same.clone(), same)]], 100.0, 100, 3).unwrap();
         assert_eq!((e.effect, e.ci95), (0.0, [0.0, 0.0]));
+        let empty = vec![(Vec::new(), vec![Some(1)])];
+        assert_eq!(median_difference_bootstrap(&[empty], 100.0, 10, 3), None);
+    }
+
+    #[test]
+    fn the_kstar_bootstrap_resamples_training_seeds_before_windows() {
+        // Two seeds, each with its own classifier: every window of seed 0 reads 10, of seed 1
+        // 30, and the null 0 in both. Resampling windows alone would keep both seeds' halves
+        // and give a narrow interval around 20. Resampling the seeds first gives medians 10,
+        // 20 and 30 with probabilities 1/4, 1/2 and 1/4: the interval [10, 30] and a standard
+        // error of sqrt(50) = 7.07.
+        let seed = |k: u16| (vec![Some(k); 40], vec![Some(0u16); 40]);
+        let e = median_difference_bootstrap(&[vec![seed(10), seed(30)]], 100.0, 4000, 11).unwrap();
+        assert_eq!(e.effect, 20.0);
+        assert_eq!(e.ci95, [10.0, 30.0], "{e:?}");
+        assert!((e.se - 50f64.sqrt()).abs() < 0.2, "{e:?}");
+        // A unit per task: the effect is the mean over units.
+        let e = median_difference_bootstrap(&[vec![seed(10)], vec![seed(30)]], 100.0, 200, 1);
+        assert_eq!(e.map(|e| (e.effect, e.ci95)), Some((20.0, [20.0, 20.0])));
     }
 }

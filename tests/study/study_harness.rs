@@ -9,6 +9,7 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use xdiffusion::method::Method;
 use xdiffusion::study::cache::{Cache, fnv1a128};
+use xdiffusion::study::claims::DESIGN_DIFFERENCE;
 use xdiffusion::study::config::RobotDemos;
 use xdiffusion::study::report::{Verdict, claims};
 use xdiffusion::study::results::Summary;
@@ -673,6 +674,58 @@ fn claim_verdicts_follow_the_rules() {
     nof.methods.retain(|&m| m != Method::Filtered);
     let v = verdicts(&nof, &HashRunner::new(), "claims-nofilter");
     assert_eq!(v[3], Verdict::Inconclusive);
+}
+
+#[test]
+fn claims_state_power_where_their_verdict_is_decided() {
+    // Three tasks, two training seeds, 120 rollouts.
+    let mut cfg = small_config();
+    cfg.tasks.push("close-drawer".into());
+    cfg.eval.rollouts = 120;
+    let r = run_study(&cfg, &HashRunner::new(), &opts(&tmp("claims-power"))).expect("runs");
+    let cs = claims(&Summary::new(&cfg, &r.cells));
+    let power = |se: f64| xdiffusion::study::stats::power(DESIGN_DIFFERENCE, se);
+    // Claim 3 is decided at each gap, so its power at 0.10 is its weakest gap's, not that
+    // of the headline pooled over every gap (whose SE is smaller).
+    let c3 = &cs[2];
+    let weakest = c3
+        .comparisons
+        .iter()
+        .map(|c| power(c.effect.se))
+        .fold(f64::INFINITY, f64::min);
+    assert_eq!(c3.power_at_design(), Some(weakest));
+    assert!(weakest < power(c3.effect.as_ref().unwrap().se), "{c3:?}");
+    assert!(
+        c3.power_line().ends_with("at one gap"),
+        "{}",
+        c3.power_line()
+    );
+    // Claim 1's extreme pair of three tasks pays for its choice: p × 3.
+    let draws = cfg.report.bootstrap_draws as f64;
+    let depends: Vec<_> = cs[0]
+        .comparisons
+        .iter()
+        .filter(|c| c.label.contains("the extreme pair"))
+        .collect();
+    assert_eq!(depends.len(), cfg.gaps.len(), "{:?}", cs[0].comparisons);
+    for c in depends {
+        assert!(c.label.contains("p × 3 pairs"), "{}", c.label);
+        assert!(c.effect.p_value >= 3.0 / draws - 1e-12, "{c:?}");
+    }
+    // Claim 5 needs every task's equivalence, so its reach is the widest task's.
+    let c5 = &cs[4];
+    let se = c5
+        .comparisons
+        .iter()
+        .map(|c| c.effect.se)
+        .fold(0.0, f64::max);
+    let margin = cfg.report.kstar_margin;
+    let reach = xdiffusion::study::stats::equivalence_reach80(se, margin);
+    assert!(
+        c5.power_line().contains(&format!("{reach:.3}")),
+        "{} (reach {reach})",
+        c5.power_line()
+    );
 }
 
 /// A cell with `k` successes out of `n`, and optionally a k* median (IQR ±3).
