@@ -148,19 +148,17 @@ impl Claim {
         if let ClaimTest::Equivalence { margin: m } = self.test {
             // Every task must be shown equivalent on its own, so its largest SE decides.
             let se = self.weakest_se(e);
-            let reach = stats::equivalence_reach80(se, m);
-            return if reach > 0.0 {
-                format!(
+            return match stats::equivalence_reach80(se, m) {
+                Some(reach) => format!(
                     "80 % power to show equivalence within ±{m} in every task when the true \
                      |difference| is at most {reach:.3}"
-                )
-            } else {
-                format!(
+                ),
+                None => format!(
                     "underpowered for equivalence: the margin ±{m} is under {:.2} standard \
                      errors ({:.3})",
-                    stats::Z_95 + stats::Z_80,
+                    stats::Z_95 + stats::Z_90,
                     se
-                )
+                ),
             };
         }
         let reach = if e.effect.abs() < e.mde80 {
@@ -615,7 +613,8 @@ fn claim5(s: &Summary) -> Claim {
         let unit = [paired_windows(cell, cell, human, robot_null)];
         if let Some(mut e) = median_difference_bootstrap(&unit, k_never, draws, stream(5, t)) {
             // Each task must pass on its own (an intersection–union test: no correction).
-            e.p_value = stats::tost(e.effect, e.se, margin);
+            // No finer than the bootstrap behind the SE resolves, as every other p-value.
+            e.p_value = stats::tost(e.effect, e.se, margin).max(1.0 / draws.max(1) as f64);
             tasks.push(Comparison {
                 label: format!("{task}: human − robot-null median k* at g = 0 (TOST p)"),
                 p_holm: e.p_value,

@@ -83,11 +83,39 @@ pub fn power(effect: f64, se: f64) -> f64 {
     normal_cdf(z - Z_975) + normal_cdf(-z - Z_975)
 }
 
+/// z of a one-sided 10 % level, Φ⁻¹(0.9): equivalence at a true difference of 0 has 80 %
+/// power when the margin is at least `Z_95 + Z_90` standard errors.
+pub const Z_90: f64 = 1.281_551_565_544_600_4;
+
+/// The power of two one-sided 5 % z-tests within ±`margin` to show equivalence when the true
+/// difference is `delta`: P(−margin + z·se < estimate < margin − z·se), both bounds counted.
+pub fn tost_power(delta: f64, se: f64, margin: f64) -> f64 {
+    if se <= 0.0 {
+        return if delta.abs() < margin { 1.0 } else { 0.0 };
+    }
+    let d = delta.abs();
+    (normal_cdf((margin - d) / se - Z_95) + normal_cdf((margin + d) / se - Z_95) - 1.0).max(0.0)
+}
+
 /// The largest true |difference| that two one-sided 5 % tests within ±`margin` show
-/// equivalent with 80 % power, given the standard error of the estimate (the nearer bound's
-/// test decides; negative when the margin is too narrow for that standard error).
-pub fn equivalence_reach80(se: f64, margin: f64) -> f64 {
-    margin - (Z_95 + Z_80) * se
+/// equivalent with 80 % power ([`tost_power`]), given the standard error of the estimate;
+/// `None` when even a true difference of 0 has less (the margin is under `Z_95 + Z_90`
+/// standard errors).
+pub fn equivalence_reach80(se: f64, margin: f64) -> Option<f64> {
+    if tost_power(0.0, se, margin) < 0.8 {
+        return None;
+    }
+    // The power falls as |delta| grows from 0 to the margin: bisect for where it is 0.8.
+    let (mut lo, mut hi) = (0.0, margin);
+    for _ in 0..100 {
+        let mid = 0.5 * (lo + hi);
+        if tost_power(mid, se, margin) >= 0.8 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    Some(lo)
 }
 
 /// Two methods' rollouts of one (task, gap, training seed) cell, on the same test seeds.
@@ -376,12 +404,16 @@ mod tests {
         // An estimate at the margin is never shown equivalent (p = 1/2).
         assert!((tost(2.0, 0.5, 2.0) - 0.5).abs() < 1e-12);
         assert!((mde80(0.025) - 0.070_039).abs() < 1e-5);
-        // SE 1, margin 3: 3 − z_0.95 − z_0.8 = 0.513525; there the nearer bound's test
-        // rejects with probability Φ(z_0.8) = 0.8.
-        let reach = equivalence_reach80(1.0, 3.0);
-        assert!((reach - 0.513_525).abs() < 1e-6, "{reach}");
-        assert!((normal_cdf((3.0 - reach) - Z_95) - 0.8).abs() < 1e-12);
-        assert!(equivalence_reach80(2.0, 3.0) < 0.0);
+        // SE 1, margin 3: Φ(3 − δ − z_0.95) + Φ(3 + δ − z_0.95) − 1 = 0.8 at δ = 0.339708.
+        // (The nearer bound alone, 3 − z_0.95 − z_0.8 = 0.513525, has power 0.769 only.)
+        let reach = equivalence_reach80(1.0, 3.0).unwrap();
+        assert!((reach - 0.339_708).abs() < 1e-6, "{reach}");
+        assert!((tost_power(reach, 1.0, 3.0) - 0.8).abs() < 1e-9);
+        assert!((tost_power(0.513_525, 1.0, 3.0) - 0.769_166).abs() < 1e-6);
+        assert_eq!(equivalence_reach80(2.0, 3.0), None);
+        // The margin at z_0.95 + z_0.9 standard errors: 80 % power at δ = 0 only.
+        let edge = equivalence_reach80(1.0, Z_95 + Z_90 + 1e-9).unwrap();
+        assert!(edge < 1e-3, "{edge}");
         // SE 0.05, true difference 0.10: Φ(2 − z_0.975) + Φ(−2 − z_0.975) = 0.516005.
         assert!((power(0.10, 0.05) - 0.516_005).abs() < 1e-6);
         // At the mde80 the power is 80 % (the far tail adds ~1e-8).

@@ -720,7 +720,7 @@ fn claims_state_power_where_their_verdict_is_decided() {
         .map(|c| c.effect.se)
         .fold(0.0, f64::max);
     let margin = cfg.report.kstar_margin;
-    let reach = xdiffusion::study::stats::equivalence_reach80(se, margin);
+    let reach = xdiffusion::study::stats::equivalence_reach80(se, margin).expect("powered");
     assert!(
         c5.power_line().contains(&format!("{reach:.3}")),
         "{} (reach {reach})",
