@@ -597,10 +597,15 @@ pub fn run_study(
                                 *t = Instant::now();
                             }
                             if log_lines {
+                                // A log has no progress bar: each line carries its own ETA.
+                                let elapsed = started.elapsed().as_secs_f64();
+                                let left = elapsed / n as f64 * todo.len().saturating_sub(n) as f64;
                                 eprintln!(
-                                    "[{n}/{}] {id}: success {rate:.3} ({:.1} s)",
+                                    "[{n}/{}] {id}: success {rate:.3} ({:.1} s; {} elapsed, about {} left)",
                                     todo.len(),
-                                    t0.elapsed().as_secs_f64()
+                                    t0.elapsed().as_secs_f64(),
+                                    clock(elapsed),
+                                    clock(left)
                                 );
                             }
                         }
@@ -632,6 +637,12 @@ pub fn run_study(
         Some((_, e)) => Err(e),
         None => Ok(results),
     }
+}
+
+/// `h:mm:ss` of `seconds`, for log lines.
+fn clock(seconds: f64) -> String {
+    let s = seconds.max(0.0).round() as u64;
+    format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
 }
 
 fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
@@ -716,4 +727,15 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<StudyResults, StudyError> {
     }
     write_config(out, &cfg)?;
     results::rebuild_outputs(out, &cfg)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn clock_reads_hours_minutes_seconds() {
+        assert_eq!(super::clock(3725.4), "1:02:05");
+        assert_eq!(super::clock(59.6), "0:01:00");
+        assert_eq!(super::clock(-3.0), "0:00:00");
+        assert_eq!(super::clock(36_000.0), "10:00:00");
+    }
 }
