@@ -270,7 +270,8 @@ pub fn paired_bootstrap(clusters: &[Vec<SeedStrata>], draws: usize, seed: u64) -
             samples.push(x);
         }
     }
-    Some(summarize(point, &mut samples))
+    // Empty only if every draw picked seeds without rollouts.
+    (!samples.is_empty()).then(|| summarize(point, &mut samples))
 }
 
 /// The effect at `point` with the interval, standard error and p-value of its bootstrap
