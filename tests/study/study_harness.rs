@@ -358,7 +358,9 @@ fn resume_after_a_crash_gives_the_same_results() {
     assert!(runs.iter().all(|r| r["finished"] == true), "{timing}");
     assert_eq!(timing["cells_run"], 48);
     let walls: f64 = runs.iter().map(|r| r["wall_s"].as_f64().unwrap()).sum();
-    assert_eq!(timing["wall_s"].as_f64(), Some(walls));
+    // (serde_json's parser may round the last bit of a float, so not bit-exact.)
+    let total = timing["wall_s"].as_f64().unwrap();
+    assert!((total - walls).abs() <= 1e-12 * walls.max(1.0), "{timing}");
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(
         report.contains("The study took 2 runs into this directory"),
