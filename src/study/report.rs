@@ -557,16 +557,22 @@ pub fn report_md(s: &Summary, cs: &[Claim], missing: &[super::Cell], plots: &[Pl
             let _ = writeln!(r, "{line}");
         }
     }
+    // A robot-null study trains at no τ, so only a τ-rule study names one here.
+    let other_than = if trains_at_tau {
+        format!("other than the trained τ = {tau0}")
+    } else {
+        "at any τ".to_string()
+    };
     if !any_kstar_other {
         let _ = writeln!(
             r,
-            "\nThe runner reported k* only at τ = {tau0} (no `kstar_by_tau`): the other k* columns are empty."
+            "\nThe runner reported no k* {other_than} (no `kstar_by_tau`): those k* columns are empty."
         );
     }
     if !any_success_other {
         let _ = writeln!(
             r,
-            "\nThe runner did not measure success at thresholds other than τ = {tau0} (no `extra.success_by_tau`): those columns are empty, not zero."
+            "\nThe runner did not measure success {other_than} (no `extra.success_by_tau`): those columns are empty, not zero."
         );
     }
     r.push('\n');

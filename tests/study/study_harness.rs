@@ -292,6 +292,12 @@ fn full_run_writes_every_output() {
     ] {
         assert!(report.contains(needle), "report lacks {needle:?}");
     }
+    // No number the report prints is undefined (a robot-null study has no trained τ).
+    assert!(!report.contains("NaN"), "report prints NaN");
+    assert!(
+        report.contains("did not measure success at any τ"),
+        "§3's note"
+    );
     // One row per cell with failures, counted from the cells' breakdowns.
     let rows: Vec<&str> = report
         .lines()
