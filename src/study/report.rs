@@ -489,14 +489,12 @@ pub fn report_md(s: &Summary, cs: &[Claim], missing: &[super::Cell], plots: &[Pl
     r.push('\n');
 
     // (c) τ sensitivity.
-    let trains_at_tau = cfg.kstar.rule == crate::xdiff::kstar::KstarRule::Tau;
-    let tau0 = if trains_at_tau {
-        cfg.kstar.tau()
-    } else {
-        f64::NAN
-    };
+    // The τ the study trains at: none when it trains by the robot null.
+    let trained_tau =
+        (cfg.kstar.rule == crate::xdiff::kstar::KstarRule::Tau).then(|| cfg.kstar.tau());
+    let is_trained = |tau: f64| trained_tau.is_some_and(|t| (tau - t).abs() < 1e-9);
     let _ = writeln!(r, "## 3. Sensitivity to the threshold τ\n");
-    let how = if trains_at_tau {
+    let how = if let Some(tau0) = trained_tau {
         format!("The study trains at τ = {tau0}")
     } else {
         "The study trains by the robot null (`kstar.rule = \"robot-null\"`, the table above); these are the τ rule's k* on the same curves, for comparison with the paper's fixed threshold".to_string()
@@ -508,11 +506,7 @@ pub fn report_md(s: &Summary, cs: &[Claim], missing: &[super::Cell], plots: &[Pl
     let mut header = String::from("| task | g |");
     let mut sep = String::from("|---|---|");
     for &tau in &cfg.kstar.taus {
-        let mark = if (tau - tau0).abs() < 1e-9 {
-            " (trained)"
-        } else {
-            ""
-        };
+        let mark = if is_trained(tau) { " (trained)" } else { "" };
         let _ = write!(header, " k* at τ = {tau}{mark} | success at τ = {tau} |");
         sep.push_str("---|---|");
     }
@@ -529,7 +523,7 @@ pub fn report_md(s: &Summary, cs: &[Claim], missing: &[super::Cell], plots: &[Pl
                         .find(|(x, _)| (x - tau).abs() < 1e-9)
                         .map(|(_, k)| k.clone())
                 };
-                let trained = (tau - tau0).abs() < 1e-9;
+                let trained = is_trained(tau);
                 let k =
                     at(&gs.kstar_by_tau).or_else(|| if trained { gs.kstar.clone() } else { None });
                 any_kstar_other |= !trained && k.is_some();
@@ -557,12 +551,9 @@ pub fn report_md(s: &Summary, cs: &[Claim], missing: &[super::Cell], plots: &[Pl
             let _ = writeln!(r, "{line}");
         }
     }
-    // A robot-null study trains at no τ, so only a τ-rule study names one here.
-    let other_than = if trains_at_tau {
+    let other_than = trained_tau.map_or("at any τ".to_string(), |tau0| {
         format!("other than the trained τ = {tau0}")
-    } else {
-        "at any τ".to_string()
-    };
+    });
     if !any_kstar_other {
         let _ = writeln!(
             r,

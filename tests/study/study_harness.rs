@@ -312,6 +312,28 @@ fn full_run_writes_every_output() {
     }
 }
 
+/// A study that trains by the τ rule names its τ in §3 and marks that column trained.
+#[test]
+fn a_tau_rule_report_marks_the_trained_threshold() {
+    let mut cfg = small_config();
+    cfg.kstar.rule = xdiffusion::xdiff::kstar::KstarRule::Tau;
+    let out = tmp("tau-rule");
+    run_study(&cfg, &HashRunner::new(), &opts(&out)).expect("study runs");
+    let report = std::fs::read_to_string(out.join("report.md")).expect("report");
+    let tau = cfg.kstar.tau();
+    for needle in [
+        format!("The study trains at τ = {tau}"),
+        format!("k\\* at τ = {tau} (trained) |"),
+        format!(
+            "success {}",
+            format_args!("other than the trained τ = {tau}")
+        ),
+    ] {
+        assert!(report.contains(&needle), "report lacks {needle:?}");
+    }
+    assert!(!report.contains("NaN"), "report prints NaN");
+}
+
 #[test]
 fn resume_after_a_crash_gives_the_same_results() {
     let mut cfg = small_config();
