@@ -265,6 +265,12 @@ fn default_k_stride() -> usize {
     crate::xdiff::kstar::KstarConfig::default().k_stride
 }
 
+/// Whether two thresholds are the same τ: they are parsed from text and computed as 0.5 − ε,
+/// so equality allows for rounding.
+pub(crate) fn same_tau(a: f64, b: f64) -> bool {
+    (a - b).abs() < 1e-9
+}
+
 impl KstarConfig {
     /// The threshold the method trains with.
     pub fn tau(&self) -> f64 {

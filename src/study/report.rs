@@ -489,10 +489,11 @@ pub fn report_md(s: &Summary, cs: &[Claim], missing: &[super::Cell], plots: &[Pl
     r.push('\n');
 
     // (c) τ sensitivity.
+    use super::config::same_tau;
     // The τ the study trains at: none when it trains by the robot null.
     let trained_tau =
         (cfg.kstar.rule == crate::xdiff::kstar::KstarRule::Tau).then(|| cfg.kstar.tau());
-    let is_trained = |tau: f64| trained_tau.is_some_and(|t| (tau - t).abs() < 1e-9);
+    let is_trained = |tau: f64| trained_tau.is_some_and(|t| same_tau(tau, t));
     let _ = writeln!(r, "## 3. Sensitivity to the threshold τ\n");
     let how = if let Some(tau0) = trained_tau {
         format!("The study trains at τ = {tau0}")
@@ -520,7 +521,7 @@ pub fn report_md(s: &Summary, cs: &[Claim], missing: &[super::Cell], plots: &[Pl
             for &tau in &cfg.kstar.taus {
                 let at = |v: &[(f64, KstarSummary)]| {
                     v.iter()
-                        .find(|(x, _)| (x - tau).abs() < 1e-9)
+                        .find(|(x, _)| same_tau(*x, tau))
                         .map(|(_, k)| k.clone())
                 };
                 let trained = is_trained(tau);
@@ -533,7 +534,7 @@ pub fn report_md(s: &Summary, cs: &[Claim], missing: &[super::Cell], plots: &[Pl
                 let succ = gs
                     .success_by_tau
                     .iter()
-                    .find(|(x, _)| (x - tau).abs() < 1e-9)
+                    .find(|(x, _)| same_tau(*x, tau))
                     .map(|(_, p)| p.clone())
                     .or_else(|| {
                         if trained {

@@ -574,7 +574,10 @@ fn by_tau<'a>(
                 .iter()
                 .filter_map(|m| {
                     m.iter()
-                        .find(|(k, _)| k.parse::<f64>().is_ok_and(|t| (t - tau).abs() < 1e-9))
+                        .find(|(k, _)| {
+                            k.parse::<f64>()
+                                .is_ok_and(|t| super::config::same_tau(t, tau))
+                        })
                         .map(|(_, v)| v)
                 })
                 .collect();

@@ -324,10 +324,7 @@ fn a_tau_rule_report_marks_the_trained_threshold() {
     for needle in [
         format!("The study trains at τ = {tau}"),
         format!("k\\* at τ = {tau} (trained) |"),
-        format!(
-            "success {}",
-            format_args!("other than the trained τ = {tau}")
-        ),
+        format!("success other than the trained τ = {tau}"),
     ] {
         assert!(report.contains(&needle), "report lacks {needle:?}");
     }
